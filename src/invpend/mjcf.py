@@ -1,0 +1,97 @@
+"""The MuJoCo model of a plant: ``models/cartpole.xml`` with the plant's numbers.
+
+The XML holds the structure (bodies, joints, the actuator, names); every
+physical value in it is a placeholder that :func:`build_spec` overwrites
+through :class:`mujoco.MjSpec`, element by name:
+
+==================  ==========================================  =========
+element             set from                                    unit
+==================  ==========================================  =========
+option.gravity      ``gravity``                                 m/s²
+joint ``slider``    range ±``cart.travel``/2, damping           m, N·s/m
+                    ``cart.viscous_friction``
+joint ``hinge``     damping ``pendulum.viscous_friction``       N·m·s/rad
+body ``cart``       mass ``cart.mass``                          kg
+body ``pendulum``   mass, centre at ``com_distance``,           kg, m,
+                    inertia about the centre                    kg·m²
+actuator ``drive``  motor: ``<dcmotor>``, gear Kg/r,            rad/m,
+                    armature Jm, motorconst Kt Ke,              kg·m²,
+                    resistance, inductance, ctrlrange ±limit    Ω, H, V
+                    force: ``<motor>``, gain, ctrlrange         N/unit
+==================  ==========================================  =========
+
+MuJoCo's dcmotor uses one motor constant K = sqrt(Kt·Ke) for torque and
+back-EMF; the analytic model uses Kt and Ke as given, so the two agree
+only when Kt = Ke (as for an ideal motor in SI units).
+"""
+
+from __future__ import annotations
+
+import mujoco
+
+from invpend.paths import models_dir
+from invpend.params import Plant
+
+__all__ = ["build_model", "build_spec"]
+
+
+def build_spec(plant: Plant, timestep: float | None = None) -> mujoco.MjSpec:
+    """The cart-pole MjSpec with every physical value taken from ``plant``.
+
+    Args:
+        plant: the rig.
+        timestep: physics timestep [s]; None keeps the XML's 1 ms.
+    """
+    spec = mujoco.MjSpec.from_file(str(models_dir() / "cartpole.xml"))
+    half = plant.cart.travel / 2
+    l = plant.pendulum.com_distance
+
+    spec.option.gravity = [0.0, 0.0, -plant.gravity]
+    if timestep is not None:
+        spec.option.timestep = timestep
+
+    slider = spec.joint("slider")
+    slider.range = [-half, half]
+    slider.damping = [plant.cart.viscous_friction, 0.0, 0.0]
+    spec.joint("hinge").damping = [plant.pendulum.viscous_friction, 0.0, 0.0]
+
+    spec.body("cart").mass = plant.cart.mass
+    pend = spec.body("pendulum")
+    pend.mass = plant.pendulum.mass
+    pend.ipos = [0.0, 0.0, l]
+    axial = pend.inertia[2]  # about the rod's own axis: no effect on a hinge about y
+    pend.inertia = [plant.pendulum.inertia, plant.pendulum.inertia, axial]
+
+    # Visual geometry follows the plant: a rod of length 2·l, stops at the travel ends.
+    spec.geom("rod").fromto = [0.0, 0.0, 0.0, 0.0, 0.0, 2 * l]
+    spec.site("tip").pos = [0.0, 0.0, 2 * l]
+    cart_half = spec.geom("cart_box").size[0]
+    track = spec.geom("track")
+    track.size = [half + 2 * cart_half, track.size[1], track.size[2]]
+    for name, side in (("stop_left", -1.0), ("stop_right", 1.0)):
+        stop = spec.geom(name)
+        stop.pos = [side * (half + cart_half + stop.size[0]), stop.pos[1], stop.pos[2]]
+
+    drive = spec.actuator("drive")
+    if plant.motor is not None:
+        mot = plant.motor
+        drive.set_to_dcmotor(
+            motorconst=[mot.torque_constant, mot.back_emf_constant],
+            resistance=mot.resistance,
+            inductance=[mot.inductance, 0.0],
+        )
+        drive.gear[0] = mot.transmission
+        drive.armature = mot.rotor_inertia
+    else:
+        drive.set_to_motor()
+        drive.gear[0] = 1.0
+        drive.gainprm[0] = plant.force.gain
+        drive.armature = 0.0
+    drive.ctrllimited = True
+    drive.ctrlrange = [-plant.input_limit, plant.input_limit]
+    return spec
+
+
+def build_model(plant: Plant, timestep: float | None = None) -> mujoco.MjModel:
+    """Compile the plant's MuJoCo model (see :func:`build_spec`)."""
+    return build_spec(plant, timestep).compile()

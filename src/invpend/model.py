@@ -1,0 +1,227 @@
+r"""The analytic model: Lagrange equations of the cart-pole and their linearisation.
+
+State ``x = [x, θ, ẋ, θ̇]`` (plus the motor current ``i`` [A] when the motor
+has inductance): cart position [m], positive to the right; pendulum angle
+[rad] from upright, positive when the top moves toward +x; their rates.
+Input ``u``: terminal voltage [V] for a motor plant, the command of a force
+drive otherwise.
+
+Derivation. With cart mass :math:`M = m_c + J_m (K_g/r)^2` (the rotor
+inertia reflected through gearbox and pinion), pendulum mass :math:`m`,
+pivot-to-centre distance :math:`l`, inertia about the centre :math:`J`,
+the pendulum's centre is at :math:`(x + l\sin θ,\; l\cos θ)` and
+
+.. math::
+
+    T = \tfrac12 M \dot x^2 + \tfrac12 m\big[(\dot x + l\cos θ\,\dot θ)^2
+        + (l\sin θ\,\dot θ)^2\big] + \tfrac12 J\dot θ^2, \qquad
+    V = m g l\cos θ .
+
+Lagrange's equations with cart friction :math:`c\dot x`, pivot friction
+:math:`b\dot θ` and drive force :math:`F` give (eq. 1, 2)
+
+.. math::
+
+    (M + m)\ddot x + m l\cos θ\,\ddot θ - m l\sin θ\,\dot θ^2 = F - c\dot x
+
+    m l\cos θ\,\ddot x + (J + m l^2)\ddot θ - m g l\sin θ = -b\dot θ
+
+The drive (eq. 3): a DC motor turning :math:`G = K_g/r` rad per metre
+pushes with :math:`F = K_t G\, i`, with the current from
+:math:`L\,di/dt = u - R i - K_e G \dot x`; for :math:`L = 0`,
+:math:`F = (K_t G/R)\,u - (K_t K_e G^2/R)\,\dot x`. A force drive gives
+:math:`F = k u`.
+
+References:
+    Seed 000 (UERJ 2010), eqs. 9-17, derives the same system by
+    Newton-Euler; its back-EMF term carries Kg where Kg² is right.
+    Seed 002 (USP LASI 2017) writes eq. 1-2 with F = k·u.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from invpend.params import Plant
+
+__all__ = ["dynamics", "energy", "linearize", "operating_point"]
+
+_ABOUT = {"upright": 0.0, "hanging": np.pi}
+
+
+def _drive(plant: Plant, x_dot: float, u: float, current: float | None) -> float:
+    """Drive force on the cart [N] (eq. 3)."""
+    if plant.motor is None:
+        return plant.force.gain * u
+    mot = plant.motor
+    G = mot.transmission
+    if current is None:
+        current = (u - mot.back_emf_constant * G * x_dot) / mot.resistance
+    return mot.torque_constant * G * current
+
+
+def dynamics(plant: Plant, x, u: float) -> np.ndarray:
+    """Time derivative of the state, ``ẋ = f(x, u)`` (eqs. 1-3).
+
+    Args:
+        plant: the rig.
+        x: state ``[x, θ, ẋ, θ̇]`` [m, rad, m/s, rad/s], with the current
+            [A] appended when the motor has inductance.
+        u: voltage [V] or force command.
+
+    Returns:
+        The derivative, same length as ``x``.
+    """
+    M, m = plant.cart_mass_total, plant.pendulum.mass
+    l, J = plant.pendulum.com_distance, plant.pendulum.inertia
+    c, b, g = plant.cart.viscous_friction, plant.pendulum.viscous_friction, plant.gravity
+    _, th, xd, thd = x[:4]
+    current = x[4] if plant.has_current_state else None
+
+    F = _drive(plant, xd, u, current)
+    s, co = np.sin(th), np.cos(th)
+    # Mass matrix [[M + m, m l cos θ], [m l cos θ, J + m l²]] and right-hand side.
+    a11, a12, a22 = M + m, m * l * co, J + m * l * l
+    r1 = F - c * xd + m * l * s * thd * thd
+    r2 = m * g * l * s - b * thd
+    det = a11 * a22 - a12 * a12
+    xdd = (a22 * r1 - a12 * r2) / det
+    thdd = (a11 * r2 - a12 * r1) / det
+    out = [xd, thd, xdd, thdd]
+    if current is not None:
+        mot = plant.motor
+        out.append((u - mot.resistance * current - mot.back_emf_constant * mot.transmission * xd) / mot.inductance)
+    return np.array(out, dtype=float)
+
+
+def operating_point(plant: Plant, about: str = "upright") -> np.ndarray:
+    """The equilibrium state ``[0, θ0, 0, 0(, 0)]`` with θ0 = 0 (upright) or π (hanging)."""
+    if about not in _ABOUT:
+        raise ValueError(f"about must be 'upright' or 'hanging', got {about!r}")
+    x0 = np.zeros(len(plant.state_names))
+    x0[1] = _ABOUT[about]
+    return x0
+
+
+def linearize(plant: Plant, about: str = "upright") -> tuple[np.ndarray, np.ndarray]:
+    r"""Continuous-time ``(A, B)`` of eqs. 1-3 at an equilibrium, in closed form.
+
+    With :math:`σ = \cos θ_0` (+1 upright, -1 hanging) and
+    :math:`Δ = (M + m)(J + m l^2) - m^2 l^2`, the inverse mass matrix is
+    :math:`\frac1Δ [[J + m l^2, -m l σ], [-m l σ, M + m]]`; gravity gives
+    the stiffness :math:`m g l σ` on θ, friction and back-EMF the damping
+    :math:`-(c + K_t K_e G^2/R)` on ẋ (no inductance) and :math:`-b` on θ̇.
+
+    Args:
+        plant: the rig.
+        about: "upright" (θ0 = 0) or "hanging" (θ0 = π).
+
+    Returns:
+        ``A`` (n×n) and ``B`` (n×1), n = 4, or 5 with inductance; the state is
+        the deviation from :func:`operating_point`, u the deviation from 0.
+    """
+    sigma = np.cos(operating_point(plant, about)[1])
+    M, m = plant.cart_mass_total, plant.pendulum.mass
+    l, J = plant.pendulum.com_distance, plant.pendulum.inertia
+    c, b, g = plant.cart.viscous_friction, plant.pendulum.viscous_friction, plant.gravity
+    delta = (M + m) * (J + m * l * l) - (m * l) ** 2
+    Minv = np.array([[J + m * l * l, -m * l * sigma], [-m * l * sigma, M + m]]) / delta
+    stiffness = np.array([[0.0, 0.0], [0.0, m * g * l * sigma]])
+    damping = np.diag([-c, -b])
+
+    n = len(plant.state_names)
+    A = np.zeros((n, n))
+    B = np.zeros((n, 1))
+    A[0:2, 2:4] = np.eye(2)
+    A[2:4, 0:2] = Minv @ stiffness
+    if plant.motor is None:
+        force_per_u = plant.force.gain
+    else:
+        mot = plant.motor
+        G = mot.transmission
+        if plant.has_current_state:
+            A[2:4, 4] = Minv[:, 0] * mot.torque_constant * G
+            A[4, 2] = -mot.back_emf_constant * G / mot.inductance
+            A[4, 4] = -mot.resistance / mot.inductance
+            B[4, 0] = 1.0 / mot.inductance
+            force_per_u = 0.0
+        else:
+            damping[0, 0] -= mot.torque_constant * mot.back_emf_constant * G * G / mot.resistance
+            force_per_u = mot.torque_constant * G / mot.resistance
+    A[2:4, 2:4] = Minv @ damping
+    B[2:4, 0] = Minv[:, 0] * force_per_u
+    return A, B
+
+
+def linearize_discrete(plant: Plant, timestep: float, about: str = "upright") -> tuple[np.ndarray, np.ndarray]:
+    r"""Discrete ``(Ad, Bd)`` of eqs. 1-3 stepped the way MuJoCo's implicitfast integrator steps.
+
+    This is not a zero-order-hold discretisation (``c2d``): it is the
+    one-step map of MuJoCo's integrator applied to the analytic model, so
+    it can be held against ``mjd_transitionFD`` (see
+    :func:`invpend.linearize.transition_mujoco`). With step :math:`h`, mass
+    matrix :math:`M_0`, stiffness :math:`K`, velocity damping :math:`D`:
+
+    1. current (inductance only), integrated exactly over the step with
+       the velocity held, and used by the force within the same step
+       (MuJoCo's ``actearly``): :math:`i' = Φ i + \frac{1-Φ}{R}(u - K_e G \dot x)`,
+       :math:`Φ = e^{-hR/L}`;
+    2. velocity, implicit in the damping:
+       :math:`v' = v + h (M_0 - hD)^{-1}(K q + D v + b\,u)`;
+    3. position, semi-implicit: :math:`q' = q + h v'`.
+
+    Args:
+        plant: the rig.
+        timestep: h [s].
+        about: "upright" or "hanging".
+    """
+    h = timestep
+    A, B = linearize(plant, about)
+    n = A.shape[0]
+    # Work in force coordinates: M0 · [ẍ, θ̈] = stiffness·q + damping·v + drive.
+    sigma = np.cos(operating_point(plant, about)[1])
+    m, l = plant.pendulum.mass, plant.pendulum.com_distance
+    M0 = np.array(
+        [[plant.cart_mass_total + m, m * l * sigma], [m * l * sigma, plant.pendulum.inertia + m * l * l]]
+    )
+    forces = M0 @ A[2:4, :]  # rows: generalised force per state entry
+    force_u = M0 @ B[2:4, 0]
+    if plant.has_current_state:
+        mot = plant.motor
+        phi = np.exp(-h * mot.resistance / mot.inductance)
+        # i' as a linear function of [x, θ, ẋ, θ̇, i] and u.
+        i_next = np.zeros(n)
+        i_next[2] = -(1 - phi) * mot.back_emf_constant * mot.transmission / mot.resistance
+        i_next[4] = phi
+        i_next_u = (1 - phi) / mot.resistance
+        force_i = forces[:, 4].copy()
+        forces = forces + np.outer(force_i, i_next)
+        forces[:, 4] = force_i * phi
+        force_u = force_u + force_i * i_next_u
+    damping = forces[:, 2:4]
+    W = np.linalg.inv(M0 - h * damping)
+    dv = h * W @ forces  # v' - v as a function of the state
+    dv_u = h * W @ force_u
+    Ad = np.eye(n)
+    Bd = np.zeros((n, 1))
+    Ad[2:4, :] += dv
+    Bd[2:4, 0] = dv_u
+    Ad[0:2, :] += h * Ad[2:4, :]
+    Bd[0:2, 0] = h * Bd[2:4, 0]
+    if plant.has_current_state:
+        Ad[4, :] = i_next
+        Bd[4, 0] = i_next_u
+    return Ad, Bd
+
+
+def energy(plant: Plant, x) -> float:
+    r"""Mechanical energy :math:`T + V` [J] (potential zero at pivot height).
+
+    Includes the reflected rotor inertia in the kinetic energy; excludes
+    the magnetic energy of the winding.
+    """
+    M, m = plant.cart_mass_total, plant.pendulum.mass
+    l, J, g = plant.pendulum.com_distance, plant.pendulum.inertia, plant.gravity
+    _, th, xd, thd = x[:4]
+    kinetic = 0.5 * (M + m) * xd**2 + m * l * np.cos(th) * xd * thd + 0.5 * (J + m * l * l) * thd**2
+    return float(kinetic + m * g * l * np.cos(th))

@@ -1,0 +1,365 @@
+"""Rig parameters: the :class:`Plant` and its TOML plant files.
+
+A plant file is the only place a physical number lives. It is read by
+:func:`load_plant`, every value is checked (type, finite, sign), and the
+result is a frozen :class:`Plant` in SI units. A bad file raises
+:class:`PlantError` whose message is one line naming the file, the field
+and what is wrong.
+
+File format (``models/plants/<name>.toml``)::
+
+    name = "Quanser IP01, long pendulum"
+    source = "where every number comes from"
+    gravity = 9.8                 # m/s²
+    [cart]
+    mass = 0.45                   # kg, without reflected rotor inertia
+    viscous_friction = 0.0        # N·s/m
+    travel = 0.914                # m between end stops, centred on x = 0
+    [pendulum]
+    mass = 0.21                   # kg
+    com_distance = 0.305          # m, pivot to centre of mass
+    inertia = 0.00651             # kg·m² about the centre of mass (optional)
+    viscous_friction = 0.0        # N·m·s/rad at the pivot
+    [motor]                       # DC motor, gearbox, pinion and rack; u is voltage
+    torque_constant = 0.00767     # N·m/A
+    back_emf_constant = 0.00767   # V·s/rad
+    resistance = 2.6              # Ω
+    inductance = 0.0              # H; > 0 adds the current as a fifth state
+    rotor_inertia = 3.87e-7       # kg·m²
+    gear_ratio = 3.7              # motor turns per pinion turn
+    pinion_radius = 0.00635       # m
+    voltage_limit = 6.0           # V
+
+Instead of ``[motor]`` a plant may have ``[force]`` (``gain`` [N per unit
+of u], ``limit`` [N]): the input u then acts on the cart as a force
+``gain·u``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from invpend.errors import InvpendError
+from invpend.paths import plants_dir
+
+__all__ = [
+    "Cart",
+    "ForceDrive",
+    "Motor",
+    "Pendulum",
+    "Plant",
+    "PlantError",
+    "load_plant",
+    "plant_names",
+]
+
+
+class PlantError(InvpendError):
+    """A plant file (or a change to a plant) that cannot be used."""
+
+
+@dataclass(frozen=True)
+class Cart:
+    """The cart on its track.
+
+    Attributes:
+        mass: cart mass [kg], without the motor's reflected rotor inertia.
+        viscous_friction: viscous friction on the track [N·s/m].
+        travel: distance between the end stops [m], centred on x = 0.
+    """
+
+    mass: float
+    viscous_friction: float
+    travel: float
+
+
+@dataclass(frozen=True)
+class Pendulum:
+    """The pendulum on its pivot.
+
+    Attributes:
+        mass: pendulum mass [kg].
+        com_distance: pivot to centre of mass [m].
+        inertia: moment of inertia about the centre of mass, about the
+            pivot axis [kg·m²].
+        viscous_friction: viscous friction at the pivot [N·m·s/rad].
+    """
+
+    mass: float
+    com_distance: float
+    inertia: float
+    viscous_friction: float
+
+
+@dataclass(frozen=True)
+class Motor:
+    """A DC motor driving the cart through a gearbox, a pinion and a rack.
+
+    The motor shaft turns ``gear_ratio / pinion_radius`` radians per metre
+    of cart travel (:attr:`transmission`), so its torque reaches the cart
+    multiplied by that factor and its rotor inertia appears as an added
+    cart mass ``rotor_inertia · transmission²``.
+
+    Attributes:
+        torque_constant: Kt [N·m/A].
+        back_emf_constant: Ke [V·s/rad].
+        resistance: armature resistance R [Ω].
+        inductance: armature inductance L [H]; 0 makes the current
+            algebraic, > 0 makes it a fifth state.
+        rotor_inertia: Jm, rotor inertia at the motor shaft [kg·m²].
+        gear_ratio: Kg, motor turns per pinion turn [-].
+        pinion_radius: r [m].
+        voltage_limit: largest terminal voltage magnitude [V].
+    """
+
+    torque_constant: float
+    back_emf_constant: float
+    resistance: float
+    inductance: float
+    rotor_inertia: float
+    gear_ratio: float
+    pinion_radius: float
+    voltage_limit: float
+
+    @property
+    def transmission(self) -> float:
+        """Motor shaft angle per cart displacement, Kg/r [rad/m]."""
+        return self.gear_ratio / self.pinion_radius
+
+    @property
+    def reflected_mass(self) -> float:
+        """Rotor inertia as seen by the cart, Jm·(Kg/r)² [kg]."""
+        return self.rotor_inertia * self.transmission**2
+
+
+@dataclass(frozen=True)
+class ForceDrive:
+    """An ideal force actuator on the cart: F = gain·u.
+
+    Attributes:
+        gain: force per unit of input [N/unit].
+        limit: largest force magnitude [N].
+    """
+
+    gain: float
+    limit: float
+
+
+@dataclass(frozen=True)
+class Plant:
+    """One rig: cart, pendulum and either a DC motor or a force drive.
+
+    Conventions: state ``[x, θ, ẋ, θ̇]`` (plus the motor current ``i`` [A]
+    when the motor has inductance); x [m] positive to the right, θ [rad]
+    from upright, positive when the top moves toward +x.
+
+    Attributes:
+        name: human-readable name of the rig.
+        source: where the numbers come from.
+        gravity: g [m/s²].
+        cart, pendulum: the two bodies.
+        motor: the DC motor, or None for a force-driven plant.
+        force: the force drive, or None for a motor-driven plant.
+        path: the file it was loaded from, if any.
+    """
+
+    name: str
+    source: str
+    gravity: float
+    cart: Cart
+    pendulum: Pendulum
+    motor: Motor | None = None
+    force: ForceDrive | None = None
+    path: Path | None = dataclasses.field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        if (self.motor is None) == (self.force is None):
+            raise PlantError(f"{self._where()}: needs exactly one of [motor] or [force]")
+
+    def _where(self) -> str:
+        return str(self.path) if self.path else f"plant {self.name!r}"
+
+    @property
+    def input_limit(self) -> float:
+        """Largest |u| the drive accepts [V for a motor, units of u for a force drive]."""
+        if self.motor is not None:
+            return self.motor.voltage_limit
+        return self.force.limit / self.force.gain
+
+    @property
+    def input_name(self) -> str:
+        """What u is: "voltage [V]" or "force command [N/gain]"."""
+        return "voltage [V]" if self.motor is not None else "force command [-]"
+
+    @property
+    def has_current_state(self) -> bool:
+        """True when the motor inductance makes the current a fifth state."""
+        return self.motor is not None and self.motor.inductance > 0
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """Names of the state entries, in order."""
+        base = ("x", "theta", "x_dot", "theta_dot")
+        return base + ("current",) if self.has_current_state else base
+
+    @property
+    def cart_mass_total(self) -> float:
+        """Cart mass plus the motor's reflected rotor inertia [kg]."""
+        extra = self.motor.reflected_mass if self.motor is not None else 0.0
+        return self.cart.mass + extra
+
+    def with_values(self, changes: dict[str, float]) -> Plant:
+        """A copy with dotted fields changed, e.g. ``{"pendulum.mass": 0.3}``.
+
+        The result is checked like a plant file; ``motor.*`` fields need a
+        motor plant and ``force.*`` a force plant.
+        """
+        raw = _to_raw(self)
+        for dotted, value in changes.items():
+            section, _, field = dotted.rpartition(".")
+            table = raw.get(section) if section else raw
+            if not isinstance(table, dict) or field not in _SCHEMA[section]:
+                raise PlantError(f"{self._where()}: no field {dotted!r} to change")
+            table[field] = value
+        return _from_raw(raw, self.path)
+
+
+# Schema: section -> field -> (rule, required). Rules: "pos" > 0, "nonneg" >= 0.
+_SCHEMA: dict[str, dict[str, tuple[str, bool]]] = {
+    "": {"gravity": ("pos", True)},
+    "cart": {
+        "mass": ("pos", True),
+        "viscous_friction": ("nonneg", True),
+        "travel": ("pos", True),
+    },
+    "pendulum": {
+        "mass": ("pos", True),
+        "com_distance": ("pos", True),
+        "inertia": ("pos", False),
+        "viscous_friction": ("nonneg", True),
+    },
+    "motor": {
+        "torque_constant": ("pos", True),
+        "back_emf_constant": ("pos", True),
+        "resistance": ("pos", True),
+        "inductance": ("nonneg", True),
+        "rotor_inertia": ("nonneg", True),
+        "gear_ratio": ("pos", True),
+        "pinion_radius": ("pos", True),
+        "voltage_limit": ("pos", True),
+    },
+    "force": {"gain": ("pos", True), "limit": ("pos", True)},
+}
+_TEXT_FIELDS = ("name", "source")
+_RULE_TEXT = {"pos": "must be > 0", "nonneg": "must be >= 0"}
+
+
+def _check_number(where: str, field: str, value: object, rule: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise PlantError(f"{where}: {field}: must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise PlantError(f"{where}: {field}: must be finite, got {value}")
+    if (rule == "pos" and value <= 0) or (rule == "nonneg" and value < 0):
+        raise PlantError(f"{where}: {field}: {_RULE_TEXT[rule]}, got {value:g}")
+    return value
+
+
+def _section(where: str, raw: dict, section: str) -> dict[str, float]:
+    table = raw[section] if section else raw
+    prefix = f"{section}." if section else ""
+    if section and not isinstance(table, dict):
+        raise PlantError(f"{where}: [{section}] must be a table")
+    out = {}
+    for field, (rule, required) in _SCHEMA[section].items():
+        if field not in table:
+            if required:
+                raise PlantError(f"{where}: {prefix}{field}: missing")
+            continue
+        out[field] = _check_number(where, prefix + field, table[field], rule)
+    return out
+
+
+def _from_raw(raw: dict, path: Path | None) -> Plant:
+    where = str(path) if path else "plant"
+    known_top = set(_TEXT_FIELDS) | set(_SCHEMA[""]) | {s for s in _SCHEMA if s}
+    for key, value in raw.items():
+        if key not in known_top:
+            raise PlantError(f"{where}: unknown key {key!r} (expected one of {', '.join(sorted(known_top))})")
+        if isinstance(value, dict):
+            for sub in value:
+                if sub not in _SCHEMA[key]:
+                    raise PlantError(
+                        f"{where}: unknown key {key}.{sub!r} (expected one of {', '.join(_SCHEMA[key])})"
+                    )
+    for field in _TEXT_FIELDS:
+        if field not in raw:
+            raise PlantError(f"{where}: {field}: missing")
+        if not isinstance(raw[field], str) or not raw[field].strip():
+            raise PlantError(f"{where}: {field}: must be a non-empty string")
+    for section in ("cart", "pendulum"):
+        if section not in raw:
+            raise PlantError(f"{where}: [{section}]: missing")
+    if ("motor" in raw) == ("force" in raw):
+        which = "both" if "motor" in raw else "neither"
+        raise PlantError(f"{where}: needs exactly one of [motor] or [force], found {which}")
+
+    top = _section(where, raw, "")
+    cart = Cart(**_section(where, raw, "cart"))
+    pend = _section(where, raw, "pendulum")
+    # Default: a uniform rod of length 2·com_distance, I = m·(2l)²/12.
+    pend.setdefault("inertia", pend["mass"] * pend["com_distance"] ** 2 / 3.0)
+    motor = Motor(**_section(where, raw, "motor")) if "motor" in raw else None
+    force = ForceDrive(**_section(where, raw, "force")) if "force" in raw else None
+    return Plant(
+        name=raw["name"],
+        source=raw["source"],
+        gravity=top["gravity"],
+        cart=cart,
+        pendulum=Pendulum(**pend),
+        motor=motor,
+        force=force,
+        path=path,
+    )
+
+
+def _to_raw(plant: Plant) -> dict:
+    raw: dict = {"name": plant.name, "source": plant.source, "gravity": plant.gravity}
+    for section in ("cart", "pendulum", "motor", "force"):
+        part = getattr(plant, section)
+        if part is not None:
+            raw[section] = dataclasses.asdict(part)
+    return raw
+
+
+def plant_names() -> list[str]:
+    """Names of the plant files shipped in ``models/plants``."""
+    return sorted(p.stem for p in plants_dir().glob("*.toml"))
+
+
+def load_plant(name_or_path: str | Path) -> Plant:
+    """Load a plant by shipped name (``"quanser_ip01"``) or by file path.
+
+    Raises:
+        PlantError: the file is missing, is not valid TOML, or a value is
+            missing, unknown, of the wrong type, non-finite or out of range.
+    """
+    text = str(name_or_path)
+    path = Path(text)
+    if not (path.suffix == ".toml" or path.exists() or "/" in text):
+        path = plants_dir() / f"{text}.toml"
+        if not path.exists():
+            raise PlantError(f"no plant named {text!r}; shipped plants: {', '.join(plant_names())}")
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise PlantError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PlantError(f"{path}: cannot read: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise PlantError(f"{path}: not valid TOML: {exc}") from None
+    return _from_raw(raw, path)
