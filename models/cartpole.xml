@@ -24,7 +24,8 @@
       <geom contype="0" conaffinity="0" group="1"/>
     </default>
     <default class="slider">
-      <joint type="slide" axis="1 0 0" limited="true" range="-0.45 0.45" damping="0"/>
+      <!-- End stops: a stiff joint limit (4 ms time constant, critically damped). -->
+      <joint type="slide" axis="1 0 0" limited="true" range="-0.45 0.45" damping="0" solreflimit="0.004 1"/>
     </default>
     <default class="hinge">
       <joint type="hinge" axis="0 1 0" limited="false" damping="0"/>

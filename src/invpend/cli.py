@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 import numpy as np
@@ -31,8 +32,13 @@ def _parse_set(items: list[str]) -> dict[str, float]:
     return changes
 
 
-def _matrix_lines(M: np.ndarray, fmt: str = "{:>12.5g}") -> list[str]:
-    return ["  ".join(fmt.format(v) for v in row) for row in M]
+def _print_block(title: str, names, A: np.ndarray, B: np.ndarray, fmt: str) -> None:
+    """One ``[A | B]`` block with the state names on rows and columns."""
+    print(title)
+    print(" " * 10 + "".join(f"{n:>13}" for n in names) + " |" + f"{'u':>12}")
+    for name, row_a, row_b in zip(names, A, B):
+        cells = "".join(f"{fmt.format(v + 0.0):>13}" for v in row_a)  # + 0.0: no "-0"
+        print(f"{name:<10}{cells} |{fmt.format(row_b[0] + 0.0):>12}")
 
 
 def _poles_text(poles: np.ndarray) -> str:
@@ -50,23 +56,11 @@ def _print_report(report) -> None:
     print(f"{plant.name}{where}")
     print(f"about {report.about}; state [{', '.join(plant.state_names)}]; input {plant.input_name}")
     n = report.A_analytic.shape[0]
-    blocks = (
-        ("A analytic", _matrix_lines(report.A_analytic)),
-        ("A MuJoCo", _matrix_lines(report.A_mujoco)),
-        ("relative error", _matrix_lines(report.rel_error_A, "{:>9.1e}")),
-    )
-    widths = [max(len(title), *(len(s) for s in lines)) for title, lines in blocks]
-    print("   ".join(title.ljust(w) for (title, _), w in zip(blocks, widths)))
-    for i in range(n):
-        print("   ".join(lines[i].ljust(w) for (_, lines), w in zip(blocks, widths)))
-    print("   ".join(t.ljust(w) for t, w in zip(("B analytic", "B MuJoCo", "relative error"), widths)))
-    for i in range(n):
-        row = (
-            f"{report.B_analytic[i, 0]:>12.5g}",
-            f"{report.B_mujoco[i, 0]:>12.5g}",
-            f"{report.rel_error_B[i, 0]:>9.1e}",
-        )
-        print("   ".join(s.ljust(w) for s, w in zip(row, widths)))
+    names = plant.state_names
+    _print_block("[A | B] analytic (closed form)", names, report.A_analytic, report.B_analytic, "{:.5g}")
+    _print_block("[A | B] MuJoCo (central differences of mj_forward)", names, report.A_mujoco, report.B_mujoco, "{:.5g}")
+    _print_block("relative error (|difference| / largest entry of the row)", names,
+                 report.rel_error_A, report.rel_error_B, "{:.1e}")
     tol = report.tolerances
     print(f"open-loop poles, analytic: {_poles_text(report.poles_analytic)}")
     print(f"open-loop poles, MuJoCo:   {_poles_text(report.poles_mujoco)}")
@@ -146,6 +140,9 @@ def main(argv: list[str] | None = None) -> int:
     except InvpendError as exc:
         print(f"invpend: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into a reader that stopped early (e.g. head)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":

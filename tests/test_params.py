@@ -1,0 +1,109 @@
+"""Plant files: the shipped ones load, and bad ones are refused in one line."""
+
+import math
+
+import pytest
+
+from conftest import GOOD_PLANT
+from invpend import PlantError, load_plant, plant_names
+from invpend.cli import main
+
+
+def test_three_seed_rigs_are_shipped():
+    assert {"quanser_ip01", "ifam_lqr", "usp_lasi"} <= set(plant_names())
+
+
+def test_quanser_values_and_derived_quantities():
+    p = load_plant("quanser_ip01")
+    assert p.cart.mass == 0.45 and p.pendulum.mass == 0.21 and p.gravity == 9.8
+    assert p.motor.transmission == pytest.approx(3.7 / 0.00635)
+    # Seed 000, Appendix A: Mtc = mc + Jm·Kg²/r².
+    assert p.cart_mass_total == pytest.approx(0.45 + 3.87e-7 * 3.7**2 / 0.00635**2)
+    assert p.input_limit == 6.0
+    assert p.state_names == ("x", "theta", "x_dot", "theta_dot")
+
+
+def test_usp_lasi_is_force_driven_with_gain_8():
+    p = load_plant("usp_lasi")
+    assert p.motor is None and p.force.gain == 8.0
+    assert p.input_limit == pytest.approx(p.force.limit / 8.0)
+
+
+def test_ifam_has_inductance_so_current_is_a_state():
+    p = load_plant("ifam_lqr")
+    assert p.has_current_state and p.state_names[-1] == "current"
+
+
+def test_default_inertia_is_a_uniform_rod(write_plant):
+    p = load_plant(write_plant(GOOD_PLANT))
+    assert p.pendulum.inertia == pytest.approx(0.2 * 0.6**2 / 12)
+
+
+def test_with_values_changes_and_rechecks():
+    p = load_plant("quanser_ip01")
+    q = p.with_values({"pendulum.mass": 0.3, "motor.inductance": 1e-4})
+    assert q.pendulum.mass == 0.3 and q.has_current_state and p.pendulum.mass == 0.21
+    with pytest.raises(PlantError, match="pendulum.mass: must be > 0"):
+        p.with_values({"pendulum.mass": -1.0})
+    with pytest.raises(PlantError, match="no field 'force.gain'"):
+        p.with_values({"force.gain": 1.0})
+
+
+def _replace(text, old, new):
+    assert old in text
+    return text.replace(old, new)
+
+
+BAD = {
+    "unknown key": (_replace(GOOD_PLANT, "mass = 0.5", "mass = 0.5\ncolour = 1.0"), "unknown key cart.'colour'"),
+    "unknown section": (GOOD_PLANT + "[wheels]\nn = 4\n", "unknown key 'wheels'"),
+    "missing key": (_replace(GOOD_PLANT, "travel = 0.8\n", ""), "cart.travel: missing"),
+    "missing section": (GOOD_PLANT.split("[pendulum]")[0] + "[motor]" + GOOD_PLANT.split("[motor]")[1], "[pendulum]: missing"),
+    "wrong type": (_replace(GOOD_PLANT, "resistance = 2.5", 'resistance = "2.5 ohm"'), "motor.resistance: must be a number"),
+    "boolean as number": (_replace(GOOD_PLANT, "gravity = 9.81", "gravity = true"), "gravity: must be a number"),
+    "non-finite": (_replace(GOOD_PLANT, "inductance = 0.0", "inductance = nan"), "motor.inductance: must be finite"),
+    "infinite": (_replace(GOOD_PLANT, "voltage_limit = 6.0", "voltage_limit = inf"), "motor.voltage_limit: must be finite"),
+    "negative mass": (_replace(GOOD_PLANT, "mass = 0.2", "mass = -0.2"), "pendulum.mass: must be > 0, got -0.2"),
+    "zero length": (_replace(GOOD_PLANT, "com_distance = 0.3", "com_distance = 0"), "pendulum.com_distance: must be > 0"),
+    "travel too short": (_replace(GOOD_PLANT, "travel = 0.8", "travel = 0.0"), "cart.travel: must be > 0"),
+    "negative friction": (_replace(GOOD_PLANT, "viscous_friction = 0.1", "viscous_friction = -1.131e-5"), "cart.viscous_friction: must be >= 0"),
+    "both drives": (GOOD_PLANT + "[force]\ngain = 1.0\nlimit = 5.0\n", "exactly one of [motor] or [force], found both"),
+    "neither drive": (GOOD_PLANT.split("[motor]")[0], "exactly one of [motor] or [force], found neither"),
+    "missing name": (GOOD_PLANT.replace('name = "test rig"\n', ""), "name: missing"),
+    "not TOML": (GOOD_PLANT + "this is = = not toml\n", "not valid TOML"),
+}
+
+
+@pytest.mark.parametrize("kind", list(BAD))
+def test_bad_plant_file_gives_one_line_naming_file_and_field(kind, write_plant):
+    text, expected = BAD[kind]
+    path = write_plant(text)
+    with pytest.raises(PlantError) as info:
+        load_plant(path)
+    message = str(info.value)
+    assert expected in message
+    assert message.startswith(str(path)) and "\n" not in message
+
+
+def test_unknown_plant_name_lists_the_shipped_ones():
+    with pytest.raises(PlantError, match="no plant named 'nope'; shipped plants: .*quanser_ip01"):
+        load_plant("nope")
+
+
+def test_missing_file():
+    with pytest.raises(PlantError, match="no such file"):
+        load_plant("/nonexistent/rig.toml")
+
+
+@pytest.mark.parametrize("kind", ["negative mass", "both drives", "not TOML"])
+def test_cli_exits_2_with_one_line_and_no_traceback(kind, write_plant, capsys):
+    path = write_plant(BAD[kind][0])
+    assert main(["validate", str(path)]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert err.count("\n") == 1 and str(path) in err and "Traceback" not in err
+
+
+def test_shipped_plants_are_finite(shipped_plant):
+    for part in (shipped_plant.cart, shipped_plant.pendulum, shipped_plant.motor or shipped_plant.force):
+        assert all(math.isfinite(v) for v in vars(part).values())
