@@ -13,7 +13,7 @@ KEYS = {"A_analytic", "B_analytic", "A_mujoco", "B_mujoco", "max_rel_error", "po
 def test_validate_prints_matrices_poles_rank_and_verdict(capsys):
     assert main(["validate", "quanser_ip01"]) == 0
     out = capsys.readouterr().out
-    for text in ("A analytic", "A MuJoCo", "relative error", "B analytic", "open-loop poles, analytic",
+    for text in ("[A | B] analytic", "[A | B] MuJoCo", "relative error", "open-loop poles, analytic",
                  "open-loop poles, MuJoCo", "controllability rank: 4 of 4", "nonlinear", "verdict: analytic model and MuJoCo agree"):
         assert text in out
 
