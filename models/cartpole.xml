@@ -16,7 +16,9 @@
        this integrator treats it (and joint damping) implicitly. It is also
        one mjd_transitionFD accepts (RK4 is refused). -->
   <option timestep="0.001" integrator="implicitfast" gravity="0 0 -9.81">
-    <flag contact="disable" energy="enable"/>
+    <!-- autoreset off: a diverging run shows NaN (and stops with that reason)
+         instead of MuJoCo silently resetting it to the initial state. -->
+    <flag contact="disable" energy="enable" autoreset="disable"/>
   </option>
 
   <default>

@@ -106,6 +106,20 @@ def _cmd_validate(args) -> int:
     return 0 if all(r.agree for r in reports) else 1
 
 
+def _cmd_run(args) -> int:
+    from invpend.scenario import load_scenario, run_from_args
+
+    return run_from_args(load_scenario(args.name), args)
+
+
+def _cmd_list(args) -> int:
+    from invpend.scenario import load_scenario, scenario_names
+
+    for name in scenario_names():
+        print(f"{name:<24} {load_scenario(name).summary}")
+    return 0
+
+
 def _cmd_plants(args) -> int:
     for name in plant_names():
         plant = load_plant(name)
@@ -127,6 +141,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--timestep", type=float, default=1e-3, help="physics step of the discrete check [s]")
     p.add_argument("--nonlinear-timestep", type=float, default=1e-4, help="physics step of the nonlinear run [s]")
     p.set_defaults(func=_cmd_validate)
+
+    p = sub.add_parser("run", help="run a scenario and print its verdict")
+    p.add_argument("name", help="scenario name (see `invpend list`)")
+    from invpend.scenario import add_run_options
+
+    add_run_options(p)
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("list", help="list the scenarios")
+    p.set_defaults(func=_cmd_list)
 
     p = sub.add_parser("plants", help="list the shipped plant files")
     p.set_defaults(func=_cmd_plants)

@@ -21,3 +21,11 @@ def models_dir() -> Path:
 def plants_dir() -> Path:
     """The folder of shipped plant files."""
     return models_dir() / "plants"
+
+
+def scenarios_dir() -> Path:
+    """The folder of scenario scripts (``scenarios/NAME.py``)."""
+    for candidate in (_PACKAGE / "scenarios", _PACKAGE.parents[1] / "scenarios"):
+        if candidate.is_dir():
+            return candidate
+    raise FileNotFoundError(f"invpend's scenarios/ folder is missing (looked beside {_PACKAGE})")

@@ -1,0 +1,137 @@
+"""Controllers: plain objects with ``step(t, x, r) -> u`` called once per control period.
+
+They know nothing of MuJoCo. ``t`` is the sample time [s], ``x`` the state
+estimate ``[x, θ, ẋ, θ̇(, i)]``, ``r`` the cart position reference [m];
+the return value is the commanded input [V] before the loop's clamp.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+
+import numpy as np
+
+from invpend.design import IntegralFeedback, StateFeedback
+
+__all__ = ["IntegralTracking", "StateFeedbackControl", "Switching"]
+
+
+def _offsets(gain, n: int) -> np.ndarray:
+    return np.zeros(n) if gain.x0 is None else np.asarray(gain.x0, float)[:n]
+
+
+class StateFeedbackControl:
+    """``u = u0 − K·(x − x0 − [r, 0, …])``: regulation, or tracking a cart reference r.
+
+    Entries of x beyond the gain's length (e.g. a motor current the design
+    neglected) are ignored.
+
+    Args:
+        gain: a :class:`~invpend.design.StateFeedback` (continuous or digital).
+    """
+
+    def __init__(self, gain: StateFeedback):
+        self.gain = gain
+        K = np.asarray(gain.K, float).ravel()
+        self._n = K.size
+        # u = (u0 + K·x0) + K[0]·r − K·x, folded once.
+        self._c = float(gain.u0) + float(K @ _offsets(gain, K.size))
+        self._k0 = float(K[0])
+        self._K = K
+        self.reset()
+
+    @property
+    def affine(self) -> tuple[float, float, np.ndarray]:
+        """``(c, k0, K)`` with ``u = c + k0·r − K·x``: lets a linear estimator fuse the gain in."""
+        return self._c, self._k0, self._K
+
+    def reset(self) -> None:
+        """No internal state; rebuilds the step function."""
+        self.step = self._stepper()
+
+    def _stepper(self):
+        c, k0, K = self._c, self._k0, [self._K]  # closure: see LinearObserver._stepper
+
+        def step(t: float, x, r: float) -> float:
+            """The command [V] for estimate x and reference r at time t."""
+            if len(x) != len(K[0]):  # a longer state than the design's: zero gain on the extras
+                K[0] = np.concatenate([self._K, np.zeros(len(x) - self._n)])
+            return c + k0 * r - float(K[0].dot(x))
+
+        return step
+
+
+class IntegralTracking:
+    """``u = u0 − K·(x − x0) + ki·ξ``, ``ξ[k+1] = ξ[k] + dt·(r − x)`` with anti-windup.
+
+    Anti-windup by conditional integration: while the unclamped command is
+    beyond ``limit`` and the error would drive it further out, ξ is held.
+
+    Args:
+        gain: an :class:`~invpend.design.IntegralFeedback` tracking the cart position.
+        dt: sample period [s].
+        limit: the loop's input limit [V]; None disables anti-windup.
+    """
+
+    def __init__(self, gain: IntegralFeedback, dt: float, limit: float | None):
+        if gain.C.shape[0] != 1:
+            raise ValueError("IntegralTracking integrates one output (the cart position)")
+        self.gain = gain
+        self._K = np.asarray(gain.K, float).ravel()
+        self._ki = float(np.ravel(gain.ki)[0])
+        self._c = np.asarray(gain.C, float).ravel()
+        self._x0 = _offsets(gain, self._K.size)
+        self._u0 = float(gain.u0)
+        self._dt = dt
+        self._limit = limit
+        self.xi = 0.0
+
+    def reset(self) -> None:
+        self.xi = 0.0
+
+    def step(self, t: float, x, r: float) -> float:
+        x = np.asarray(x[: self._K.size])
+        u = self._u0 - float(self._K @ (x - self._x0)) + self._ki * self.xi
+        error = r - float(self._c @ x)
+        growing = self._ki * error  # sign of the change the integrator would make in u
+        if self._limit is None or abs(u) <= self._limit or growing * u < 0:
+            self.xi += self._dt * error
+        return u
+
+
+class Switching:
+    """Runs one of several controllers, chosen each sample by a rule.
+
+    Args:
+        modes: name -> controller.
+        rule: ``rule(t, x, mode) -> mode`` (hysteresis belongs in the rule).
+        initial: the starting mode.
+
+    Attributes:
+        mode: the current mode's name.
+        switches: ``(t, from, to)`` for every change, in order.
+    """
+
+    def __init__(self, modes: Mapping[str, object], rule: Callable[[float, np.ndarray, str], str], initial: str):
+        if initial not in modes:
+            raise ValueError(f"initial mode {initial!r} is not one of {list(modes)}")
+        self.modes = dict(modes)
+        self.rule = rule
+        self.initial = initial
+        self.mode = initial
+        self.switches: list[tuple[float, str, str]] = []
+
+    def reset(self) -> None:
+        self.mode = self.initial
+        self.switches.clear()
+        for controller in self.modes.values():
+            controller.reset()
+
+    def step(self, t: float, x, r: float) -> float:
+        new = self.rule(t, x, self.mode)
+        if new != self.mode:
+            if new not in self.modes:
+                raise ValueError(f"switching rule returned unknown mode {new!r}")
+            self.switches.append((t, self.mode, new))
+            self.mode = new
+        return self.modes[self.mode].step(t, x, r)

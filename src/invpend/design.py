@@ -1,0 +1,298 @@
+r"""Controller and estimator design on python-control.
+
+Every function takes the linear model ``(A, B)`` (and ``C``) of a plant,
+continuous time, and returns a small frozen result carrying the gains, the
+achieved poles, and the sign convention:
+
+- state feedback: ``u = u0 − K·(x − x0)``;
+- with integral action: ``u = u0 − K·(x − x0) + ki·ξ``, ``ξ̇ = r − C·x``
+  (discrete: ``ξ[k+1] = ξ[k] + dt·(r − C·x[k])``), as in seed 002;
+- estimators, in the *current* (filter) form used at run time:
+  ``x̄ = Ad·x̂[k−1] + Bd·u[k−1]``, ``x̂[k] = x̄ + L·(y[k] − C·x̄)``; their
+  error poles are ``eig((I − L·C)·Ad)``. Continuous designs give the
+  ``x̂' = A·x̂ + B·u + L·(y − C·x̂)`` gain, for analysis only.
+
+Give ``dt`` [s] for a digital design: the plant is discretised with a
+zero-order hold (``control.c2d``), s-plane poles are mapped to
+``z = exp(s·dt)``, and LQR uses ``control.dlqr`` (cost per sample).
+
+Errors (:class:`DesignError`): an uncontrollable or unobservable pair, a
+pole list of the wrong length or with an unpaired complex pole, or a design
+whose achieved poles are not the ones asked for.
+
+References:
+    Franklin, Powell, Workman, *Digital Control of Dynamic Systems*,
+    3rd ed., §8.2 (current estimator).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from invpend.errors import InvpendError
+
+__all__ = [
+    "DesignError",
+    "Estimator",
+    "IntegralFeedback",
+    "StateFeedback",
+    "discretize",
+    "integral_lqr",
+    "integral_place",
+    "kalman",
+    "lqr",
+    "observer",
+    "place",
+]
+
+POLE_TOLERANCE = 1e-6
+"""Largest relative distance between a requested and an achieved pole."""
+
+
+class DesignError(InvpendError):
+    """A design that cannot be made as asked."""
+
+
+@dataclass(frozen=True)
+class StateFeedback:
+    """``u = u0 − K·(x − x0)``.
+
+    Attributes:
+        K: gain (1×n) [V per state unit].
+        poles: achieved closed-loop poles, eig(A − B·K) (z-plane when dt is set).
+        requested: poles asked for (same plane as ``poles``), or None for LQR.
+        dt: sample period [s], or None for a continuous design.
+        P: Riccati solution for LQR (cost ``x0ᵀ·P·x0`` from x0), else None.
+        x0, u0: operating point.
+    """
+
+    K: np.ndarray
+    poles: np.ndarray
+    requested: np.ndarray | None
+    dt: float | None
+    P: np.ndarray | None = None
+    x0: np.ndarray | None = None
+    u0: float = 0.0
+    convention: str = "u = u0 - K (x - x0)"
+
+
+@dataclass(frozen=True)
+class IntegralFeedback:
+    """``u = u0 − K·(x − x0) + ki·ξ``, ``ξ̇ = r − C·x``.
+
+    Attributes:
+        K: state gain (1×n).
+        ki: integrator gain (1×p) [V per (unit·s)].
+        C: the tracked output(s) (p×n).
+        poles: achieved poles of the augmented loop (n + p).
+        requested, dt, P: as for :class:`StateFeedback`.
+    """
+
+    K: np.ndarray
+    ki: np.ndarray
+    C: np.ndarray
+    poles: np.ndarray
+    requested: np.ndarray | None
+    dt: float | None
+    P: np.ndarray | None = None
+    x0: np.ndarray | None = None
+    u0: float = 0.0
+    convention: str = "u = u0 - K (x - x0) + ki xi,  d(xi)/dt = r - C x"
+
+
+@dataclass(frozen=True)
+class Estimator:
+    """A linear estimator's gain in the current (filter) form (see module docstring).
+
+    Attributes:
+        L: gain (n×p).
+        poles: achieved error poles (z-plane when dt is set).
+        requested: poles asked for, or None for a Kalman filter.
+        dt: sample period [s], or None for a continuous design.
+        Ad, Bd, C: the discrete model the runtime estimator steps (None when continuous).
+        P: steady-state predicted error covariance for a Kalman filter.
+    """
+
+    L: np.ndarray
+    poles: np.ndarray
+    requested: np.ndarray | None
+    dt: float | None
+    Ad: np.ndarray | None = None
+    Bd: np.ndarray | None = None
+    C: np.ndarray | None = None
+    P: np.ndarray | None = None
+
+
+def discretize(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretisation ``(Ad, Bd)`` of ``(A, B)`` for a sample period ``dt`` [s]."""
+    sys = control.c2d(control.ss(A, B, np.eye(A.shape[0]), 0), dt, method="zoh")
+    return np.asarray(sys.A), np.asarray(sys.B)
+
+
+def _check_poles(poles, n: int, what: str) -> np.ndarray:
+    p = np.atleast_1d(np.asarray(poles, dtype=complex))
+    if p.ndim != 1 or len(p) != n:
+        raise DesignError(f"{what}: {len(p)} poles given for a system of order {n}")
+    for z in p[np.abs(p.imag) > 1e-12 * np.maximum(1.0, np.abs(p))]:
+        if np.min(np.abs(p - z.conjugate())) > 1e-9 * max(1.0, abs(z)):
+            raise DesignError(f"{what}: complex pole {z:.6g} has no conjugate in the list")
+    return p
+
+
+def _to_z(p: np.ndarray, dt: float | None) -> np.ndarray:
+    return p if dt is None else np.exp(p * dt)
+
+
+def _check_rank(M, n: int, what: str) -> None:
+    rank = np.linalg.matrix_rank(M)
+    if rank < n:
+        raise DesignError(f"{what} (rank {rank} of {n})")
+
+
+def _verify(achieved, requested, what: str) -> np.ndarray:
+    achieved = np.sort_complex(np.asarray(achieved, dtype=complex))
+    for z in requested:
+        err = np.min(np.abs(achieved - z)) / max(1.0, abs(z))
+        if err > POLE_TOLERANCE:
+            raise DesignError(f"{what}: asked for pole {z:.6g}, achieved poles are {np.round(achieved, 6)}")
+    return achieved
+
+
+def _pair(A, B, dt):
+    A, B = np.atleast_2d(np.asarray(A, float)), np.asarray(B, float).reshape(np.shape(A)[0], -1)
+    _check_rank(control.ctrb(A, B), A.shape[0], "the pair (A, B) is not controllable")
+    return (A, B) if dt is None else discretize(A, B, dt)
+
+
+def place(A, B, poles, *, dt: float | None = None, x0=None, u0: float = 0.0) -> StateFeedback:
+    """Pole placement (``control.place``): eig(A − B·K) = ``poles`` (s-plane).
+
+    Args:
+        A, B: continuous-time model.
+        poles: desired closed-loop poles [1/s]; complex ones in conjugate pairs.
+        dt: sample period [s] for a digital design (poles mapped to exp(s·dt)).
+        x0, u0: operating point the gain acts around.
+    """
+    Ap, Bp = _pair(A, B, dt)
+    requested = _to_z(_check_poles(poles, Ap.shape[0], "place"), dt)
+    K = np.asarray(control.place(Ap, Bp, requested))
+    achieved = _verify(np.linalg.eigvals(Ap - Bp @ K), requested, "place")
+    return StateFeedback(K=K, poles=achieved, requested=requested, dt=dt, x0=x0, u0=u0)
+
+
+def lqr(A, B, Q, R, *, dt: float | None = None, x0=None, u0: float = 0.0) -> StateFeedback:
+    """Linear-quadratic regulator (``control.lqr``, or ``control.dlqr`` with dt).
+
+    Minimises ∫ (xᵀQx + uᵀRu) dt (or Σ per sample with dt); the optimal
+    cost from x0 is ``x0ᵀ·P·x0``.
+    """
+    Ap, Bp = _pair(A, B, dt)
+    fn = control.lqr if dt is None else control.dlqr
+    K, P, E = fn(Ap, Bp, np.atleast_2d(Q), np.atleast_2d(R))
+    K = np.asarray(K)
+    achieved = np.sort_complex(np.asarray(E, dtype=complex))
+    stable = np.all(np.abs(achieved) < 1) if dt else np.all(achieved.real < 0)
+    if not stable:
+        raise DesignError(f"lqr: closed loop not stable, poles {achieved}")
+    return StateFeedback(K=K, poles=achieved, requested=None, dt=dt, P=np.asarray(P), x0=x0, u0=u0)
+
+
+def _augment(A, B, C, dt):
+    """Plant with ξ̇ = r − C·x appended (continuous), or ξ[k+1] = ξ + dt·(r − C·x)."""
+    A = np.atleast_2d(np.asarray(A, float))
+    n = A.shape[0]
+    B = np.asarray(B, float).reshape(n, -1)
+    C = np.atleast_2d(np.asarray(C, float))
+    p = C.shape[0]
+    _check_rank(control.ctrb(A, B), n, "the pair (A, B) is not controllable")
+    if dt is None:
+        Aa = np.block([[A, np.zeros((n, p))], [-C, np.zeros((p, p))]])
+    else:
+        A, B = discretize(A, B, dt)
+        Aa = np.block([[A, np.zeros((n, p))], [-dt * C, np.eye(p)]])
+    Ba = np.vstack([B, np.zeros((p, B.shape[1]))])
+    _check_rank(control.ctrb(Aa, Ba), n + p, "the plant augmented with the integrator is not controllable")
+    return Aa, Ba, C, n
+
+
+def _split(Ka, n):
+    # u = −Ka·[x; ξ] = −K·x + ki·ξ  ⇒  ki = −Ka[:, n:]
+    return Ka[:, :n], -Ka[:, n:]
+
+
+def integral_place(A, B, C, poles, *, dt: float | None = None, x0=None, u0: float = 0.0) -> IntegralFeedback:
+    """Pole placement for tracking ``C·x → r`` with integral action (n + p poles)."""
+    Aa, Ba, C, n = _augment(A, B, C, dt)
+    requested = _to_z(_check_poles(poles, Aa.shape[0], "integral_place"), dt)
+    Ka = np.asarray(control.place(Aa, Ba, requested))
+    achieved = _verify(np.linalg.eigvals(Aa - Ba @ Ka), requested, "integral_place")
+    K, ki = _split(Ka, n)
+    return IntegralFeedback(K=K, ki=ki, C=C, poles=achieved, requested=requested, dt=dt, x0=x0, u0=u0)
+
+
+def integral_lqr(A, B, C, Q, R, *, dt: float | None = None, x0=None, u0: float = 0.0) -> IntegralFeedback:
+    """LQR for tracking ``C·x → r`` with integral action; Q is (n + p)×(n + p)."""
+    Aa, Ba, C, n = _augment(A, B, C, dt)
+    fn = control.lqr if dt is None else control.dlqr
+    Ka, P, E = fn(Aa, Ba, np.atleast_2d(Q), np.atleast_2d(R))
+    K, ki = _split(np.asarray(Ka), n)
+    poles = np.sort_complex(np.asarray(E, dtype=complex))
+    return IntegralFeedback(K=K, ki=ki, C=C, poles=poles, requested=None, dt=dt, P=np.asarray(P), x0=x0, u0=u0)
+
+
+def _estimator_model(A, B, C, dt):
+    A = np.atleast_2d(np.asarray(A, float))
+    C = np.atleast_2d(np.asarray(C, float))
+    n = A.shape[0]
+    B = np.zeros((n, 1)) if B is None else np.asarray(B, float).reshape(n, -1)
+    _check_rank(control.obsv(A, C), n, "the pair (A, C) is not observable")
+    if dt is None:
+        return A, B, C
+    Ad, Bd = discretize(A, B, dt)
+    return Ad, Bd, C
+
+
+def observer(A, C, poles, *, B=None, dt: float | None = None) -> Estimator:
+    """Full-order (Luenberger) observer with error poles ``poles`` (s-plane).
+
+    Continuous: eig(A − L·C) = poles. With dt: the current-form gain with
+    eig((I − L·C)·Ad) = exp(poles·dt); ``B`` is needed to run it.
+    """
+    Ad, Bd, C = _estimator_model(A, B, C, dt)
+    requested = _to_z(_check_poles(poles, Ad.shape[0], "observer"), dt)
+    # Duality: eig(A − L·C) = eig(Aᵀ − Cᵀ·Lᵀ); current form uses C·Ad in place of C.
+    Cx = C if dt is None else C @ Ad
+    L = np.asarray(control.place(Ad.T, Cx.T, requested)).T
+    error = Ad - L @ C if dt is None else (np.eye(Ad.shape[0]) - L @ C) @ Ad
+    achieved = _verify(np.linalg.eigvals(error), requested, "observer")
+    if dt is None:
+        return Estimator(L=L, poles=achieved, requested=requested, dt=None)
+    return Estimator(L=L, poles=achieved, requested=requested, dt=dt, Ad=Ad, Bd=Bd, C=C)
+
+
+def kalman(A, G, C, Qn, Rn, *, B=None, dt: float | None = None) -> Estimator:
+    """Steady-state Kalman filter (``control.lqe``, or ``control.dlqe`` with dt).
+
+    Args:
+        A, C: model; G: how the process noise enters (n×q).
+        Qn: process noise covariance (q×q) — per second (continuous) or per sample (dt).
+        Rn: measurement noise covariance (p×p) [output units²].
+        B: input matrix, needed to run the discrete filter.
+        dt: sample period [s].
+
+    With dt the gain is the current-form ``L = P·Cᵀ·(C·P·Cᵀ + Rn)⁻¹`` from
+    dlqe's predicted covariance P; its error poles equal dlqe's.
+    """
+    Ad, Bd, C = _estimator_model(A, B, C, dt)
+    G, Qn, Rn = (np.atleast_2d(np.asarray(v, float)) for v in (G, Qn, Rn))
+    if dt is None:
+        L, P, E = control.lqe(Ad, G, C, Qn, Rn)
+        return Estimator(L=np.asarray(L), poles=np.sort_complex(np.asarray(E, complex)), requested=None, dt=None, P=np.asarray(P))
+    _, P, E = control.dlqe(Ad, G, C, Qn, Rn)
+    P = np.asarray(P)
+    L = P @ C.T @ np.linalg.inv(C @ P @ C.T + Rn)
+    achieved = _verify(np.linalg.eigvals((np.eye(Ad.shape[0]) - L @ C) @ Ad), np.asarray(E, complex), "kalman")
+    return Estimator(L=L, poles=achieved, requested=None, dt=dt, Ad=Ad, Bd=Bd, C=C, P=P)

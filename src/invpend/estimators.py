@@ -1,0 +1,159 @@
+"""Estimators: plain objects with ``step(y, u_prev) -> x̂`` called once per control period.
+
+They see only what the sensors give, ``y = [x_measured, θ_measured]``
+[m, rad], and the input applied over the previous period ``u_prev`` [V];
+never the true state. The returned estimate is ``[x, θ, ẋ, θ̇(, i)]``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from invpend.design import Estimator
+
+__all__ = ["DirtyDerivative", "LinearObserver"]
+
+
+class DirtyDerivative:
+    r"""Velocities by the filtered derivative :math:`s/(τ s + 1)` of each measurement (seed 000).
+
+    Discretised exactly for a piecewise-constant input over the period dt:
+    the low-pass state :math:`w` follows :math:`w[k+1] = a\,w[k] + (1-a)\,y[k]`,
+    :math:`a = e^{-dt/τ}`, and the derivative is :math:`(y[k] - w[k])/τ`.
+    The filter starts at the first measurement (no initial kick).
+
+    Args:
+        tau: filter time constant [s] (seed 000: 0.03).
+        dt: sample period [s].
+        n: length of the estimate (4, or 5 with a current that is reported as 0).
+    """
+
+    def __init__(self, tau: float, dt: float, n: int = 4):
+        self.tau, self.dt = tau, dt
+        self._a = math.exp(-dt / tau)
+        self._out = np.zeros(n)
+        self._w: list[float] | None = None
+
+    def reset(self) -> None:
+        self._w = None
+
+    def step(self, y, u_prev: float) -> np.ndarray:
+        y0, y1 = y[0], y[1]
+        w = self._w
+        if w is None:
+            w = self._w = [y0, y1]
+        out = self._out
+        out[0], out[1] = y0, y1
+        out[2] = (y0 - w[0]) / self.tau
+        out[3] = (y1 - w[1]) / self.tau
+        a = self._a
+        w[0] = a * w[0] + (1 - a) * y0
+        w[1] = a * w[1] + (1 - a) * y1
+        return out
+
+
+class LinearObserver:
+    """Discrete Luenberger observer or steady-state Kalman filter, current form.
+
+    ``x̄ = Ad·x̂[k−1] + Bd·(u[k−1] − u0)``, ``x̂[k] = x̄ + L·(y[k] − C·x̄)``, in
+    deviations from the operating point ``x0`` (and ``u0``); folded into one
+    product per sample, ``x̂[k] = [(I − LC)Ad | (I − LC)Bd | L] · [x̂; u; y]``.
+
+    Args:
+        design: a discrete :class:`~invpend.design.Estimator` (``dt`` set).
+        x0: operating point of the model [state units]; default 0.
+        initial: first prediction x̄[0] (absolute); default the operating point.
+        u0: input at the operating point.
+    """
+
+    def __init__(self, design: Estimator, *, x0=None, initial=None, u0: float = 0.0):
+        if design.dt is None:
+            raise ValueError("LinearObserver needs a discrete design (give dt to observer/kalman)")
+        self.design = design
+        n, p = design.Ad.shape[0], design.C.shape[0]
+        if p != 2:
+            raise ValueError("LinearObserver reads the two measured outputs, x and θ")
+        I_LC = np.eye(n) - design.L @ design.C
+        self._M = np.hstack([I_LC @ design.Ad, I_LC @ design.Bd, design.L])
+        self._x0 = np.zeros(n) if x0 is None else np.asarray(x0, float)
+        self._offset = bool(np.any(self._x0))
+        self._y0 = (design.C @ self._x0).tolist()
+        self._u0 = u0
+        self._initial = self._x0 if initial is None else np.asarray(initial, float)
+        self._n = n
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the estimate: the next step starts from ``initial``."""
+        self.step = self._stepper()
+
+    def fuse(self, affine: tuple[float, float, np.ndarray]):
+        """One step function for this estimator followed by a linear state feedback.
+
+        ``affine = (c, k0, K)`` describes ``u = c + k0·r − K·x̂`` (see
+        :attr:`invpend.controllers.StateFeedbackControl.affine`). The returned
+        ``step(y, u_prev, r) -> (x̂, u)`` computes K·x̂ in the same matrix
+        product as x̂ (one row more), which is what makes a 1 kHz loop cheap;
+        it matches the separate steps to rounding (~1e-15). It has its own
+        estimate, starting from ``initial``.
+        """
+        c, k0, K = affine
+        K = np.concatenate([np.ravel(K), np.zeros(max(0, self._n - np.size(K)))])[: self._n]
+        c_dev = c - float(K @ self._x0)  # u in terms of the deviation x̂ − x0
+        return self._stepper(feedback=(c_dev, k0, K))
+
+    def _stepper(self, feedback=None):
+        # A closure over locals: this runs at 1 kHz, and attribute look-ups on
+        # self would cost as much as the arithmetic.
+        n, M, L, C = self._n, self._M, self.design.L, self.design.C
+        rows = n if feedback is None else n + 1
+        if feedback is not None:
+            c_dev, k0, K = feedback
+            M = np.vstack([M, K @ M])
+        x0, u0, y00, y01 = self._x0, self._u0, *self._y0
+        offset = self._offset
+        # Two buffers [x̂ − x0; u − u0; y − y0], swapped each sample: the product
+        # of one is written straight into the other's first n entries.
+        # (With feedback, one more entry: K·(x̂ − x0), overwritten by u − u0 before use.)
+        buffers = [np.zeros(n + 3), np.zeros(n + 3)]
+        heads = [b[:rows] for b in buffers]
+        out = np.empty(n)
+        first = [True]
+        which = [0]
+
+        def estimate(y, u_prev: float) -> np.ndarray:
+            """x̂ − x0 into the next buffer's head, from y = [x, θ] and the previous input."""
+            i = which[0]
+            z, head = buffers[i], heads[1 - i]
+            if first[0]:
+                first[0] = False
+                bar = self._initial - x0
+                head[:n] = bar + L @ (np.array([y[0] - y00, y[1] - y01]) - C @ bar)
+                if feedback is not None:
+                    head[n] = K @ head[:n]
+            else:
+                z[n] = u_prev - u0
+                z[n + 1] = y[0] - y00
+                z[n + 2] = y[1] - y01
+                M.dot(z, out=head)
+            which[0] = 1 - i
+            return head
+
+        if feedback is None:
+
+            def step(y, u_prev: float) -> np.ndarray:
+                """Estimate from the measurement y = [x, θ] and the previous input."""
+                dev = estimate(y, u_prev)
+                return np.add(dev, x0, out=out) if offset else dev
+
+            return step
+
+        def step_with_feedback(y, u_prev: float, r: float):
+            head = estimate(y, u_prev)
+            u = c_dev + k0 * r - float(head[n])
+            dev = head[:n]
+            return (np.add(dev, x0, out=out) if offset else dev), u
+
+        return step_with_feedback

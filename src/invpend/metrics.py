@@ -1,0 +1,174 @@
+"""Step-response figures and limit checks of a closed-loop :class:`~invpend.sim.Trace`.
+
+Figures are computed on the *true* state (what the rig did), not on the
+measurements. The cart figures use ``control.step_info`` on the cart
+position relative to its start: rise time 10-90 % of the final value,
+settling time into a 2 % band around the final value, overshoot in %.
+The final value is the mean of the last ``tail`` seconds. The pendulum
+returns to zero, so its settling time is the last time |θ| leaves a band of
+2 % of its own peak |θ| (with a floor of ``pendulum_band_floor`` [rad], the
+level below which a balancing loop on real sensors always jitters).
+
+A :class:`Spec` bounds any of the figures; :meth:`Spec.check` returns one
+:class:`Row` per figure (value, limit, pass/fail), informative rows having
+no limit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from invpend.sim import Trace
+
+__all__ = ["FIGURES", "Row", "Spec", "figures", "pendulum_settling_time"]
+
+# name -> (unit, description)
+FIGURES: dict[str, tuple[str, str]] = {
+    "completed": ("", "ran the full duration without an early stop"),
+    "cart_rise_time": ("s", "cart 10-90 % rise time"),
+    "cart_settling_time": ("s", "cart settling time, 2 % band"),
+    "cart_overshoot": ("%", "cart overshoot"),
+    "steady_state_error": ("", "|final cart position − reference| / |step|"),
+    "pendulum_peak": ("rad", "largest |θ| from upright"),
+    "pendulum_settling_time": ("s", "pendulum settling time, 2 % of its peak"),
+    "u_peak_commanded": ("V", "largest |u| the controller asked for"),
+    "u_peak_applied": ("V", "largest |u| applied"),
+    "saturation_time": ("s", "time the input spent clamped"),
+    "x_peak": ("m", "largest |x|"),
+    "final_x": ("m", "final cart position"),
+    "final_theta": ("rad", "final |θ| from upright"),
+}
+
+
+def _wrapped(theta: np.ndarray) -> np.ndarray:
+    return (theta + np.pi) % (2 * np.pi) - np.pi
+
+
+def pendulum_settling_time(t: np.ndarray, theta: np.ndarray, band_floor: float = 0.0) -> float:
+    """Last time |θ| exceeds max(2 % of its peak, ``band_floor``) [s]; 0 if never."""
+    mag = np.abs(_wrapped(theta))
+    band = max(0.02 * mag.max(), band_floor)
+    outside = np.nonzero(mag > band)[0]
+    if outside.size == 0:
+        return 0.0
+    if outside[-1] + 1 >= len(t):
+        return math.inf
+    return float(t[outside[-1] + 1])
+
+
+def figures(trace: Trace, *, step_time: float = 0.0, tail: float = 0.5, pendulum_band_floor: float = 0.0) -> dict[str, float]:
+    """Every figure of :data:`FIGURES` for a trace (NaN where it does not apply).
+
+    Args:
+        trace: the run.
+        step_time: when the reference step starts [s]; times are measured from it.
+        tail: length of the end window that defines the final value [s].
+        pendulum_band_floor: smallest pendulum settling band [rad].
+    """
+    import control  # about a second to import; only needed here
+
+    t, x, th = trace.t, trace.state[:, 0], trace.state[:, 1]
+    out = dict.fromkeys(FIGURES, math.nan)
+    out["completed"] = float(trace.completed)
+    if len(t) == 0:
+        return out
+    u = trace.u_commanded
+    out["u_peak_commanded"] = float(np.nanmax(np.abs(u)))
+    out["u_peak_applied"] = float(np.nanmax(np.abs(trace.u_applied)))
+    out["saturation_time"] = float(trace.saturated.sum() * trace.control_period)
+    out["x_peak"] = float(np.abs(x).max())
+    out["pendulum_peak"] = float(np.abs(_wrapped(th)).max())
+    end = t >= t[-1] - tail
+    out["final_x"] = float(x[end].mean())
+    out["final_theta"] = float(np.abs(_wrapped(th[end])).mean())
+
+    after = t >= step_time
+    ts = t[after] - step_time
+    out["pendulum_settling_time"] = pendulum_settling_time(ts, th[after], pendulum_band_floor)
+    r = trace.reference[after]
+    start = x[after][0]
+    step = r[-1] - start
+    if trace.completed and abs(step) > 0:
+        y = x[after] - start
+        final = out["final_x"] - start
+        info = control.step_info(y, ts, final_output=final)
+        out["cart_rise_time"] = info["RiseTime"]
+        out["cart_settling_time"] = info["SettlingTime"]
+        out["cart_overshoot"] = info["Overshoot"]
+        out["steady_state_error"] = abs(out["final_x"] - r[-1]) / abs(step)
+    return out
+
+
+@dataclass(frozen=True)
+class Row:
+    """One line of a verdict: a figure, its value, its limit and whether it passes.
+
+    ``limit`` is None for informative rows (they always pass); ``at_least``
+    marks a lower bound.
+    """
+
+    name: str
+    value: float
+    limit: float | None
+    unit: str
+    passed: bool
+    at_least: bool = False
+
+    def to_json(self) -> dict:
+        return {"metric": self.name, "value": _json_number(self.value), "limit": self.limit,
+                "unit": self.unit, "pass": self.passed}
+
+
+def _json_number(v: float):
+    return v if math.isfinite(v) else str(v)
+
+
+@dataclass(frozen=True)
+class Spec:
+    """Upper bounds on figures (None: not checked, shown as information).
+
+    Seed 000's specification for a 0.30 m cart step (:meth:`seed000`):
+    settling < 5 s for cart and pendulum, cart rise time < 1 s, pendulum
+    peak ≤ 0.35 rad, steady-state error ≤ 2 %, |u| ≤ 3.5 V, |x| ≤ 0.45 m.
+    """
+
+    completed: bool = True
+    cart_rise_time: float | None = None
+    cart_settling_time: float | None = None
+    cart_overshoot: float | None = None
+    steady_state_error: float | None = None
+    pendulum_peak: float | None = None
+    pendulum_settling_time: float | None = None
+    u_peak_applied: float | None = None
+    x_peak: float | None = None
+    final_theta: float | None = None
+    final_x: float | None = None
+    info: tuple[str, ...] = ("u_peak_commanded", "saturation_time")
+
+    @classmethod
+    def seed000(cls) -> Spec:
+        """Seed 000's specification for the 0.30 m cart step."""
+        return cls(cart_settling_time=5.0, pendulum_settling_time=5.0, cart_rise_time=1.0,
+                   pendulum_peak=0.35, steady_state_error=0.02, u_peak_applied=3.5, x_peak=0.45)
+
+    def check(self, values: dict[str, float]) -> list[Row]:
+        """One row per bounded figure, then the informative ones."""
+        rows = []
+        for f in fields(self):
+            if f.name == "info":
+                continue
+            limit = getattr(self, f.name)
+            if limit is None or limit is False:
+                continue
+            value = values[f.name]
+            unit = FIGURES[f.name][0]
+            if f.name == "completed":
+                rows.append(Row(f.name, value, 1.0, unit, value == 1.0, at_least=True))
+            else:
+                rows.append(Row(f.name, value, float(limit), unit, bool(value <= limit)))
+        for name in self.info:
+            rows.append(Row(name, values[name], None, FIGURES[name][0], True))
+        return rows

@@ -1,0 +1,163 @@
+"""Ready-made design recipes for scenarios: plant -> controller / estimator / reference.
+
+Each recipe is a small frozen dataclass, called at run time with the plant
+(so a scenario designs for whatever plant it runs on) and picklable (so
+sweeps can ship scenarios to worker processes).
+
+Designs use the plant's analytic model about upright with the winding
+inductance neglected (:func:`design_model`): the current's pole (R/L, a few
+hundred to thousands of 1/s) is far beyond any balancing loop, and the
+seeds design on the four-state model too. The estimate they produce has
+the four mechanical states.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from invpend import design
+from invpend.controllers import IntegralTracking, StateFeedbackControl
+from invpend.estimators import DirtyDerivative, LinearObserver
+from invpend.model import linearize
+from invpend.params import Plant
+
+__all__ = [
+    "DirtyDerivativeRecipe",
+    "Integral",
+    "Kalman",
+    "LQR",
+    "Observer",
+    "PolePlacement",
+    "SquareWave",
+    "Step",
+    "design_model",
+    "measured_outputs",
+]
+
+
+def design_model(plant: Plant) -> tuple[np.ndarray, np.ndarray]:
+    """The four-state ``(A, B)`` about upright, winding inductance neglected."""
+    if plant.has_current_state:
+        plant = plant.with_values({"motor.inductance": 0.0})
+    return linearize(plant, "upright")
+
+
+def measured_outputs() -> np.ndarray:
+    """``C`` of the two measured outputs, x and θ."""
+    return np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class PolePlacement:
+    """State feedback placing the closed-loop poles (s-plane) [1/s].
+
+    ``digital=True`` designs on the zero-order-hold model at the control period.
+    """
+
+    poles: tuple[complex, ...]
+    digital: bool = False
+
+    def __call__(self, plant: Plant, dt: float, limit: float) -> StateFeedbackControl:
+        A, B = design_model(plant)
+        return StateFeedbackControl(design.place(A, B, self.poles, dt=dt if self.digital else None))
+
+
+@dataclass(frozen=True)
+class LQR:
+    """LQR with diagonal weights ``Q = diag(q)``, ``R = r``."""
+
+    q: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
+    r: float = 1.0
+    digital: bool = False
+
+    def __call__(self, plant: Plant, dt: float, limit: float) -> StateFeedbackControl:
+        A, B = design_model(plant)
+        return StateFeedbackControl(design.lqr(A, B, np.diag(self.q), self.r, dt=dt if self.digital else None))
+
+
+@dataclass(frozen=True)
+class Integral:
+    """Cart tracking with integral action, ``ξ̇ = r − x``, by pole placement (5 poles)
+    or, when ``poles`` is empty, by LQR with ``Q = diag(q)`` (5 weights)."""
+
+    poles: tuple[complex, ...] = ()
+    q: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)
+    r: float = 1.0
+
+    def __call__(self, plant: Plant, dt: float, limit: float) -> IntegralTracking:
+        A, B = design_model(plant)
+        C = measured_outputs()[:1]
+        if self.poles:
+            gain = design.integral_place(A, B, C, self.poles, dt=dt)
+        else:
+            gain = design.integral_lqr(A, B, C, np.diag(self.q), self.r, dt=dt)
+        return IntegralTracking(gain, dt, limit)
+
+
+@dataclass(frozen=True)
+class DirtyDerivativeRecipe:
+    """Velocities from s/(τ·s + 1) of the measured x and θ (seed 000: τ = 0.03 s)."""
+
+    tau: float = 0.03
+
+    def __call__(self, plant: Plant, dt: float) -> DirtyDerivative:
+        return DirtyDerivative(self.tau, dt)
+
+
+@dataclass(frozen=True)
+class Observer:
+    """Discrete full-order observer from x and θ, error poles (s-plane) [1/s]."""
+
+    poles: tuple[complex, ...]
+
+    def __call__(self, plant: Plant, dt: float) -> LinearObserver:
+        A, B = design_model(plant)
+        return LinearObserver(design.observer(A, measured_outputs(), self.poles, B=B, dt=dt))
+
+
+@dataclass(frozen=True)
+class Kalman:
+    """Steady-state discrete Kalman filter from x and θ.
+
+    Process noise enters as a force on the cart (through B) with variance
+    ``input_noise`` per sample [V²]; measurement noise variances
+    ``measurement_noise`` [m², rad²].
+    """
+
+    input_noise: float
+    measurement_noise: tuple[float, float]
+
+    def __call__(self, plant: Plant, dt: float) -> LinearObserver:
+        A, B = design_model(plant)
+        return LinearObserver(
+            design.kalman(A, B, measured_outputs(), self.input_noise, np.diag(self.measurement_noise), B=B, dt=dt)
+        )
+
+
+@dataclass(frozen=True)
+class Step:
+    """Cart reference: 0 before ``at`` [s], ``size`` [m] from then on."""
+
+    size: float
+    at: float = 0.0
+
+    def __call__(self, t: float) -> float:
+        return self.size if t >= self.at else 0.0
+
+
+@dataclass(frozen=True)
+class SquareWave:
+    """Cart reference: ±``amplitude`` [m] about ``centre``, switching every half ``period`` [s]."""
+
+    amplitude: float
+    period: float
+    centre: float = 0.0
+    start: float = 0.0
+
+    def __call__(self, t: float) -> float:
+        if t < self.start:
+            return self.centre
+        half = int((t - self.start) // (self.period / 2))
+        return self.centre + (self.amplitude if half % 2 == 0 else -self.amplitude)
