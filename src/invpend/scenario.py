@@ -183,8 +183,9 @@ def _format_value(row: Row) -> str:
     return f"{row.value:.4g} {row.unit}".strip()
 
 
-def print_result(result: Result, out=sys.stdout) -> None:
+def print_result(result: Result, out=None) -> None:
     """The verdict table and the design, as the command line prints them."""
+    out = sys.stdout if out is None else out
     sc, trace = result.scenario, result.trace
     print(f"{sc.name}: {sc.summary}", file=out)
     print(f"plant: {result.plant.name}; {sc.duration:g} s at {1 / sc.control_period:g} Hz, "

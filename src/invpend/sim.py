@@ -18,6 +18,7 @@ reason, on a non-finite state, a fallen pendulum or an end stop.
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -164,6 +165,12 @@ class Trace:
         return len(self.t)
 
 
+@functools.lru_cache(maxsize=16)
+def _compiled(plant: Plant, timestep: float) -> mujoco.MjModel:
+    """The plant's model, compiled once per (plant, timestep): runs only read it."""
+    return build_model(plant, timestep=timestep)
+
+
 class _Stop(Exception):
     """Raised inside the callback to end a run early."""
 
@@ -221,7 +228,7 @@ def run(
     if delay < 0 or not math.isclose(delay_steps * h, delay, abs_tol=1e-12):
         raise InvpendError(f"delay {delay:g} s is not a whole number of {h:g} s physics steps")
 
-    model = build_model(plant, timestep=h)
+    model = _compiled(plant, h)
     data = mujoco.MjData(model)
     smap = StateMap.of(model)
     n = smap.size
@@ -296,6 +303,9 @@ def run(
             log[k] = (x, th, xdot, thdot, y[0], y[1], u)
         else:
             log[k] = (x, th, xdot, thdot, act_arr[act], y[0], y[1], u)
+        if u != u:
+            reason = f"diverged: the controller returned a non-finite command ({u})"
+            raise _Stop
         u_prev = limit if u > limit else (-limit if u < -limit else u)
         if no_delay:
             ctrl[drive] = u_prev

@@ -1,0 +1,107 @@
+"""Design on python-control: poles, closed forms, conventions and clear errors."""
+
+import control
+import numpy as np
+import pytest
+
+from invpend import design, linearize, load_plant
+
+FINAL = [-2.5 + 1.65j, -2.5 - 1.65j, -10, -9]
+C_MEASURED = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
+
+
+@pytest.fixture(scope="module")
+def quanser():
+    return linearize(load_plant("quanser_ip01"))
+
+
+def _close(a, b, tol=1e-6):
+    a, b = np.sort_complex(np.asarray(a, complex)), np.sort_complex(np.asarray(b, complex))
+    return np.max(np.abs(a - b) / np.maximum(1, np.abs(b))) < tol
+
+
+def test_seed000_final_poles_are_achieved(quanser):
+    A, B = quanser
+    g = design.place(A, B, FINAL)
+    assert _close(np.linalg.eigvals(A - B @ g.K), FINAL)
+    assert g.convention == "u = u0 - K (x - x0)" and g.dt is None
+    # Sign convention: a positive tilt (top toward +x) asks for a push to the right.
+    assert g.K[0, 1] < 0
+
+
+def test_digital_place_maps_poles_to_z(quanser):
+    A, B = quanser
+    dt = 1e-3
+    g = design.place(A, B, FINAL, dt=dt)
+    Ad, Bd = design.discretize(A, B, dt)
+    assert _close(np.linalg.eigvals(Ad - Bd @ g.K), np.exp(np.array(FINAL) * dt))
+
+
+def test_lqr_scalar_closed_form():
+    """ẋ = u, cost ∫ q x² + r u²: K = sqrt(q/r), P = sqrt(q r)."""
+    q, r = 4.0, 0.25
+    g = design.lqr([[0.0]], [[1.0]], [[q]], [[r]])
+    assert g.K[0, 0] == pytest.approx(np.sqrt(q / r))
+    assert g.P[0, 0] == pytest.approx(np.sqrt(q * r))
+
+
+def test_dlqr_uses_the_zoh_pair(quanser):
+    A, B = quanser
+    g = design.lqr(A, B, np.eye(4), 0.1, dt=1e-3)
+    Ad, Bd = design.discretize(A, B, 1e-3)
+    K, _, _ = control.dlqr(Ad, Bd, np.eye(4), 0.1)
+    assert np.allclose(g.K, K) and np.all(np.abs(g.poles) < 1)
+
+
+def test_integral_place_augments_with_r_minus_cx(quanser):
+    A, B = quanser
+    poles = FINAL + [-3]
+    g = design.integral_place(A, B, C_MEASURED[:1], poles)
+    # Closed loop of [x; ξ] with u = −K x + ki ξ, ξ̇ = −C x (r = 0).
+    Acl = np.block([[A - B @ g.K, B @ g.ki], [-C_MEASURED[:1], np.zeros((1, 1))]])
+    assert _close(np.linalg.eigvals(Acl), poles)
+    gd = design.integral_place(A, B, C_MEASURED[:1], poles, dt=1e-3)
+    Ad, Bd = design.discretize(A, B, 1e-3)
+    Acl = np.block([[Ad - Bd @ gd.K, Bd @ gd.ki], [-1e-3 * C_MEASURED[:1], np.eye(1)]])
+    assert _close(np.linalg.eigvals(Acl), np.exp(np.array(poles) * 1e-3))
+
+
+def test_integral_lqr_is_stable(quanser):
+    A, B = quanser
+    g = design.integral_lqr(A, B, C_MEASURED[:1], np.diag([1, 1, 1, 1, 10]), 0.1, dt=1e-3)
+    assert g.K.shape == (1, 4) and g.ki.shape == (1, 1) and np.all(np.abs(g.poles) < 1)
+
+
+def test_observer_poles_continuous_and_current_form(quanser):
+    A, B = quanser
+    poles = [-20, -21, -22, -23]
+    cont = design.observer(A, C_MEASURED, poles)
+    assert _close(np.linalg.eigvals(A - cont.L @ C_MEASURED), poles)
+    disc = design.observer(A, C_MEASURED, poles, B=B, dt=1e-3)
+    err = (np.eye(4) - disc.L @ C_MEASURED) @ disc.Ad
+    assert _close(np.linalg.eigvals(err), np.exp(np.array(poles) * 1e-3))
+
+
+def test_kalman_current_form_gain_and_poles(quanser):
+    A, B = quanser
+    Rn = np.diag([1e-8, 1e-6])
+    k = design.kalman(A, B, C_MEASURED, 1e-2, Rn, B=B, dt=1e-3)
+    _, P, E = control.dlqe(k.Ad, B, C_MEASURED, 1e-2, Rn)
+    assert np.allclose(k.L, P @ C_MEASURED.T @ np.linalg.inv(C_MEASURED @ P @ C_MEASURED.T + Rn))
+    assert _close(k.poles, E)
+
+
+def test_bad_pole_lists_are_refused(quanser):
+    A, B = quanser
+    with pytest.raises(design.DesignError, match="3 poles given for a system of order 4"):
+        design.place(A, B, [-1, -2, -3])
+    with pytest.raises(design.DesignError, match="complex pole .* has no conjugate"):
+        design.place(A, B, [-1 + 1j, -2, -3, -4])
+
+
+def test_uncontrollable_and_unobservable_are_refused(quanser):
+    A, B = quanser
+    with pytest.raises(design.DesignError, match="not controllable"):
+        design.place(A, np.zeros_like(B), [-1, -2, -3, -4])
+    with pytest.raises(design.DesignError, match="not observable"):
+        design.observer(A, np.array([[0.0, 0, 1, 0]]), [-1, -2, -3, -4])  # cart velocity only

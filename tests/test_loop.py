@@ -1,0 +1,191 @@
+"""The 1 kHz closed loop inside MuJoCo's control callback."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from invpend import InvpendError, load_plant
+from invpend.controllers import Switching
+from invpend.metrics import Spec, figures
+from invpend.recipes import LQR, DirtyDerivativeRecipe, Observer, PolePlacement, Step
+from invpend.sensors import Sensors, adc
+from invpend.sim import Disturbance, StopRules, rollout, run
+
+FINAL = (-2.5 + 1.65j, -2.5 - 1.65j, -10, -9)
+SLOW = (-0.8 + 0.6j, -0.8 - 0.6j, -10, -20)
+
+
+@pytest.fixture(scope="module")
+def quanser():
+    return load_plant("quanser_ip01")
+
+
+class Recorder:
+    """A controller that remembers when it was called and what it returned."""
+
+    def __init__(self, inner):
+        self.inner, self.calls = inner, []
+
+    def reset(self):
+        self.calls.clear()
+        self.inner.reset()
+
+    def step(self, t, x, r):
+        u = self.inner.step(t, x, r)
+        self.calls.append((t, u))
+        return u
+
+
+def test_u_is_the_controller_output_sampled_at_1khz_and_held(quanser):
+    """Physics at 0.25 ms, control at 1 ms: the controller runs at t = k·1 ms
+    and the plant sees its clamped output held for four physics steps."""
+    ctrl = Recorder(LQR(r=0.1)(quanser, 1e-3, 6.0))
+    trace = run(quanser, ctrl, x0=[0, 0.1, 0, 0], duration=2.0, timestep=2.5e-4)
+    t_called = np.array([t for t, _ in ctrl.calls])
+    assert np.array_equal(t_called, np.arange(2001) * 1e-3)
+    assert np.array_equal(trace.u_commanded, [u for _, u in ctrl.calls])
+    # Replaying the held input open loop reproduces the closed-loop states exactly.
+    held = np.repeat(trace.u_applied[:-1], 4)
+    _, X = rollout(quanser, [0, 0.1, 0, 0], 2.0, timestep=2.5e-4, u=held)
+    assert np.array_equal(X[::4], trace.state)
+
+
+def test_physics_timestep_barely_changes_an_lqr_response(quanser):
+    """1 ms vs 0.25 ms physics under the same 1 kHz controller, 5 s from 0.1 rad:
+    measured max differences 2.3e-4 m and 1.3e-4 rad (from a 0.1 rad tilt); asserted below 1e-3."""
+    ctrl = LQR(r=0.1)(quanser, 1e-3, 6.0)
+    a = run(quanser, ctrl, x0=[0, 0.1, 0, 0], duration=5.0, timestep=1e-3)
+    b = run(quanser, ctrl, x0=[0, 0.1, 0, 0], duration=5.0, timestep=2.5e-4)
+    assert np.abs(a.state[:, 0] - b.state[:, 0]).max() < 1e-3
+    assert np.abs(a.state[:, 1] - b.state[:, 1]).max() < 1e-3
+
+
+@pytest.mark.parametrize("estimator", [None, DirtyDerivativeRecipe(0.03), Observer((-20, -21, -22, -23))],
+                         ids=["full-state", "dirty-derivative", "observer"])
+def test_seed000_final_poles_meet_the_time_specs_at_3_5_volts(quanser, estimator):
+    ctrl = PolePlacement(FINAL)(quanser, 1e-3, 3.5)
+    est = None if estimator is None else estimator(quanser, 1e-3)
+    trace = run(quanser, ctrl, x0=[0, 0, 0, 0], duration=10.0, estimator=est, reference=Step(0.30), input_limit=3.5)
+    values = figures(trace)
+    rows = {r.name: r for r in Spec.seed000().check(values)}
+    for name in ("cart_settling_time", "pendulum_settling_time", "cart_rise_time", "pendulum_peak", "steady_state_error"):
+        assert rows[name].passed, (name, rows[name].value)
+    assert np.abs(trace.u_applied).max() <= 3.5
+    # The table reports what the design asked for and whether it hit the clamp.
+    assert values["u_peak_commanded"] > 3.5 and values["saturation_time"] > 0
+    assert any(kind == "saturation" for _, kind, _ in trace.events)
+
+
+def test_first_pole_set_is_too_slow(quanser):
+    trace = run(quanser, PolePlacement(SLOW)(quanser, 1e-3, 3.5), x0=[0, 0, 0, 0], duration=10.0,
+                reference=Step(0.30), input_limit=3.5)
+    rows = {r.name: r for r in Spec.seed000().check(figures(trace))}
+    assert not rows["cart_rise_time"].passed and rows["cart_rise_time"].value > 2.0
+    assert rows["pendulum_peak"].passed
+
+
+def test_lqr_cost_matches_riccati(quanser):
+    """Σ (xᵀQx + uᵀRu)·Ts from a small tilt equals x0ᵀ·P·x0 within 2 %."""
+    from invpend.recipes import design_model
+
+    q, r = (1.0, 1.0, 1.0, 1.0), 0.1
+    ctrl = LQR(q=q, r=r)(quanser, 1e-3, 6.0)
+    x0 = np.array([0.0, 0.02, 0.0, 0.0])
+    trace = run(quanser, ctrl, x0=x0, duration=10.0)
+    assert not trace.saturated.any()
+    X, U = trace.state, trace.u_applied
+    cost = np.sum(X**2 @ np.array(q) + r * U**2) * trace.control_period
+    P = ctrl.gain.P
+    assert cost == pytest.approx(x0 @ P @ x0, rel=0.02)
+    assert design_model(quanser)[0].shape == (4, 4)
+
+
+def _noisy_run(plant, seed):
+    sensors = Sensors(position=adc(12, -0.5, 0.5, noise_std=2e-4), angle=adc(12, -np.pi, np.pi, noise_std=2e-3))
+    return run(plant, PolePlacement(FINAL)(plant, 1e-3, 3.5), x0=[0, 0.05, 0, 0], duration=2.0,
+               estimator=DirtyDerivativeRecipe(0.03)(plant, 1e-3), sensors=sensors, input_limit=3.5, seed=seed)
+
+
+def test_seeded_noise_is_bit_identical_per_seed(quanser):
+    a, b, c = _noisy_run(quanser, 7), _noisy_run(quanser, 7), _noisy_run(quanser, 8)
+    for field in ("state", "measured", "estimate", "u_commanded"):
+        assert np.array_equal(getattr(a, field), getattr(b, field))
+    assert not np.array_equal(a.measured, c.measured)
+    # Readings are on the ADC grid: 1 m / 4096 counts for the cart.
+    counts = a.measured[:, 0] / (1.0 / 4096)
+    assert np.allclose(counts, np.round(counts))
+
+
+class Boom:
+    def reset(self):
+        pass
+
+    def step(self, t, x, r):
+        if t >= 0.5:
+            raise ValueError("controller failed at 0.5 s")
+        return 0.0
+
+
+def test_controller_exception_reaches_caller_and_callback_is_removed(quanser):
+    with pytest.raises(ValueError, match="controller failed at 0.5 s"):
+        run(quanser, Boom(), x0=[0, 0.01, 0, 0], duration=1.0)
+    assert mujoco.get_mjcb_control() is None
+    ctrl = LQR(r=0.1)(quanser, 1e-3, 6.0)
+    clean = run(quanser, ctrl, x0=[0, 0.05, 0, 0], duration=1.0)
+    again = run(quanser, ctrl, x0=[0, 0.05, 0, 0], duration=1.0)
+    assert clean.completed and np.array_equal(clean.state, again.state)
+
+
+class Constant:
+    def __init__(self, u):
+        self.u = u
+
+    def step(self, t, x, r):
+        return self.u
+
+
+def test_stops_early_with_a_reason(quanser):
+    fell = run(quanser, Constant(0.0), x0=[0, 0.05, 0, 0], duration=5.0)
+    assert fell.stop_reason.startswith("pendulum fell") and len(fell) < 5001
+    assert fell.events[-1][1] == "stop"
+    hit = run(quanser, Constant(6.0), x0=[0, np.pi, 0, 0], duration=5.0, stop=StopRules(fall_angle=None))
+    assert "end stop" in hit.stop_reason and abs(hit.state[-1, 0]) >= quanser.cart.travel / 2
+    nan = run(quanser, Constant(float("nan")), x0=[0, 0.05, 0, 0], duration=1.0)
+    assert nan.stop_reason == "diverged: the controller returned a non-finite command (nan)"
+    assert len(nan) == 1 and np.all(np.isfinite(nan.state))
+
+
+def test_bad_timing_is_refused(quanser):
+    with pytest.raises(InvpendError, match="does not divide"):
+        run(quanser, Constant(0.0), x0=[0, 0, 0, 0], duration=1.0, timestep=3e-4)
+    with pytest.raises(InvpendError, match="input limit"):
+        run(quanser, Constant(0.0), x0=[0, 0, 0, 0], duration=1.0, input_limit=12.0)
+
+
+def test_delay_shifts_the_applied_input(quanser):
+    ctrl = LQR(r=0.1)(quanser, 1e-3, 6.0)
+    trace = run(quanser, ctrl, x0=[0, 0.05, 0, 0], duration=1.0, delay=3e-3)
+    clamped = np.clip(trace.u_commanded, -6, 6)
+    assert np.array_equal(trace.u_applied[3:], clamped[:-3])
+    assert np.all(trace.u_applied[:3] == 0)
+
+
+def test_disturbance_tap_moves_the_pendulum_and_is_logged(quanser):
+    ctrl = LQR(r=0.1)(quanser, 1e-3, 6.0)
+    calm = run(quanser, ctrl, x0=[0, 0, 0, 0], duration=3.0)
+    tapped = run(quanser, ctrl, x0=[0, 0, 0, 0], duration=3.0, disturbances=[Disturbance(1.0, 0.01, torque=0.5)])
+    assert np.abs(calm.state[:, 1]).max() < 1e-9
+    after = tapped.t > 1.0
+    assert np.abs(tapped.state[after, 1]).max() > 0.01 and tapped.completed
+    assert np.all(tapped.state[tapped.t < 1.0, 1] == 0)
+    assert [e for e in tapped.events if e[1] == "disturbance"][0][0] == 1.0
+
+
+def test_switching_records_mode_changes(quanser):
+    lqr = LQR(r=0.1)(quanser, 1e-3, 6.0)
+    idle = Constant(0.0)
+    idle.reset = lambda: None
+    ctrl = Switching({"idle": idle, "balance": lqr}, lambda t, x, mode: "balance" if t >= 0.2 else mode, "idle")
+    trace = run(quanser, ctrl, x0=[0, 0.02, 0, 0], duration=2.0)
+    assert trace.completed
+    assert [e[2] for e in trace.events if e[1] == "mode"] == ["idle -> balance"]

@@ -1,0 +1,59 @@
+"""Step-response figures and the spec table, on responses with known answers."""
+
+import math
+
+import numpy as np
+import pytest
+
+from invpend import load_plant
+from invpend.metrics import Spec, figures, pendulum_settling_time
+from invpend.sim import Trace
+
+
+def _trace(t, x, theta, u, limit=3.5, reference=0.3):
+    n = len(t)
+    state = np.column_stack([x, theta, np.gradient(x, t), np.gradient(theta, t)])
+    return Trace(plant=load_plant("quanser_ip01"), t=t, state=state, measured=state[:, :2], estimate=state,
+                 reference=np.full(n, reference), u_commanded=u, u_applied=np.clip(u, -limit, limit),
+                 current=np.zeros(n), saturated=np.abs(u) > limit, control_period=t[1] - t[0],
+                 timestep=t[1] - t[0], input_limit=limit)
+
+
+def test_first_order_step_has_textbook_rise_and_settling_times():
+    tau = 0.5
+    t = np.arange(0, 10.0001, 1e-3)
+    x = 0.3 * (1 - np.exp(-t / tau))
+    v = figures(_trace(t, x, np.zeros_like(t), np.zeros_like(t)))
+    assert v["cart_rise_time"] == pytest.approx(tau * math.log(9), abs=2e-3)
+    assert v["cart_settling_time"] == pytest.approx(tau * math.log(50), abs=2e-3)
+    assert v["cart_overshoot"] < 1e-5 and v["steady_state_error"] < 1e-6
+
+
+def test_overshoot_peak_saturation_and_steady_state_error():
+    t = np.arange(0, 10.0001, 1e-3)
+    x = 0.294 + 0.1 * np.exp(-t) * np.sin(5 * t) - 0.294 * np.exp(-5 * t)  # ends 2 % short of 0.3
+    theta = 0.2 * np.exp(-t) * np.sin(3 * t)
+    u = np.where(t < 0.25, 5.0, 0.0)
+    v = figures(_trace(t, x, theta, u))
+    assert v["steady_state_error"] == pytest.approx(0.02, abs=1e-4)
+    assert v["pendulum_peak"] == pytest.approx(np.abs(theta).max())
+    assert v["u_peak_commanded"] == 5.0 and v["u_peak_applied"] == 3.5
+    assert v["saturation_time"] == pytest.approx(0.25, abs=2e-3)
+    assert v["cart_overshoot"] > 0
+
+
+def test_pendulum_settling_band_is_two_percent_of_its_peak():
+    t = np.arange(0, 10, 1e-3)
+    theta = 0.1 * np.exp(-t)
+    # |θ| falls below 0.002 (2 % of 0.1) at t = ln 50.
+    assert pendulum_settling_time(t, theta) == pytest.approx(math.log(50), abs=2e-3)
+    assert pendulum_settling_time(t, theta, band_floor=0.01) == pytest.approx(math.log(10), abs=2e-3)
+
+
+def test_spec_rows_pass_and_fail():
+    t = np.arange(0, 10.0001, 1e-3)
+    slow = 0.3 * (1 - np.exp(-t / 1.0))  # rise time 2.2 s
+    rows = {r.name: r for r in Spec.seed000().check(figures(_trace(t, slow, np.zeros_like(t), np.zeros_like(t))))}
+    assert not rows["cart_rise_time"].passed and rows["cart_settling_time"].passed
+    assert rows["u_peak_commanded"].limit is None and rows["u_peak_commanded"].passed
+    assert rows["completed"].passed
