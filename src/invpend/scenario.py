@@ -145,12 +145,14 @@ def _describe(controller, estimator) -> list[str]:
     return lines
 
 
-def run(*, scenario: Scenario, plant: Plant | None = None) -> Result:
+def run(*, scenario: Scenario, plant: Plant | None = None, recorder=None) -> Result:
     """Design, simulate and judge one scenario.
 
     Args:
         scenario: the experiment.
         plant: run on this plant instead of ``scenario.plant``.
+        recorder: an open :class:`invpend.record.Recorder`, or None; the
+            caller closes it (also when the run raises).
     """
     plant = load_plant(scenario.plant) if plant is None else plant
     n = len(plant.state_names)
@@ -160,10 +162,15 @@ def run(*, scenario: Scenario, plant: Plant | None = None) -> Result:
     limit = plant.input_limit if scenario.input_limit is None else min(scenario.input_limit, plant.input_limit)
     controller = scenario.controller(plant, dt, limit)
     estimator = None if scenario.estimator is None else scenario.estimator(plant, dt)
+    design = _describe(controller, estimator)
+    if recorder is not None:
+        recorder.begin(plant, title=scenario.name, input_limit=limit, estimated=estimator is not None,
+                       about=_about_markdown(scenario, plant, limit, design))
     trace = run_loop(
         plant, controller, x0=x0, duration=scenario.duration, estimator=estimator, sensors=scenario.sensors,
         reference=scenario.reference, control_period=dt, timestep=scenario.timestep, input_limit=limit,
         delay=scenario.delay, disturbances=scenario.disturbances, stop=scenario.stop, seed=scenario.seed,
+        recorder=recorder,
     )
     values = figures(trace, step_time=scenario.step_time, pendulum_band_floor=scenario.pendulum_band_floor)
     rows = scenario.spec.check(values)
@@ -172,7 +179,10 @@ def run(*, scenario: Scenario, plant: Plant | None = None) -> Result:
     if unknown:
         raise InvpendError(f"scenario {scenario.name}: expect_fail names figures its spec does not check: {sorted(unknown)}")
     passed = all(r.passed != (r.name in expected) for r in rows)
-    return Result(scenario, plant, trace, values, rows, passed, _describe(controller, estimator))
+    result = Result(scenario, plant, trace, values, rows, passed, design)
+    if recorder is not None:
+        recorder.summary(_verdict_markdown(result))
+    return result
 
 
 def _format_value(row: Row) -> str:
@@ -181,6 +191,32 @@ def _format_value(row: Row) -> str:
     if not math.isfinite(row.value):
         return "never" if row.unit == "s" else "n/a"
     return f"{row.value:.4g} {row.unit}".strip()
+
+
+def _about_markdown(sc: Scenario, plant: Plant, limit: float, design: list[str]) -> str:
+    """What ran: the scenario, the plant file, the loop and the design."""
+    lines = [f"# {sc.name}", "", sc.summary, "",
+             f"- plant: {plant.name}" + (f" (`{plant.path}`)" if plant.path else ""),
+             f"- run: {sc.duration:g} s at {1 / sc.control_period:g} Hz, |u| ≤ {limit:g}, seed {sc.seed}"]
+    if design:
+        lines += ["", "## design", ""] + [f"- {line}" for line in design]
+    return "\n".join(lines)
+
+
+def _verdict_markdown(result: Result) -> str:
+    """The verdict table, for the recording's summary."""
+    sc, trace = result.scenario, result.trace
+    lines = []
+    if trace.stop_reason:
+        lines += [f"**stopped early** at t = {trace.t[-1]:.3f} s: {trace.stop_reason}", ""]
+    lines += ["## verdict: " + ("PASS" if result.passed else "FAIL"), "", "| metric | value | limit | result |", "|---|---|---|---|"]
+    for row in result.rows:
+        limit = "" if row.limit is None else ("yes" if row.name == "completed" else f"≤ {row.limit:g} {row.unit}")
+        verdict = "info" if row.limit is None else ("pass" if row.passed else "FAIL")
+        lines.append(f"| {row.name} | {_format_value(row)} | {limit} | {verdict} |")
+    if sc.expect_fail:
+        lines += ["", f"This scenario reproduces a failure: {', '.join(sc.expect_fail)} must fail."]
+    return "\n".join(lines)
 
 
 def print_result(result: Result, out=None) -> None:
@@ -234,6 +270,9 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, help="simulated time [s]")
     parser.add_argument("--seed", type=int, help="seed of the sensor noise")
     parser.add_argument("--json", metavar="PATH", help="also write the verdict as JSON ('-' for stdout)")
+    parser.add_argument("--rrd", metavar="PATH", help="record the run to a Rerun .rrd file")
+    parser.add_argument("--force", action="store_true", help="overwrite an existing --rrd file")
+    parser.add_argument("--rrd-every", type=int, default=1, metavar="N", help="record every N-th sample (thinning)")
 
 
 def run_from_args(scenario: Scenario, args) -> int:
@@ -247,7 +286,13 @@ def run_from_args(scenario: Scenario, args) -> int:
         changes["seed"] = args.seed
     scenario = replace(scenario, **changes)
     plant = load_plant(args.plant) if args.plant else None
-    result = run(scenario=scenario, plant=plant)
+    if args.rrd:
+        from invpend.record import Recorder  # rerun is imported only when recording
+
+        with Recorder(args.rrd, overwrite=args.force, every=args.rrd_every) as recorder:
+            result = run(scenario=scenario, plant=plant, recorder=recorder)
+    else:
+        result = run(scenario=scenario, plant=plant)
     if args.json == "-":
         print(json.dumps(result.to_json(), indent=2))
     else:

@@ -195,6 +195,7 @@ def run(
     disturbances: Sequence[Disturbance] = (),
     stop: StopRules = StopRules(),
     seed: int = 0,
+    recorder=None,
 ) -> Trace:
     """Run a controller (and estimator) against the plant in MuJoCo.
 
@@ -215,6 +216,11 @@ def run(
         disturbances: pushes and taps.
         stop: early-stop rules.
         seed: seeds the sensor noise (``numpy.random.default_rng(seed)``).
+        recorder: an :class:`invpend.record.Recorder` (begun) fed with the
+            samples every ``recorder.chunk_seconds`` of simulated time and at
+            the end; also when the run stops early or the controller raises,
+            in which case the error is recorded as an event before it
+            propagates. None records nothing and costs nothing.
     """
     h = control_period if timestep is None else timestep
     sub = round(control_period / h)
@@ -344,23 +350,40 @@ def run(
 
     simple = sub == 1 and not delay_steps and not pushes
     total_steps = (samples - 1) * sub
+    chunk = total_steps if recorder is None else max(1, round(recorder.chunk_seconds / h))
+
+    def trace_so_far(reason=None) -> Trace:
+        taken = k_next
+        if taken and np.isnan(log[taken - 1, 0]):  # the last sample never reached the log
+            taken -= 1
+        u_cmd = log[:, n + 2]
+        applied = u_app if delay_steps else np.clip(u_cmd, -limit, limit)
+        return _assemble(plant, times, log[:, :n], log[:, n:n + 2], estimate, ref, u_cmd, applied, taken,
+                         reason, control_period, h, limit, disturbances, controller)
+
     with control_callback(sample if simple else callback):
         try:
-            mujoco.mj_step(model, data, total_steps)
+            done = 0
+            while done < total_steps:
+                todo = min(chunk, total_steps - done)
+                mujoco.mj_step(model, data, todo)
+                done += todo
+                if recorder is not None and done < total_steps:
+                    recorder.send(trace_so_far())
             mujoco.mj_forward(model, data)  # runs the callback once more: the final sample
         except _Stop:
             pass
-    # Samples logged: all, or up to the one that stopped the run (which is logged
-    # when the stop came after the controller, not when the state was already bad).
-    last = k_next - 1
-    taken = samples if reason is None else last + (0 if np.isnan(log[last, 0]) else 1)
-    u_cmd = log[:, n + 2]
-    if not delay_steps:
-        u_app = np.clip(u_cmd, -limit, limit)
-    return _assemble(
-        plant, times, log[:, :n], log[:, n:n + 2], estimate, ref, u_cmd, u_app, taken, reason,
-        control_period, h, limit, disturbances, controller,
-    )
+        except BaseException as exc:
+            if recorder is not None:
+                partial = trace_so_far()
+                recorder.send(partial)
+                end = partial.t[-1] if len(partial) else 0.0
+                recorder.event(float(end), "error", f"run aborted: {type(exc).__name__}: {exc}")
+            raise
+    trace = trace_so_far(reason)
+    if recorder is not None:
+        recorder.send(trace)
+    return trace
 
 
 def _assemble(plant, times, state, measured, estimate, ref, u_cmd, u_app, count, reason,

@@ -1,0 +1,261 @@
+"""Recording runs to Rerun ``.rrd`` files: the only module that imports ``rerun``.
+
+A :class:`Recorder` is fed by :func:`invpend.sim.run` while the loop runs: at
+every chunk boundary (``chunk_seconds`` of simulated time) and on every exit
+path, it sends the new samples as column chunks (``send_columns`` on the
+``sim_time`` timeline, in seconds) — never one ``log`` call per sample.
+
+What a recording holds (entity paths; every series carries its name and unit):
+
+=====================  =========================================================
+``cart/position``      x true, estimated, measured, reference, and the track
+                       ends ±travel/2 as constant series [m]
+``pendulum/angle``     θ true, estimated, measured [rad]
+``rates``              dx/dt true, estimated [m/s]; dθ/dt true, estimated [rad/s]
+``input/voltage``      u commanded, applied, and the limits ±limit [V]
+``motor/current``      i [A] (motor plants)
+``estimation_error``   estimate − true: x [m], θ [rad], dx/dt [m/s], dθ/dt [rad/s]
+``events``             text log: mode switches, saturation, disturbances, stops, errors
+``rig/...``            3D scene at ``display_rate``: track and end stops, cart,
+                       pendulum, force arrow
+``run/summary``        markdown: what ran, the plant's parameters, the design,
+                       and (at the end) the verdict table
+=====================  =========================================================
+
+Signals that measure the same quantity share an entity (one row, several
+series), so one plot shows the truth next to the estimate, the measurement
+and the limit. The estimate and its error are recorded only when the
+controller used an estimator (otherwise the estimate is the true state).
+The file's default blueprint puts the 3D view beside time-series panels
+for the pendulum angle, the cart position, the voltage and the estimation
+error.
+
+What it costs is Rerun's, per call and per row, not per value: a 10 s run
+at 1 kHz records in about 20 ms (``benchmarks/bench_record.py``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from invpend.errors import InvpendError
+from invpend.params import Plant
+
+__all__ = ["Recorder", "TIMELINE"]
+
+TIMELINE = "sim_time"
+"""The timeline every sample is on: simulated time [s]."""
+
+_TRUE, _EST, _MEAS, _REF = [31, 119, 180], [255, 127, 14], [44, 160, 44], [120, 120, 120]
+_LIMIT = [214, 39, 40]
+_LEVEL = {"stop": "WARN", "error": "ERROR", "saturation": "WARN", "mode": "INFO", "disturbance": "INFO"}
+
+
+def _series_styles(estimated: bool, unit: str) -> dict[str, tuple[list[str], list[list[int]]]]:
+    """entity -> (series names with units, colours), in the order the values are sent."""
+    e = estimated
+    est = [_EST] if e else []
+    styles = {
+        "cart/position": (["x true [m]", *(["x estimated [m]"] if e else []), "x measured [m]", "x reference [m]",
+                           "track end − [m]", "track end + [m]"], [_TRUE, *est, _MEAS, _REF, _LIMIT, _LIMIT]),
+        "pendulum/angle": (["θ true [rad]", *(["θ estimated [rad]"] if e else []), "θ measured [rad]"],
+                           [_TRUE, *est, _MEAS]),
+        "rates": (["dx/dt true [m/s]", *(["dx/dt estimated [m/s]"] if e else []),
+                   "dθ/dt true [rad/s]", *(["dθ/dt estimated [rad/s]"] if e else [])], [_TRUE, *est, _MEAS, *([_REF] if e else [])]),
+        "input/voltage": ([f"u commanded [{unit}]", f"u applied [{unit}]", f"−limit [{unit}]", f"+limit [{unit}]"],
+                          [_EST, _TRUE, _LIMIT, _LIMIT]),
+        "motor/current": (["i [A]"], [_TRUE]),
+    }
+    if e:
+        styles["estimation_error"] = (["x error [m]", "θ error [rad]", "dx/dt error [m/s]", "dθ/dt error [rad/s]"],
+                                      [_TRUE, _EST, _MEAS, _REF])
+    return styles
+
+
+def _blueprint(estimated: bool) -> rrb.Blueprint:
+    def series(name, entity):
+        return rrb.TimeSeriesView(origin="/", contents=[entity], name=name)
+
+    panels = rrb.Vertical(
+        series("pendulum angle", "pendulum/angle"),
+        series("cart position", "cart/position"),
+        series("voltage", "input/voltage"),
+        series("estimation error", "estimation_error") if estimated else series("rates", "rates"),
+    )
+    left = rrb.Vertical(
+        rrb.Spatial3DView(origin="rig", name="rig"),
+        rrb.Tabs(rrb.TextLogView(origin="events", name="events"), rrb.TextDocumentView(origin="run", name="summary")),
+        row_shares=[3, 2],
+    )
+    return rrb.Blueprint(rrb.Horizontal(left, panels, column_shares=[2, 3]), collapse_panels=True)
+
+
+def _plant_table(plant: Plant) -> list[str]:
+    lines = ["| parameter | value |", "|---|---|", f"| gravity | {plant.gravity:g} m/s² |"]
+    for section in ("cart", "pendulum", "motor", "force"):
+        part = getattr(plant, section)
+        if part is not None:
+            lines += [f"| {section}.{key} | {value:g} |" for key, value in vars(part).items()]
+    return lines
+
+
+class Recorder:
+    """Writes one run to an ``.rrd`` file.
+
+    Args:
+        path: the file to write; it is created by :meth:`begin`.
+        overwrite: replace an existing file (otherwise refuse with an error).
+        every: keep every N-th sample of the time series (thinning long runs).
+        chunk_seconds: simulated time per column chunk sent while running [s].
+        display_rate: rate of the 3D scene [Hz].
+
+    Use as a context manager, or call :meth:`close`; the file is complete and
+    readable after close, whatever happened in between.
+    """
+
+    def __init__(self, path: str | os.PathLike, *, overwrite: bool = False, every: int = 1,
+                 chunk_seconds: float = 10.0, display_rate: float = 100.0):
+        self.path = Path(path)
+        if self.path.exists() and not overwrite:
+            raise InvpendError(f"{self.path}: exists; refusing to overwrite it (use --force)")
+        if not self.path.parent.is_dir():
+            raise InvpendError(f"{self.path}: folder {self.path.parent} does not exist")
+        if not (isinstance(every, int) and every >= 1):
+            raise InvpendError(f"--rrd-every must be a whole number >= 1, got {every!r}")
+        self.every = every
+        self.chunk_seconds = chunk_seconds
+        self.display_rate = display_rate
+        self._rec: rr.RecordingStream | None = None
+        self._sent = 0  # samples already sent
+        self._events_sent = 0
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Flush everything to disk and close the file."""
+        if self._rec is not None:
+            self._rec.flush()
+            self._rec.disconnect()
+            self._rec = None
+
+    def begin(self, plant: Plant, *, title: str, input_limit: float, estimated: bool, about: str = "") -> None:
+        """Create the file with its static content: series styles, the 3D rig, the blueprint.
+
+        Args:
+            plant: the rig.
+            title: a name for the run (the scenario's name).
+            input_limit: the loop's clamp on |u| [V].
+            estimated: whether the controller used an estimator.
+            about: markdown describing the run (scenario, design), shown in
+                the summary until :meth:`summary` replaces it.
+        """
+        rec = self._rec = rr.RecordingStream("invpend")
+        rec.save(str(self.path), default_blueprint=_blueprint(estimated))
+        self._plant, self._estimated = plant, estimated
+        self._half, self._limit = plant.cart.travel / 2, input_limit
+        self._about = about
+        unit = "V" if plant.motor is not None else "unit"
+        for entity, (names, colors) in _series_styles(estimated, unit).items():
+            rec.log(entity, rr.SeriesLines(names=names, colors=colors), static=True)
+        self._log_rig(plant)
+        self.summary("")
+
+    def _log_rig(self, plant: Plant) -> None:
+        rec = self._rec
+        half, l = plant.cart.travel / 2, plant.pendulum.com_distance
+        rec.log("rig", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        stop = half + 0.055  # where the cart's end (0.05 m from its centre) meets the stop
+        rec.log("rig/track", rr.Boxes3D(centers=[[0, 0, -0.03], [-stop, 0, -0.01], [stop, 0, -0.01]],
+                                        half_sizes=[[half + 0.06, 0.01, 0.004], [0.005, 0.02, 0.02], [0.005, 0.02, 0.02]],
+                                        colors=[[115, 115, 128], _LIMIT, _LIMIT]), static=True)
+        rec.log("rig/cart", rr.Boxes3D(half_sizes=[[0.05, 0.04, 0.02]], colors=[[51, 102, 204]]), static=True)
+        rec.log("rig/cart/pendulum", rr.LineStrips3D([[[0, 0, 0], [0, 0, 2 * l]]], radii=0.006,
+                                                      colors=[[230, 153, 26]]), static=True)
+
+    def send(self, trace) -> None:
+        """Send the samples of ``trace`` not sent yet, and its new events."""
+        n = len(trace)
+        rows = np.arange(self._sent, n)
+        rows = rows[rows % self.every == 0]
+        self._sent = max(self._sent, n)
+        if rows.size:
+            self._send_rows(trace, rows)
+        self._send_events(trace.events[self._events_sent:])
+        self._events_sent = len(trace.events)
+
+    def _send_rows(self, trace, rows: np.ndarray) -> None:
+        rec = self._rec
+        index = [rr.TimeColumn(TIMELINE, duration=trace.t[rows])]
+        state, meas = trace.state[rows], trace.measured[rows]
+        est = trace.estimate[rows] if self._estimated else None
+
+        def send(entity, *columns):
+            # An (n, k) array: rerun takes each row as one time step of k series.
+            rec.send_columns(entity, indexes=index, columns=rr.Scalars.columns(scalars=np.column_stack(columns)))
+
+        def estimate(j):
+            return [est[:, j]] if est is not None else []
+
+        half, limit = np.full(len(rows), self._half), np.full(len(rows), self._limit)
+        send("cart/position", state[:, 0], *estimate(0), meas[:, 0], trace.reference[rows], -half, half)
+        send("pendulum/angle", state[:, 1], *estimate(1), meas[:, 1])
+        send("rates", state[:, 2], *estimate(2), state[:, 3], *estimate(3))
+        send("input/voltage", trace.u_commanded[rows], trace.u_applied[rows], -limit, limit)
+        if trace.plant.motor is not None:
+            send("motor/current", trace.current[rows])
+        if est is not None:
+            send("estimation_error", *(est[:, j] - state[:, j] for j in range(4)))
+        self._send_scene(trace, rows)
+
+    def _send_scene(self, trace, rows: np.ndarray) -> None:
+        step = max(1, round(1.0 / (self.display_rate * trace.control_period)))
+        frames = rows[rows % step == 0]
+        if not frames.size:
+            return
+        rec = self._rec
+        index = [rr.TimeColumn(TIMELINE, duration=trace.t[frames])]
+        x, theta = trace.state[frames, 0], trace.state[frames, 1]
+        zeros = np.zeros_like(x)
+        rec.send_columns("rig/cart", indexes=index,
+                         columns=rr.Transform3D.columns(translation=np.column_stack([x, zeros, zeros])))
+        quaternion = np.column_stack([zeros, np.sin(theta / 2), zeros, np.cos(theta / 2)])  # about +y, xyzw
+        rec.send_columns("rig/cart/pendulum", indexes=index, columns=rr.Transform3D.columns(quaternion=quaternion))
+        plant = trace.plant
+        if plant.motor is None:
+            force, biggest = plant.force.gain * trace.u_applied[frames], plant.force.limit
+        else:
+            mot = plant.motor
+            force = mot.torque_constant * mot.transmission * trace.current[frames]
+            biggest = mot.torque_constant * mot.transmission * mot.voltage_limit / mot.resistance  # stall force
+        length = 0.15 * force / biggest  # the drive's largest force draws 0.15 m
+        rec.send_columns("rig/cart/force", indexes=index,
+                         columns=rr.Arrows3D.columns(vectors=np.column_stack([length, zeros, zeros]),
+                                                     origins=np.tile([0.0, 0.0, 0.03], (len(frames), 1))))
+
+    def _send_events(self, events) -> None:
+        if not events:
+            return
+        times, kinds, texts = zip(*events)
+        self._rec.send_columns(
+            "events", indexes=[rr.TimeColumn(TIMELINE, duration=np.array(times, float))],
+            columns=rr.TextLog.columns(text=[f"{k}: {t}" for k, t in zip(kinds, texts)],
+                                       level=[_LEVEL.get(k, "INFO") for k in kinds]))
+
+    def event(self, t: float, kind: str, text: str) -> None:
+        """One text event at simulated time ``t`` [s] (``kind``: stop, error, mode, ...)."""
+        self._send_events([(t, kind, text)])
+
+    def summary(self, verdict_markdown: str) -> None:
+        """The run's summary document: what ran, the plant, then ``verdict_markdown``."""
+        doc = [self._about, "", "## plant", "", f"{self._plant.name}", "", *_plant_table(self._plant), "",
+               verdict_markdown]
+        self._rec.log("run/summary", rr.TextDocument("\n".join(doc), media_type=rr.MediaType.MARKDOWN), static=True)

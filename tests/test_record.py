@@ -1,0 +1,176 @@
+"""Recordings: written while the loop runs, read back, and complete on every exit path."""
+
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import rerun as rr
+
+from invpend import InvpendError, load_plant
+from invpend.cli import main
+from invpend.record import Recorder
+from invpend.recipes import LQR, Observer
+from invpend.sensors import Sensors, adc
+from invpend.sim import run
+
+RERUN = shutil.which("rerun", path=f"{sys.prefix}/bin")
+QUIET = {**os.environ, "CI": "1"}  # rerun's CLI sends no analytics on CI
+
+
+def read_rrd(path):
+    """entity -> (times [s], values (n, k)) for scalar entities; events as (t, level, text)."""
+    scalars, events = {}, []
+    for chunk in rr.chunk.RrdReader(path).stream():
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        if "sim_time" not in names:
+            continue
+        t = batch.column("sim_time").cast("int64").to_numpy() * 1e-9
+        if "Scalars:scalars" in names:
+            values = np.array(batch.column("Scalars:scalars").to_pylist(), float)
+            scalars.setdefault(chunk.entity_path, []).append((t, values))
+        elif "TextLog:text" in names:
+            levels = [v[0] for v in batch.column("TextLog:level").to_pylist()]
+            texts = [v[0] for v in batch.column("TextLog:text").to_pylist()]
+            events += list(zip(t, levels, texts))
+    out = {}
+    for entity, parts in scalars.items():
+        t = np.concatenate([p[0] for p in parts])
+        v = np.concatenate([p[1] for p in parts])
+        order = np.argsort(t, kind="stable")
+        out[entity] = (t[order], v[order])
+    return out, sorted(events)
+
+
+def verify(path):
+    result = subprocess.run([RERUN, "rrd", "verify", str(path)], capture_output=True, text=True, env=QUIET)
+    assert result.returncode == 0, result.stderr
+    return result
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return load_plant("quanser_ip01")
+
+
+def _observer_run(plant, recorder, duration=10.0, controller=None):
+    controller = controller or LQR(r=0.1)(plant, 1e-3, plant.input_limit)
+    sensors = Sensors(position=adc(12, -0.5, 0.5, noise_std=1e-4), angle=adc(12, -3.2, 3.2, noise_std=1e-3))
+    recorder.begin(plant, title="test", input_limit=plant.input_limit, estimated=True, about="# test")
+    return run(plant, controller, x0=[0, 0.05, 0, 0], duration=duration, sensors=sensors,
+               estimator=Observer((-20, -21, -22, -23))(plant, 1e-3), recorder=recorder)
+
+
+def test_ten_seconds_at_1khz_every_sample_equal_to_the_trace(plant, tmp_path):
+    path = tmp_path / "run.rrd"
+    with Recorder(path, chunk_seconds=3.0) as recorder:  # several chunks, then the rest at the end
+        trace = _observer_run(plant, recorder)
+    verify(path)
+    data, _ = read_rrd(path)
+    # The 3D scene: a pose per 10 ms (100 Hz display rate).
+    rig_rows = {}
+    for chunk in rr.chunk.RrdReader(path).stream():
+        if chunk.entity_path.startswith("/rig/") and not chunk.is_static:
+            rig_rows[chunk.entity_path] = rig_rows.get(chunk.entity_path, 0) + chunk.num_rows
+    assert rig_rows == {"/rig/cart": 1001, "/rig/cart/pendulum": 1001, "/rig/cart/force": 1001}
+    for entity in ("/cart/position", "/pendulum/angle", "/rates", "/input/voltage", "/motor/current", "/estimation_error"):
+        t, _ = data[entity]
+        assert len(t) == 10_001 and np.allclose(t, trace.t, atol=1e-9), entity
+    t, pos = data["/cart/position"]
+    assert np.array_equal(pos[:, 0], trace.state[:, 0])      # x true
+    assert np.array_equal(pos[:, 1], trace.estimate[:, 0])   # x estimated
+    assert np.array_equal(pos[:, 2], trace.measured[:, 0])   # x measured
+    assert np.all(pos[:, 5] == plant.cart.travel / 2)        # the track end, a constant series
+    _, angle = data["/pendulum/angle"]
+    assert np.array_equal(angle[:, 0], trace.state[:, 1]) and np.array_equal(angle[:, 2], trace.measured[:, 1])
+    _, u = data["/input/voltage"]
+    assert np.array_equal(u[:, 0], trace.u_commanded) and np.all(u[:, 3] == plant.input_limit)
+    _, err = data["/estimation_error"]
+    assert np.allclose(err[:, 1], trace.estimate[:, 1] - trace.state[:, 1])
+
+
+def test_thinning_keeps_every_nth_sample(plant, tmp_path):
+    path = tmp_path / "thin.rrd"
+    with Recorder(path, every=10) as recorder:
+        trace = _observer_run(plant, recorder, duration=2.0)
+    data, _ = read_rrd(path)
+    t, pos = data["/cart/position"]
+    assert len(t) == 201 and np.array_equal(pos[:, 0], trace.state[::10, 0])
+
+
+class FailsAt:
+    def __init__(self, t_fail, inner):
+        self.t_fail, self.inner = t_fail, inner
+
+    def reset(self):
+        self.inner.reset()
+
+    def step(self, t, x, r):
+        if t >= self.t_fail:
+            raise RuntimeError("encoder cable unplugged")
+        return self.inner.step(t, x, r)
+
+
+def test_a_run_that_raises_leaves_a_valid_file_up_to_the_failure(plant, tmp_path):
+    path = tmp_path / "boom.rrd"
+    inner = LQR(r=0.1)(plant, 1e-3, plant.input_limit)
+    with pytest.raises(RuntimeError, match="encoder cable unplugged"):
+        with Recorder(path, chunk_seconds=0.2) as recorder:
+            _observer_run(plant, recorder, duration=2.0, controller=FailsAt(0.75, inner))
+    verify(path)
+    data, events = read_rrd(path)
+    t, _ = data["/pendulum/angle"]
+    assert len(t) == 750 and t[-1] == pytest.approx(0.749)
+    assert events[-1][1] == "ERROR" and "encoder cable unplugged" in events[-1][2]
+
+
+def test_early_stop_and_saturation_are_events(plant, tmp_path):
+    path = tmp_path / "fall.rrd"
+
+    class Push:
+        def step(self, t, x, r):
+            return 10.0
+
+    with Recorder(path) as recorder:
+        recorder.begin(plant, title="fall", input_limit=plant.input_limit, estimated=False)
+        trace = run(plant, Push(), x0=[0, 0.0, 0, 0], duration=3.0, recorder=recorder)
+    data, events = read_rrd(path)
+    assert trace.stop_reason and len(data["/cart/position"][0]) == len(trace)
+    texts = [text for _, _, text in events]
+    assert texts[0].startswith("saturation") and texts[-1].startswith("stop: ")
+    assert "/estimation_error" not in data  # full state: no estimate recorded
+
+
+def test_refuses_to_overwrite_without_force(tmp_path):
+    path = tmp_path / "old.rrd"
+    path.write_bytes(b"precious")
+    with pytest.raises(InvpendError, match="refusing to overwrite"):
+        Recorder(path)
+    assert path.read_bytes() == b"precious"
+    with pytest.raises(InvpendError, match="does not exist"):
+        Recorder(tmp_path / "no" / "such" / "dir.rrd")
+
+
+def test_cli_run_with_rrd_writes_a_verified_file_with_summary(tmp_path, capsys):
+    path = tmp_path / "pp.rrd"
+    assert main(["run", "pole_placement", "--rrd", str(path)]) == 0
+    verify(path)
+    assert main(["run", "pole_placement", "--rrd", str(path)]) == 2
+    assert "refusing to overwrite" in capsys.readouterr().err
+    assert main(["run", "pole_placement", "--rrd", str(path), "--force", "--rrd-every", "5"]) == 0
+    data, _ = read_rrd(path)
+    assert len(data["/cart/position"][0]) == 2001
+    docs = [row[0] for c in rr.chunk.RrdReader(path).stream() if c.entity_path == "/run/summary"
+            for row in c.to_record_batch().column("TextDocument:text").to_pylist()]
+    text = docs[-1]  # static: the last one written is what the viewer shows
+    assert "verdict: PASS" in text and "cart_rise_time" in text and "torque_constant" in text
+
+
+def test_without_rrd_rerun_is_never_imported():
+    code = ("import sys; from invpend.cli import main; main(['run', 'pole_placement', '--duration', '1']) ; "
+            "print('rerun' in sys.modules)")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.stdout.strip().splitlines()[-1] == "False"
