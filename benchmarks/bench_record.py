@@ -47,7 +47,7 @@ def main() -> None:
         path = folder / f"run{len(paths)}.rrd"
         paths.append(path)
         with Recorder(path) as recorder:
-            assert run(scenario=SCENARIO, recorder=recorder).passed
+            assert run(scenario=SCENARIO, recorders=lambda label: recorder).passed
 
     best = {"without recording": float("inf"), "with --rrd": float("inf")}
     for _ in range(args.repeats):

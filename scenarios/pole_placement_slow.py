@@ -7,19 +7,19 @@ the pendulum the 5 s settling time, while the pendulum peak stays within
 its bound (as the seed reports).
 """
 
-from invpend.metrics import Spec
 from invpend.recipes import PolePlacement, Step
 from invpend.scenario import Scenario, main
+from invpend.seeds import POLES_FIRST, SEED000_STEP, SEED000_VOLTAGE, seed000_spec
 
 SCENARIO = Scenario(
     name="pole_placement_slow",
     summary="seed 000's first poles {-0.8±0.6j, -10, -20}: shown too slow (misses the rise time, as the seed found)",
     plant="quanser_ip01",
     duration=10.0,
-    controller=PolePlacement(poles=(-0.8 + 0.6j, -0.8 - 0.6j, -10, -20)),
-    reference=Step(0.30),
-    input_limit=3.5,
-    spec=Spec.seed000(),
+    controller=PolePlacement(POLES_FIRST),
+    reference=Step(SEED000_STEP),
+    input_limit=SEED000_VOLTAGE,
+    spec=seed000_spec(),
     expect_fail=("cart_rise_time", "pendulum_settling_time"),
 )
 

@@ -84,9 +84,38 @@ def _print_report(report) -> None:
     print(f"verdict: {verdict}")
 
 
+def _print_comparison(comparison) -> None:
+    pub = comparison.published
+    print(f"{pub.name}  [{pub.path}]")
+    print(f"against {comparison.plant.name}; published state [{', '.join(pub.state)}], "
+          f"theta_sign {pub.theta_sign:+d}, about {pub.about}; mapped to the tool's convention")
+    print(f"{'entry':<24}{'published':>12}{'tool, its values':>18}{'tool, plant file':>18}  likely cause")
+    for e in comparison.entries:
+        print(f"{e.what:<24}{e.published:>12.4g}{e.own:>18.4g}{e.corrected:>18.4g}  {e.cause or 'agrees'}")
+    bad = [e for e in comparison.entries if not e.agrees]
+    total = len(comparison.entries)
+    print(f"{total - len(bad)} of {total} entries agree within 5 % with the tool's model at the publication's own "
+          f"parameter values ('its values'); 'plant file' uses the corrected values of {comparison.plant.path}")
+    print("verdict: " + ("the publication agrees with the tool" if not bad
+                         else f"the publication DISAGREES with the tool in {len(bad)} entries"))
+
+
 def _cmd_validate(args) -> int:
     from invpend.validate import validate  # heavy imports only when needed
 
+    if args.against:
+        from invpend.published import compare, load_published
+
+        if args.all:
+            raise InvpendError("validate: --against compares one PLANT, not --all")
+        published = load_published(args.against)
+        plant = load_plant(args.plant or published.plant).with_values(_parse_set(args.set))
+        comparison = compare(published, plant)
+        if args.json:
+            print(json.dumps(comparison.to_json(), indent=2))
+        else:
+            _print_comparison(comparison)
+        return 0 if comparison.agree else 1
     if args.all == bool(args.plant):
         raise InvpendError("validate: give one PLANT or --all")
     names = plant_names() if args.all else [args.plant]
@@ -140,6 +169,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="override a plant value, e.g. motor.inductance=0.00018 (repeatable)")
     p.add_argument("--timestep", type=float, default=1e-3, help="physics step of the discrete check [s]")
     p.add_argument("--nonlinear-timestep", type=float, default=1e-4, help="physics step of the nonlinear run [s]")
+    p.add_argument("--against", metavar="FILE.toml",
+                   help="compare matrices someone published (A, B, eigenvalues, K) with the tool's, entry by entry")
     p.set_defaults(func=_cmd_validate)
 
     p = sub.add_parser("run", help="run a scenario and print its verdict")

@@ -13,11 +13,24 @@ import numpy as np
 
 from invpend.design import IntegralFeedback, StateFeedback
 
-__all__ = ["IntegralTracking", "StateFeedbackControl", "Switching"]
+__all__ = ["IntegralTracking", "OpenLoop", "StateFeedbackControl", "Switching"]
 
 
 def _offsets(gain, n: int) -> np.ndarray:
     return np.zeros(n) if gain.x0 is None else np.asarray(gain.x0, float)[:n]
+
+
+class OpenLoop:
+    """No feedback: the input is held at ``u`` [V] whatever the state."""
+
+    def __init__(self, u: float):
+        self.u = float(u)
+
+    def reset(self) -> None:
+        """No internal state."""
+
+    def step(self, t: float, x, r: float) -> float:
+        return self.u
 
 
 class StateFeedbackControl:

@@ -23,7 +23,7 @@ import numpy as np
 
 from invpend.sim import Trace
 
-__all__ = ["FIGURES", "Row", "Spec", "figures", "pendulum_settling_time"]
+__all__ = ["FIGURES", "Row", "Spec", "figures", "pendulum_settling_time", "recovery", "rms"]
 
 # name -> (unit, description)
 FIGURES: dict[str, tuple[str, str]] = {
@@ -102,6 +102,31 @@ def figures(trace: Trace, *, step_time: float = 0.0, tail: float = 0.5, pendulum
     return out
 
 
+def rms(values) -> float:
+    """Root mean square of an array (NaN-free)."""
+    values = np.asarray(values, float)
+    return float(np.sqrt(np.mean(values**2)))
+
+
+def recovery(t: np.ndarray, signal: np.ndarray, start: float, end: float, band: float) -> tuple[float, float]:
+    """Peak |signal| in [start, end) and the time from ``start`` until it stays within ``band``.
+
+    Returns:
+        ``(peak, recovery_time)`` [signal unit, s]; the recovery time is inf
+        when the signal is still outside the band at ``end``.
+    """
+    window = (t >= start) & (t < end)
+    mag = np.abs(signal[window])
+    if mag.size == 0:
+        return math.nan, math.nan
+    outside = np.nonzero(mag > band)[0]
+    if outside.size == 0:
+        return float(mag.max()), 0.0
+    if outside[-1] == mag.size - 1:
+        return float(mag.max()), math.inf
+    return float(mag.max()), float(t[window][outside[-1] + 1] - start)
+
+
 @dataclass(frozen=True)
 class Row:
     """One line of a verdict: a figure, its value, its limit and whether it passes.
@@ -116,6 +141,18 @@ class Row:
     unit: str
     passed: bool
     at_least: bool = False
+
+    @classmethod
+    def bound(cls, name: str, value: float, limit: float, unit: str = "", *, at_least: bool = False) -> Row:
+        """A checked row: passes when value ≤ limit (≥ with ``at_least``)."""
+        value = float(value)
+        passed = value >= limit if at_least else value <= limit
+        return cls(name, value, float(limit), unit, bool(passed), at_least)
+
+    @classmethod
+    def info(cls, name: str, value: float, unit: str = "") -> Row:
+        """An informative row: shown, never failing."""
+        return cls(name, float(value), None, unit, True)
 
     def to_json(self) -> dict:
         return {"metric": self.name, "value": _json_number(self.value), "limit": self.limit,

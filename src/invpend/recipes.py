@@ -8,27 +8,32 @@ Designs use the plant's analytic model about upright with the winding
 inductance neglected (:func:`design_model`): the current's pole (R/L, a few
 hundred to thousands of 1/s) is far beyond any balancing loop, and the
 seeds design on the four-state model too. The estimate they produce has
-the four mechanical states.
+the four mechanical states. Every design recipe takes an optional
+``model``: a function of the real plant giving the plant the design
+believes in (to study a controller designed on a wrong model).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from invpend import design
-from invpend.controllers import IntegralTracking, StateFeedbackControl
+from invpend.controllers import IntegralTracking, OpenLoop, StateFeedbackControl
 from invpend.estimators import DirtyDerivative, LinearObserver
 from invpend.model import linearize
 from invpend.params import Plant
 
 __all__ = [
     "DirtyDerivativeRecipe",
+    "Hold",
     "Integral",
     "Kalman",
     "LQR",
     "Observer",
+    "Piecewise",
     "PolePlacement",
     "SquareWave",
     "Step",
@@ -37,8 +42,16 @@ __all__ = [
 ]
 
 
-def design_model(plant: Plant) -> tuple[np.ndarray, np.ndarray]:
-    """The four-state ``(A, B)`` about upright, winding inductance neglected."""
+def design_model(plant: Plant, model: Callable[[Plant], Plant] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The four-state ``(A, B)`` about upright, winding inductance neglected.
+
+    Args:
+        plant: the real plant.
+        model: the plant the design believes in, as a function of the real
+            one (None: the real plant).
+    """
+    if model is not None:
+        plant = model(plant)
     if plant.has_current_state:
         plant = plant.with_values({"motor.inductance": 0.0})
     return linearize(plant, "upright")
@@ -58,9 +71,10 @@ class PolePlacement:
 
     poles: tuple[complex, ...]
     digital: bool = False
+    model: Callable[[Plant], Plant] | None = None
 
     def __call__(self, plant: Plant, dt: float, limit: float) -> StateFeedbackControl:
-        A, B = design_model(plant)
+        A, B = design_model(plant, self.model)
         return StateFeedbackControl(design.place(A, B, self.poles, dt=dt if self.digital else None))
 
 
@@ -71,9 +85,10 @@ class LQR:
     q: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
     r: float = 1.0
     digital: bool = False
+    model: Callable[[Plant], Plant] | None = None
 
     def __call__(self, plant: Plant, dt: float, limit: float) -> StateFeedbackControl:
-        A, B = design_model(plant)
+        A, B = design_model(plant, self.model)
         return StateFeedbackControl(design.lqr(A, B, np.diag(self.q), self.r, dt=dt if self.digital else None))
 
 
@@ -85,15 +100,26 @@ class Integral:
     poles: tuple[complex, ...] = ()
     q: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)
     r: float = 1.0
+    model: Callable[[Plant], Plant] | None = None
 
     def __call__(self, plant: Plant, dt: float, limit: float) -> IntegralTracking:
-        A, B = design_model(plant)
+        A, B = design_model(plant, self.model)
         C = measured_outputs()[:1]
         if self.poles:
             gain = design.integral_place(A, B, C, self.poles, dt=dt)
         else:
             gain = design.integral_lqr(A, B, C, np.diag(self.q), self.r, dt=dt)
         return IntegralTracking(gain, dt, limit)
+
+
+@dataclass(frozen=True)
+class Hold:
+    """Open loop: the input held at ``u`` [V, or force command] throughout."""
+
+    u: float = 0.0
+
+    def __call__(self, plant: Plant, dt: float, limit: float) -> OpenLoop:
+        return OpenLoop(self.u)
 
 
 @dataclass(frozen=True)
@@ -111,9 +137,10 @@ class Observer:
     """Discrete full-order observer from x and θ, error poles (s-plane) [1/s]."""
 
     poles: tuple[complex, ...]
+    model: Callable[[Plant], Plant] | None = None
 
     def __call__(self, plant: Plant, dt: float) -> LinearObserver:
-        A, B = design_model(plant)
+        A, B = design_model(plant, self.model)
         return LinearObserver(design.observer(A, measured_outputs(), self.poles, B=B, dt=dt))
 
 
@@ -121,19 +148,23 @@ class Observer:
 class Kalman:
     """Steady-state discrete Kalman filter from x and θ.
 
-    Process noise enters as a force on the cart (through B) with variance
-    ``input_noise`` per sample [V²]; measurement noise variances
-    ``measurement_noise`` [m², rad²].
+    Process noise: unmodelled accelerations of the cart and the pendulum
+    with standard deviations ``acceleration_noise`` [m/s², rad/s²] — per
+    sample they change the velocities by (σ·dt)². Measurement noise
+    variances ``measurement_noise`` [m², rad²], or a function of the plant
+    giving them (e.g. from its sensors' resolution and noise).
     """
 
-    input_noise: float
-    measurement_noise: tuple[float, float]
+    measurement_noise: tuple[float, float] | Callable[[Plant], tuple[float, float]]
+    acceleration_noise: tuple[float, float] = (1.0, 1.0)
+    model: Callable[[Plant], Plant] | None = None
 
     def __call__(self, plant: Plant, dt: float) -> LinearObserver:
-        A, B = design_model(plant)
-        return LinearObserver(
-            design.kalman(A, B, measured_outputs(), self.input_noise, np.diag(self.measurement_noise), B=B, dt=dt)
-        )
+        A, B = design_model(plant, self.model)
+        noise = self.measurement_noise(plant) if callable(self.measurement_noise) else self.measurement_noise
+        G = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+        Qn = np.diag((np.asarray(self.acceleration_noise) * dt) ** 2)
+        return LinearObserver(design.kalman(A, G, measured_outputs(), Qn, np.diag(noise), B=B, dt=dt))
 
 
 @dataclass(frozen=True)
@@ -145,6 +176,21 @@ class Step:
 
     def __call__(self, t: float) -> float:
         return self.size if t >= self.at else 0.0
+
+
+@dataclass(frozen=True)
+class Piecewise:
+    """Cart reference: ``levels`` = ((t0, r0), (t1, r1), ...): r_i [m] from t_i [s] on, 0 before t0."""
+
+    levels: tuple[tuple[float, float], ...]
+
+    def __call__(self, t: float) -> float:
+        value = 0.0
+        for start, level in self.levels:
+            if t < start:
+                break
+            value = level
+        return value
 
 
 @dataclass(frozen=True)

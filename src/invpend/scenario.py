@@ -3,7 +3,11 @@
 A scenario names a plant and says how to design its controller and
 estimator *from the plant's analytic model at run time* (so ``--plant``
 works for every scenario), what the sensors, reference, disturbances and
-limits are, and the :class:`~invpend.metrics.Spec` that judges the run.
+limits are, and the :class:`~invpend.metrics.Spec` that judges the run. A
+scenario may run in several variants (other initial states, sample
+rates, design models, ...), each judged by the spec; scenario-specific
+``checks`` add rows computed from all runs, and ``findings`` state in
+plain sentences what the runs show.
 
 Scenario scripts live in ``scenarios/NAME.py``; each defines ``SCENARIO``
 and ends with ``main(SCENARIO)``, so it runs as ``python scenarios/NAME.py``
@@ -13,11 +17,12 @@ and as ``invpend run NAME``, with the same options.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.util
 import json
 import math
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -30,7 +35,23 @@ from invpend.paths import scenarios_dir
 from invpend.sensors import Sensors
 from invpend.sim import Disturbance, StopRules, Trace, run as run_loop
 
-__all__ = ["Result", "Scenario", "load_scenario", "main", "run", "scenario_names"]
+__all__ = ["Result", "Run", "Scenario", "Variant", "load_scenario", "main", "run", "scenario_names"]
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One run of a scenario with some of its fields changed.
+
+    Attributes:
+        label: short name, prefixed to the variant's rows ("5 deg: completed").
+        changes: Scenario field -> value for this run.
+        informative: its rows are shown but never fail the verdict (for
+            variants that exist to find where something breaks).
+    """
+
+    label: str
+    changes: Mapping[str, object] = field(default_factory=dict)
+    informative: bool = False
 
 
 @dataclass(frozen=True)
@@ -47,7 +68,7 @@ class Scenario:
             limit [V] the loop's input clamp.
         estimator: ``estimator(plant, dt) -> estimator``, or None for full state.
         x0: initial state [m, rad, m/s, rad/s], padded with zeros to the plant's size.
-        sensors: how x and θ are measured.
+        sensors: how x and θ are measured: a Sensors, or ``sensors(plant) -> Sensors``.
         reference: cart position reference r(t) [m], or None for 0.
         step_time: when the reference step starts [s] (for the step figures).
         control_period: Ts [s].
@@ -57,10 +78,14 @@ class Scenario:
         disturbances: pushes on the cart, taps on the pendulum.
         stop: early-stop rules.
         seed: seed of all randomness in the run.
-        spec: what the run is judged by.
-        expect_fail: figures this scenario exists to show failing (the
-            verdict passes when exactly these fail).
+        spec: what each run is judged by.
+        expect_fail: rows this scenario exists to show failing (the verdict
+            passes when exactly these fail); with variants, "label: metric".
         pendulum_band_floor: smallest pendulum settling band [rad].
+        variants: runs with changed fields; none means one run as given.
+        checks: ``checks(plant, runs) -> rows`` judged with the spec's rows.
+        findings: ``findings(plant, runs) -> sentences`` stating the result.
+        report: ``report(plant, runs) -> lines`` printed above the table.
     """
 
     name: str
@@ -70,7 +95,7 @@ class Scenario:
     controller: Callable[[Plant, float, float], object]
     estimator: Callable[[Plant, float], object] | None = None
     x0: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
-    sensors: Sensors = Sensors()
+    sensors: Sensors | Callable[[Plant], Sensors] = Sensors()
     reference: Callable[[float], float] | None = None
     step_time: float = 0.0
     control_period: float = 1e-3
@@ -83,46 +108,89 @@ class Scenario:
     spec: Spec = Spec()
     expect_fail: tuple[str, ...] = ()
     pendulum_band_floor: float = 0.0
+    variants: tuple[Variant, ...] = ()
+    checks: Callable[[Plant, list], list[Row]] | None = None
+    findings: Callable[[Plant, list], list[str]] | None = None
+    report: Callable[[Plant, list], list[str]] | None = None
+
+
+@dataclass
+class Run:
+    """One variant as run.
+
+    Attributes:
+        label: the variant's label ("" for a scenario without variants).
+        scenario: the scenario with the variant's changes applied.
+        trace: the closed-loop trace.
+        values: every figure (see :data:`invpend.metrics.FIGURES`).
+        rows: the spec's rows for this run.
+        design: lines describing the controller and estimator designs.
+        controller, estimator: the objects that ran (their gains, designs).
+        informative: the variant's rows do not count for the verdict.
+    """
+
+    label: str
+    scenario: Scenario
+    trace: Trace
+    values: dict[str, float]
+    rows: list[Row]
+    design: list[str]
+    controller: object
+    estimator: object
+    informative: bool = False
 
 
 @dataclass
 class Result:
-    """What a scenario run produced.
+    """What a scenario produced.
 
     Attributes:
-        scenario: the scenario as run (with overrides applied).
+        scenario: the scenario as run (with command-line overrides applied).
         plant: the plant it ran on.
-        trace: the closed-loop trace.
-        values: every figure (see :data:`invpend.metrics.FIGURES`).
-        rows: the verdict table.
+        runs: one per variant.
+        rows: the verdict table (each run's rows, labelled, then the checks).
         passed: the verdict.
-        design: lines describing the controller and estimator designs.
+        findings: plain sentences stating what the runs show.
+        report: extra lines (published values, designs) printed above the table.
     """
 
     scenario: Scenario
     plant: Plant
-    trace: Trace
-    values: dict[str, float]
+    runs: list[Run]
     rows: list[Row]
     passed: bool
-    design: list[str] = field(default_factory=list)
+    findings: list[str] = field(default_factory=list)
+    report: list[str] = field(default_factory=list)
+
+    @property
+    def trace(self) -> Trace:
+        """The first run's trace."""
+        return self.runs[0].trace
+
+    @property
+    def values(self) -> dict[str, float]:
+        """The first run's figures."""
+        return self.runs[0].values
 
     def to_json(self) -> dict:
         return {
             "scenario": self.scenario.name,
+            "summary": self.scenario.summary,
             "plant": self.plant.name,
             "plant_file": str(self.plant.path) if self.plant.path else None,
             "duration": self.scenario.duration,
             "seed": self.scenario.seed,
-            "stop_reason": self.trace.stop_reason,
+            "runs": [{"label": r.label, "stop_reason": r.trace.stop_reason, "design": r.design} for r in self.runs],
             "expect_fail": list(self.scenario.expect_fail),
             "verdict": "pass" if self.passed else "fail",
             "metrics": [row.to_json() for row in self.rows],
-            "design": self.design,
+            "findings": self.findings,
+            "report": self.report,
         }
 
 
-def _poles_s(poles, dt) -> str:
+def poles_text(poles, dt=None) -> str:
+    """Poles as text, s-plane (z-plane poles are mapped back with log(z)/dt)."""
     p = np.asarray(poles, complex)
     if dt:
         p = np.log(p) / dt
@@ -136,66 +204,100 @@ def _describe(controller, estimator) -> list[str]:
         lines.append("K = [" + ", ".join(f"{k:.5g}" for k in np.ravel(gain.K)) + "]  (" + gain.convention + ")")
         if getattr(gain, "ki", None) is not None:
             lines.append(f"ki = {np.ravel(gain.ki)[0]:.5g}")
-        lines.append(f"closed-loop poles (s-plane): {_poles_s(gain.poles, gain.dt)}")
+        lines.append(f"closed-loop poles (s-plane): {poles_text(gain.poles, gain.dt)}")
     design = getattr(estimator, "design", None)
     if design is not None:
-        lines.append(f"estimator poles (s-plane): {_poles_s(design.poles, design.dt)}")
+        lines.append(f"estimator poles (s-plane): {poles_text(design.poles, design.dt)}")
     if estimator is not None and hasattr(estimator, "tau"):
         lines.append(f"velocities by s/({estimator.tau:g}·s + 1)")
     return lines
 
 
-def run(*, scenario: Scenario, plant: Plant | None = None, recorder=None) -> Result:
-    """Design, simulate and judge one scenario.
+def _run_one(sc: Scenario, plant: Plant, label: str, informative: bool, recorder) -> Run:
+    n = len(plant.state_names)
+    x0 = np.zeros(n)
+    x0[: len(sc.x0)] = sc.x0[:n]
+    dt = sc.control_period
+    limit = plant.input_limit if sc.input_limit is None else min(sc.input_limit, plant.input_limit)
+    controller = sc.controller(plant, dt, limit)
+    estimator = None if sc.estimator is None else sc.estimator(plant, dt)
+    design = _describe(controller, estimator)
+    if recorder is not None:
+        recorder.begin(plant, title=f"{sc.name} {label}".strip(), input_limit=limit, estimated=estimator is not None,
+                       about=_about_markdown(sc, plant, limit, design, label))
+    sensors = sc.sensors(plant) if callable(sc.sensors) else sc.sensors
+    trace = run_loop(
+        plant, controller, x0=x0, duration=sc.duration, estimator=estimator, sensors=sensors,
+        reference=sc.reference, control_period=dt, timestep=sc.timestep, input_limit=limit,
+        delay=sc.delay, disturbances=sc.disturbances, stop=sc.stop, seed=sc.seed, recorder=recorder,
+    )
+    values = figures(trace, step_time=sc.step_time, pendulum_band_floor=sc.pendulum_band_floor)
+    rows = sc.spec.check(values)
+    if plant.motor is None:  # a force drive's input is a command, not volts
+        rows = [replace(r, unit="") if r.unit == "V" else r for r in rows]
+    if label:
+        rows = [replace(r, name=f"{label}: {r.name}") for r in rows]
+    if informative:
+        rows = [replace(r, limit=None, passed=True) for r in rows]
+    return Run(label, sc, trace, values, rows, design, controller, estimator, informative)
+
+
+def run(*, scenario: Scenario, plant: Plant | None = None,
+        recorders: Callable[[str], object] | None = None) -> Result:
+    """Design, simulate and judge a scenario (every variant).
 
     Args:
         scenario: the experiment.
         plant: run on this plant instead of ``scenario.plant``.
-        recorder: an open :class:`invpend.record.Recorder`, or None; the
-            caller closes it (also when the run raises).
+        recorders: ``recorders(label) -> Recorder`` for each variant (open;
+            the caller closes them, also when a run raises), or None.
     """
     plant = load_plant(scenario.plant) if plant is None else plant
-    n = len(plant.state_names)
-    x0 = np.zeros(n)
-    x0[: len(scenario.x0)] = scenario.x0[:n]
-    dt = scenario.control_period
-    limit = plant.input_limit if scenario.input_limit is None else min(scenario.input_limit, plant.input_limit)
-    controller = scenario.controller(plant, dt, limit)
-    estimator = None if scenario.estimator is None else scenario.estimator(plant, dt)
-    design = _describe(controller, estimator)
-    if recorder is not None:
-        recorder.begin(plant, title=scenario.name, input_limit=limit, estimated=estimator is not None,
-                       about=_about_markdown(scenario, plant, limit, design))
-    trace = run_loop(
-        plant, controller, x0=x0, duration=scenario.duration, estimator=estimator, sensors=scenario.sensors,
-        reference=scenario.reference, control_period=dt, timestep=scenario.timestep, input_limit=limit,
-        delay=scenario.delay, disturbances=scenario.disturbances, stop=scenario.stop, seed=scenario.seed,
-        recorder=recorder,
-    )
-    values = figures(trace, step_time=scenario.step_time, pendulum_band_floor=scenario.pendulum_band_floor)
-    rows = scenario.spec.check(values)
+    variants = scenario.variants or (Variant(""),)
+    runs, opened = [], []
+    for v in variants:
+        sc = replace(scenario, **dict(v.changes))
+        recorder = None if recorders is None else recorders(v.label)
+        runs.append(_run_one(sc, plant, v.label, v.informative, recorder))
+        if recorder is not None:
+            recorder.summary(_verdict_markdown(runs[-1].rows, runs[-1].trace))
+            opened.append((recorder, runs[-1]))
+    rows = [row for r in runs for row in r.rows]
+    if scenario.checks is not None:
+        rows += scenario.checks(plant, runs)
     expected = set(scenario.expect_fail)
     unknown = expected - {r.name for r in rows}
     if unknown:
-        raise InvpendError(f"scenario {scenario.name}: expect_fail names figures its spec does not check: {sorted(unknown)}")
+        raise InvpendError(f"scenario {scenario.name}: expect_fail names rows it does not check: {sorted(unknown)}")
     passed = all(r.passed != (r.name in expected) for r in rows)
-    result = Result(scenario, plant, trace, values, rows, passed, design)
-    if recorder is not None:
-        recorder.summary(_verdict_markdown(result))
-    return result
+    findings = scenario.findings(plant, runs) if scenario.findings else []
+    report = scenario.report(plant, runs) if scenario.report else []
+    for recorder, r in opened:  # now that the whole scenario is judged
+        tail = [f"## scenario verdict: {'PASS' if passed else 'FAIL'}", ""] + [f"- {s}" for s in findings]
+        recorder.summary(_verdict_markdown(r.rows, r.trace) + "\n\n" + "\n".join(tail))
+    return Result(scenario, plant, runs, rows, passed, findings, report)
 
 
 def _format_value(row: Row) -> str:
-    if row.name == "completed":
+    if row.name.endswith("completed"):
         return "yes" if row.value == 1.0 else "no"
     if not math.isfinite(row.value):
         return "never" if row.unit == "s" else "n/a"
     return f"{row.value:.4g} {row.unit}".strip()
 
 
-def _about_markdown(sc: Scenario, plant: Plant, limit: float, design: list[str]) -> str:
+def _format_limit(row: Row) -> str:
+    if row.limit is None:
+        return ""
+    if row.name.endswith("completed"):
+        return "yes"
+    return f"{'≥' if row.at_least else '≤'} {row.limit:g} {row.unit}".strip()
+
+
+def _about_markdown(sc: Scenario, plant: Plant, limit: float, design: list[str], label: str = "") -> str:
     """What ran: the scenario, the plant file, the loop and the design."""
-    lines = [f"# {sc.name}", "", sc.summary, "",
+    title = f"{sc.name} — {label}" if label else sc.name
+    lines = [f"# {title}", "", sc.summary, "",
              f"- plant: {plant.name}" + (f" (`{plant.path}`)" if plant.path else ""),
              f"- run: {sc.duration:g} s at {1 / sc.control_period:g} Hz, |u| ≤ {limit:g}, seed {sc.seed}"]
     if design:
@@ -203,45 +305,47 @@ def _about_markdown(sc: Scenario, plant: Plant, limit: float, design: list[str])
     return "\n".join(lines)
 
 
-def _verdict_markdown(result: Result) -> str:
-    """The verdict table, for the recording's summary."""
-    sc, trace = result.scenario, result.trace
+def _verdict_markdown(rows: list[Row], trace: Trace) -> str:
+    """A run's rows as a markdown table, for its recording's summary."""
     lines = []
     if trace.stop_reason:
         lines += [f"**stopped early** at t = {trace.t[-1]:.3f} s: {trace.stop_reason}", ""]
-    lines += ["## verdict: " + ("PASS" if result.passed else "FAIL"), "", "| metric | value | limit | result |", "|---|---|---|---|"]
-    for row in result.rows:
-        limit = "" if row.limit is None else ("yes" if row.name == "completed" else f"≤ {row.limit:g} {row.unit}")
+    lines += ["## metrics", "", "| metric | value | limit | result |", "|---|---|---|---|"]
+    for row in rows:
         verdict = "info" if row.limit is None else ("pass" if row.passed else "FAIL")
-        lines.append(f"| {row.name} | {_format_value(row)} | {limit} | {verdict} |")
-    if sc.expect_fail:
-        lines += ["", f"This scenario reproduces a failure: {', '.join(sc.expect_fail)} must fail."]
+        lines.append(f"| {row.name} | {_format_value(row)} | {_format_limit(row)} | {verdict} |")
     return "\n".join(lines)
 
 
 def print_result(result: Result, out=None) -> None:
-    """The verdict table and the design, as the command line prints them."""
+    """The design, the verdict table and the findings, as the command line prints them."""
     out = sys.stdout if out is None else out
-    sc, trace = result.scenario, result.trace
+    sc = result.scenario
+    first = result.runs[0]
     print(f"{sc.name}: {sc.summary}", file=out)
-    print(f"plant: {result.plant.name}; {sc.duration:g} s at {1 / sc.control_period:g} Hz, "
-          f"|u| ≤ {trace.input_limit:g} {'V' if result.plant.motor else ''}".rstrip(), file=out)
-    for line in result.design:
-        print(f"  {line}", file=out)
-    if trace.stop_reason:
-        print(f"stopped early at t = {trace.t[-1]:.3f} s: {trace.stop_reason}", file=out)
-    print(f"{'metric':<24}{'value':>12}  {'limit':>10}  result", file=out)
+    print(f"plant: {result.plant.name}; {sc.duration:g} s at {1 / first.scenario.control_period:g} Hz, "
+          f"|u| ≤ {first.trace.input_limit:g} {'V' if result.plant.motor else ''}".rstrip(), file=out)
+    same_design = all(r.design == first.design for r in result.runs)
+    for i, r in enumerate(result.runs):
+        prefix = f"  [{r.label}] " if r.label and not same_design else "  "
+        for line in r.design if (i == 0 or not same_design) else ():
+            print(f"{prefix}{line}", file=out)
+        prefix = f"  [{r.label}] " if r.label else "  "
+        if r.trace.stop_reason:
+            print(f"{prefix}stopped early at t = {r.trace.t[-1]:.3f} s: {r.trace.stop_reason}", file=out)
+    for line in result.report:
+        print(line, file=out)
+    width = max(24, *(len(r.name) + 2 for r in result.rows))
+    print(f"{'metric':<{width}}{'value':>12}  {'limit':>12}  result", file=out)
     for row in result.rows:
-        if row.limit is None:
-            limit, verdict = "", "info"
-        else:
-            limit = ("yes" if row.name == "completed" else f"≤ {row.limit:g} {row.unit}".strip())
-            verdict = "pass" if row.passed else "FAIL"
-            if row.name in sc.expect_fail:
-                verdict += " (expected)" if not row.passed else " (was expected to fail)"
-        print(f"{row.name:<24}{_format_value(row):>12}  {limit:>10}  {verdict}", file=out)
+        verdict = "info" if row.limit is None else ("pass" if row.passed else "FAIL")
+        if row.name in sc.expect_fail:
+            verdict += " (expected)" if not row.passed else " (was expected to fail)"
+        print(f"{row.name:<{width}}{_format_value(row):>12}  {_format_limit(row):>12}  {verdict}", file=out)
     if sc.expect_fail:
         print(f"this scenario reproduces a failure: {', '.join(sc.expect_fail)} must fail", file=out)
+    for sentence in result.findings:
+        print(f"finding: {sentence}", file=out)
     print(f"verdict: {'PASS' if result.passed else 'FAIL'}", file=out)
 
 
@@ -270,9 +374,18 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, help="simulated time [s]")
     parser.add_argument("--seed", type=int, help="seed of the sensor noise")
     parser.add_argument("--json", metavar="PATH", help="also write the verdict as JSON ('-' for stdout)")
-    parser.add_argument("--rrd", metavar="PATH", help="record the run to a Rerun .rrd file")
+    parser.add_argument("--rrd", metavar="PATH",
+                        help="record the run to a Rerun .rrd file (one file per variant: PATH-LABEL.rrd)")
     parser.add_argument("--force", action="store_true", help="overwrite an existing --rrd file")
     parser.add_argument("--rrd-every", type=int, default=1, metavar="N", help="record every N-th sample (thinning)")
+
+
+def _rrd_path(path: str, label: str, single: bool) -> Path:
+    p = Path(path)
+    if single or not label:
+        return p
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
+    return p.with_name(f"{p.stem}-{safe}{p.suffix or '.rrd'}")
 
 
 def run_from_args(scenario: Scenario, args) -> int:
@@ -286,13 +399,21 @@ def run_from_args(scenario: Scenario, args) -> int:
         changes["seed"] = args.seed
     scenario = replace(scenario, **changes)
     plant = load_plant(args.plant) if args.plant else None
-    if args.rrd:
-        from invpend.record import Recorder  # rerun is imported only when recording
+    with contextlib.ExitStack() as stack:
+        recorders = None
+        if args.rrd:
+            from invpend.record import Recorder  # rerun is imported only when recording
 
-        with Recorder(args.rrd, overwrite=args.force, every=args.rrd_every) as recorder:
-            result = run(scenario=scenario, plant=plant, recorder=recorder)
-    else:
-        result = run(scenario=scenario, plant=plant)
+            labels = [v.label for v in scenario.variants] or [""]
+            single = len(labels) == 1
+            # Check every path before running anything, so a refusal loses nothing.
+            made = {label: Recorder(_rrd_path(args.rrd, label, single), overwrite=args.force, every=args.rrd_every)
+                    for label in labels}
+
+            def recorders(label):
+                return stack.enter_context(made[label])
+
+        result = run(scenario=scenario, plant=plant, recorders=recorders)
     if args.json == "-":
         print(json.dumps(result.to_json(), indent=2))
     else:

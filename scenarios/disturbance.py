@@ -1,0 +1,48 @@
+"""Taps on the pendulum and pushes on the cart while it balances.
+
+Seed 000's final pole set balances the IP01 (full state, |u| ≤ 3.5 V)
+while, at t = 1 and 4 s, the pendulum gets a 10 ms tap of ±1 N·m, at 7 s a 20 ms one, and,
+at t = 10 s, the cart a 50 ms push of 10 N. For each: the peak deflection,
+and how long until |θ| is back within 0.01 rad (at most 2 s).
+"""
+
+from invpend.checks import Recovery
+from invpend.metrics import Spec
+from invpend.recipes import PolePlacement
+from invpend.scenario import Scenario, main
+from invpend.seeds import POLES_FINAL, SEED000_VOLTAGE
+from invpend.sim import Disturbance
+
+CHECK = Recovery(band=0.01, within=2.0)
+
+
+def findings(plant, runs):
+    rows = CHECK(plant, runs)
+    peaks = [r.value for r in rows if r.name.endswith("peak |θ|")]
+    times = [r.value for r in rows if "back within" in r.name]
+    return [
+        f"Each tap or push is absorbed: the pendulum swings out at most {max(peaks):.3f} rad and is back within "
+        f"0.01 rad after at most {max(times):.2f} s."
+    ]
+
+
+SCENARIO = Scenario(
+    name="disturbance",
+    summary="taps on the pendulum (±1 N·m, 10-20 ms) and a 10 N push on the cart while balancing: peak and recovery",
+    plant="quanser_ip01",
+    duration=13.0,
+    controller=PolePlacement(POLES_FINAL),
+    input_limit=SEED000_VOLTAGE,
+    disturbances=(
+        Disturbance(1.0, 0.01, torque=1.0),
+        Disturbance(4.0, 0.01, torque=-1.0),
+        Disturbance(7.0, 0.02, torque=1.0),
+        Disturbance(10.0, 0.05, force=10.0),
+    ),
+    spec=Spec(final_theta=0.01, info=("u_peak_commanded", "saturation_time")),
+    checks=CHECK,
+    findings=findings,
+)
+
+if __name__ == "__main__":
+    main(SCENARIO)

@@ -1,0 +1,111 @@
+"""Seed 000's two modelling mistakes: a controller designed on the wrong model, run on the right physics.
+
+Seed 000 designed on a model with (a) the pendulum inertia about the pivot
+used where the centre-of-mass inertia belongs (m·l² counted twice) and (b)
+the back-EMF force written with Kg instead of Kg². On its rig the
+observer-based controller went unstable, though the filtered derivative
+had balanced (oscillating). Here the final pole set and the observer are
+designed on the correct model, on each mistake alone and on both, and run
+on the MuJoCo physics from measured x and θ (12-bit potentiometers, 3.5 V),
+balancing from 0.05 rad and taking the 0.30 m step at t = 1 s; a last
+variant uses the filtered derivative with both mistakes, as the rig first
+did. The correct design must balance; the mistakes' runs are the finding.
+"""
+
+import numpy as np
+
+from invpend.metrics import Spec
+from invpend.model import linearize
+from invpend.recipes import DirtyDerivativeRecipe, Observer, PolePlacement, Step, design_model, measured_outputs
+from invpend.scenario import Scenario, Variant, main
+from invpend.seeds import (POLES_FINAL, SEED000_DERIVATIVE_TAU, SEED000_OBSERVER_POLES, SEED000_STEP, SEED000_VOLTAGE,
+                           SeedMistakes, rig_potentiometers)
+
+MODELS = {
+    "correct model": SeedMistakes(),
+    "inertia about the pivot": SeedMistakes(inertia_about_pivot=True),
+    "back-EMF with Kg": SeedMistakes(back_emf_kg=True),
+    "both mistakes": SeedMistakes(inertia_about_pivot=True, back_emf_kg=True),
+}
+
+
+def _variant(label, model, derivative=False):
+    estimator = DirtyDerivativeRecipe(SEED000_DERIVATIVE_TAU) if derivative else Observer(SEED000_OBSERVER_POLES, model=model)
+    return Variant(label, {"controller": PolePlacement(POLES_FINAL, model=model), "estimator": estimator},
+                   informative=label != "correct model")
+
+
+def slowest_pole(plant, model, derivative=False) -> float:
+    """Largest real part of the true linear closed loop [1/s] (full state for the derivative)."""
+    A, B = design_model(plant)
+    Aw, Bw = design_model(plant, model)
+    K = PolePlacement(POLES_FINAL, model=model)(plant, 1e-3, 1.0).gain.K
+    if derivative:
+        return float(np.linalg.eigvals(A - B @ K).real.max())
+    from invpend.design import observer
+
+    C = measured_outputs()
+    L = observer(Aw, C, SEED000_OBSERVER_POLES).L
+    closed = np.block([[A, -B @ K], [L @ C, Aw - Bw @ K - L @ C]])
+    return float(np.linalg.eigvals(closed).real.max())
+
+
+def _held(run) -> bool:
+    return run.trace.completed and run.values["final_theta"] < 0.05
+
+
+def findings(plant, runs):
+    out = []
+    for run in runs[1:]:
+        model = MODELS[run.label.replace(", derivative", "")]
+        derivative = run.label.endswith("derivative")
+        pole = slowest_pole(plant, model, derivative)
+        how = "the filtered derivative" if derivative else "the observer"
+        name = run.label[0].upper() + run.label[1:]
+        if _held(run):
+            out.append(f"{name}, with {how}: still balances (slowest closed-loop pole {pole:+.2f} 1/s).")
+        elif pole > 0:
+            out.append(f"{name}, with {how}: unstable — the real closed loop has a pole at {pole:+.2f} 1/s "
+                       f"({run.trace.stop_reason or 'it does not settle'}).")
+        else:
+            out.append(f"{name}, with {how}: fails ({run.trace.stop_reason or 'it does not settle'}) — its closed loop is "
+                       f"barely stable (slowest pole {pole:+.2f} 1/s) and the 3.5 V clamp and the step take it over the edge.")
+    alone = {r.label: _held(r) for r in runs[1:3]}
+    culprits = [label for label, held in alone.items() if not held]
+    if culprits:
+        out.append(f"Alone, only “{', '.join(culprits)}” explains the instability seed 000 met with its observer.")
+    else:
+        out.append("Neither mistake alone destabilises this loop.")
+    return out
+
+
+def report(plant, runs):
+    A, _ = linearize(plant)
+    lines = ["closed loop of the real plant under each design (linear, observer-based unless noted):"]
+    for run in runs:
+        model = MODELS[run.label.replace(", derivative", "")]
+        pole = slowest_pole(plant, model, run.label.endswith("derivative"))
+        lines.append(f"  {run.label:<34} slowest pole {pole:+.3f} 1/s")
+    return lines
+
+
+SCENARIO = Scenario(
+    name="model_mismatch",
+    summary="seed 000's modelling mistakes (m·l² twice; Kg for Kg²) alone and together, observer-based, on the right physics",
+    plant="quanser_ip01",
+    duration=20.0,
+    x0=(0.0, 0.05, 0.0, 0.0),
+    controller=PolePlacement(POLES_FINAL),
+    sensors=rig_potentiometers,
+    reference=Step(SEED000_STEP, at=1.0),
+    step_time=1.0,
+    input_limit=SEED000_VOLTAGE,
+    spec=Spec(final_theta=0.05, info=("u_peak_commanded", "x_peak")),
+    variants=tuple(_variant(label, model) for label, model in MODELS.items())
+    + (_variant("both mistakes, derivative", MODELS["both mistakes"], derivative=True),),
+    report=report,
+    findings=findings,
+)
+
+if __name__ == "__main__":
+    main(SCENARIO)

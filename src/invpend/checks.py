@@ -1,0 +1,194 @@
+"""Scenario-specific checks: rows computed from a scenario's runs.
+
+Each check is a small frozen dataclass called as ``check(plant, runs) ->
+rows`` (see :class:`invpend.scenario.Scenario`), so scenarios stay plain
+data. Rows come from :meth:`invpend.metrics.Row.bound` (judged) and
+:meth:`invpend.metrics.Row.info` (shown).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from invpend.metrics import Row, recovery, rms
+from invpend.model import dynamics, linearize, operating_point
+from invpend.params import Plant
+
+__all__ = ["EstimatorComparison", "EstimationError", "OpenLoopChecks", "Recovery", "TrackingSteps", "run_named"]
+
+
+def run_named(runs, label: str):
+    """The run with this label."""
+    for r in runs:
+        if r.label == label:
+            return r
+    raise KeyError(label)
+
+
+@dataclass(frozen=True)
+class OpenLoopChecks:
+    """Seed 000, Fig. 7: directions of the open-loop response, and the models against MuJoCo.
+
+    Attributes:
+        window: how long the comparison runs [s].
+        theta_sign: the sign the pendulum's change θ(window) − θ(0) must have.
+        x_sign: the sign the cart's displacement x(window) − x(0) must have.
+        tolerance: largest nonlinear-model difference from MuJoCo [m, rad].
+    """
+
+    window: float = 0.5
+    theta_sign: int = -1
+    x_sign: int = 1
+    tolerance: float = 1e-3
+
+    def models(self, plant: Plant, run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """MuJoCo, nonlinear and linear analytic states at the trace's times within the window."""
+        tr = run.trace
+        keep = tr.t <= self.window + 1e-12
+        t, physics = tr.t[keep], tr.state[keep]
+        u = run.controller.u
+        x0 = physics[0]
+        nonlinear = solve_ivp(lambda _t, s: dynamics(plant, s, u), (0, t[-1]), x0, t_eval=t,
+                              method="Radau" if plant.has_current_state else "DOP853", rtol=1e-10, atol=1e-12).y.T
+        A, B = linearize(plant, "upright")
+        op = operating_point(plant, "upright")
+        linear = solve_ivp(lambda _t, s: A @ (s - op) + B[:, 0] * u, (0, t[-1]), x0, t_eval=t,
+                           rtol=1e-10, atol=1e-12).y.T
+        return physics, nonlinear, linear
+
+    def __call__(self, plant: Plant, runs) -> list[Row]:
+        physics, nonlinear, linear = self.models(plant, runs[0])
+        w = f"{self.window:g} s"
+        dth = physics[-1, 1] - physics[0, 1]
+        dx = physics[-1, 0] - physics[0, 0]
+        fall = "left (θ decreases)" if self.theta_sign < 0 else "on (θ keeps growing)"
+        cart = "right" if self.x_sign > 0 else "left"
+        return [
+            Row.bound(f"pendulum falls {fall}: θ({w}) − θ(0)", dth, 0.0, "rad", at_least=self.theta_sign > 0),
+            Row.bound(f"cart moves {cart}: x({w}) − x(0)", dx, 0.0, "m", at_least=self.x_sign > 0),
+            Row.bound(f"nonlinear model vs MuJoCo: max |Δθ| over {w}", np.abs(nonlinear[:, 1] - physics[:, 1]).max(),
+                      self.tolerance, "rad"),
+            Row.bound(f"nonlinear model vs MuJoCo: max |Δx| over {w}", np.abs(nonlinear[:, 0] - physics[:, 0]).max(),
+                      self.tolerance, "m"),
+            Row.info(f"linear model vs MuJoCo: max |Δθ| over {w}", np.abs(linear[:, 1] - physics[:, 1]).max(), "rad"),
+            Row.info(f"linear model vs MuJoCo: max |Δx| over {w}", np.abs(linear[:, 0] - physics[:, 0]).max(), "m"),
+        ]
+
+
+def _estimation_errors(run, after: float) -> np.ndarray:
+    """RMS of estimate − true for x, θ, ẋ, θ̇ after ``after`` seconds."""
+    tr = run.trace
+    keep = tr.t >= after
+    err = tr.estimate[keep, :4] - tr.state[keep, :4]
+    return np.array([rms(err[:, j]) for j in range(4)])
+
+
+_STATE = (("x", "m"), ("θ", "rad"), ("dx/dt", "m/s"), ("dθ/dt", "rad/s"))
+
+
+@dataclass(frozen=True)
+class EstimationError:
+    """RMS estimation error of each state after the initial transient (informative rows).
+
+    Attributes:
+        after: ignore the first ``after`` seconds [s].
+    """
+
+    after: float = 0.5
+
+    def __call__(self, plant: Plant, runs) -> list[Row]:
+        rows = []
+        for run in runs:
+            prefix = f"{run.label}: " if run.label else ""
+            for (name, unit), value in zip(_STATE, _estimation_errors(run, self.after)):
+                rows.append(Row.info(f"{prefix}RMS error of {name} estimate", value, unit))
+        return rows
+
+
+@dataclass(frozen=True)
+class EstimatorComparison:
+    """The RMS velocity errors of one estimator against another's, on the same noise.
+
+    Passes when ``better``'s RMS error of both velocities is below ``worse``'s.
+    """
+
+    better: str
+    worse: str
+    after: float = 0.5
+
+    def __call__(self, plant: Plant, runs) -> list[Row]:
+        good = _estimation_errors(run_named(runs, self.better), self.after)
+        bad = _estimation_errors(run_named(runs, self.worse), self.after)
+        rows = EstimationError(self.after)(plant, [run_named(runs, self.better), run_named(runs, self.worse)])
+        for j in (2, 3):
+            name, unit = _STATE[j]
+            rows.append(Row.bound(f"RMS {name} error, {self.better} / {self.worse}", good[j] / bad[j], 1.0))
+        return rows
+
+
+@dataclass(frozen=True)
+class Recovery:
+    """Peak deflection and recovery time after each disturbance of the first run.
+
+    Attributes:
+        band: |θ| below which the pendulum counts as recovered [rad].
+        within: largest recovery time allowed [s].
+    """
+
+    band: float = 0.01
+    within: float = 2.0
+
+    def __call__(self, plant: Plant, runs) -> list[Row]:
+        run = runs[0]
+        tr = run.trace
+        starts = sorted(d.time for d in run.scenario.disturbances)
+        ends = starts[1:] + [float(tr.t[-1]) + tr.control_period]
+        rows = []
+        for d, end in zip(sorted(run.scenario.disturbances, key=lambda d: d.time), ends):
+            what = f"{d.torque:+g} N·m tap" if d.torque else f"{d.force:+g} N push"
+            peak_th, rec_th = recovery(tr.t, tr.state[:, 1], d.time, end, self.band)
+            peak_x, _ = recovery(tr.t, tr.state[:, 0], d.time, end, math.inf)
+            rows += [
+                Row.info(f"t = {d.time:g} s {what}: peak |θ|", peak_th, "rad"),
+                Row.info(f"t = {d.time:g} s {what}: peak |x|", peak_x, "m"),
+                Row.bound(f"t = {d.time:g} s {what}: back within {self.band:g} rad after", rec_th, self.within, "s"),
+            ]
+        return rows
+
+
+@dataclass(frozen=True)
+class TrackingSteps:
+    """Steady-state error at the end of each constant stretch of the reference, and the track.
+
+    Attributes:
+        tail: length of the window before each reference change that defines
+            the steady state [s].
+        tolerance: largest |x − r| there, as a fraction of the reference step.
+    """
+
+    tail: float = 0.5
+    tolerance: float = 0.02
+
+    def __call__(self, plant: Plant, runs) -> list[Row]:
+        tr = runs[0].trace
+        r = tr.reference
+        changes = np.flatnonzero(np.diff(r) != 0) + 1
+        bounds = list(changes) + [len(r)]
+        rows = []
+        for start, stop in zip([0] + list(changes), bounds):
+            if tr.t[stop - 1] - tr.t[start] < 2 * self.tail:
+                continue
+            window = (tr.t >= tr.t[stop - 1] - self.tail) & (np.arange(len(r)) < stop) & (np.arange(len(r)) >= start)
+            step = abs(r[start] - r[start - 1]) if start > 0 else abs(r[start])
+            if step == 0:
+                continue
+            err = np.abs(tr.state[window, 0] - r[window]).mean() / step
+            rows.append(Row.bound(f"r = {r[start]:+.2f} m until t = {tr.t[stop - 1]:.1f} s: |x − r| / step", err,
+                                  self.tolerance))
+        half = plant.cart.travel / 2
+        rows.append(Row.bound("largest |x| / (travel/2)", np.abs(tr.state[:, 0]).max() / half, 1.0))
+        return rows
