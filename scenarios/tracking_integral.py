@@ -27,8 +27,11 @@ def _stretch_errors(plant, run):
 
 def findings(plant, runs):
     rows = _stretch_errors(plant, runs[0])
+    pushed = [r.value for r in _stretch_errors(plant, runs[1]) if float(r.name.split("t = ")[1].split(" s")[0]) > 22]
+    if not rows or not pushed:
+        return ["The run is too short to judge the tracking after the push (it begins at t = 21.5 s)."]
     worst = max(rows, key=lambda r: r.value)
-    plain = max(r.value for r in _stretch_errors(plant, runs[1])[4:])
+    plain = max(pushed)
     return [
         f"With integral action the cart ends every stretch within {100 * worst.value:.2g} % of the step "
         f"({worst.name.split(':')[0]} is the worst), also after the constant 4 N push began at t = 21.5 s; "
