@@ -15,16 +15,6 @@ from invpend.sim import StopRules
 CHECKS = OpenLoopChecks(window=0.5, theta_sign=-1, x_sign=+1)
 
 
-def findings(plant, runs):
-    physics, nonlinear, linear = CHECKS.models(plant, runs[0])
-    return [
-        f"After 0.5 s of 1 V the pendulum has fallen to θ = {physics[-1, 1]:+.3f} rad (to the left) and the cart has "
-        f"moved {physics[-1, 0]:+.3f} m (to the right), as seed 000 reports.",
-        f"The nonlinear model stays within {abs(nonlinear[:, 1] - physics[:, 1]).max():.1e} rad of MuJoCo; the linear "
-        f"one drifts {abs(linear[:, 1] - physics[:, 1]).max():.1e} rad away as the angle grows.",
-    ]
-
-
 SCENARIO = Scenario(
     name="open_loop_step",
     summary="seed 000 Fig. 7: 1 V step from rest — pendulum falls left, cart moves right; models vs MuJoCo",
@@ -35,7 +25,7 @@ SCENARIO = Scenario(
     stop=StopRules(fall_angle=None),
     spec=Spec(info=()),
     checks=CHECKS,
-    findings=findings,
+    findings=CHECKS.findings,
 )
 
 if __name__ == "__main__":

@@ -17,16 +17,6 @@ from invpend.sim import StopRules
 CHECKS = OpenLoopChecks(window=0.5, theta_sign=+1, x_sign=-1)
 
 
-def findings(plant, runs):
-    physics, nonlinear, linear = CHECKS.models(plant, runs[0])
-    return [
-        f"Released at 10°, after 0.5 s the pendulum has fallen on to θ = {physics[-1, 1]:+.3f} rad and the cart has "
-        f"moved {physics[-1, 0]:+.4f} m (to the left), as seed 000 reports.",
-        f"The nonlinear model stays within {abs(nonlinear[:, 1] - physics[:, 1]).max():.1e} rad of MuJoCo; the linear "
-        f"one drifts {abs(linear[:, 1] - physics[:, 1]).max():.1e} rad away.",
-    ]
-
-
 SCENARIO = Scenario(
     name="open_loop_tilt",
     summary="seed 000 Fig. 7: released at 10°, no input — pendulum keeps falling, cart moves left; models vs MuJoCo",
@@ -38,7 +28,7 @@ SCENARIO = Scenario(
     stop=StopRules(fall_angle=None),
     spec=Spec(info=()),
     checks=CHECKS,
-    findings=findings,
+    findings=CHECKS.findings,
 )
 
 if __name__ == "__main__":

@@ -60,6 +60,19 @@ class OpenLoopChecks:
                            rtol=1e-10, atol=1e-12).y.T
         return physics, nonlinear, linear
 
+    def findings(self, plant: Plant, runs) -> list[str]:
+        """The directions and the model agreement in two sentences."""
+        physics, nonlinear, linear = self.models(plant, runs[0])
+        dth, dx = physics[-1, 1] - physics[0, 1], physics[-1, 0] - physics[0, 0]
+        side = "to the left" if dth < 0 else "on, the way it leant"
+        as_seed = dth * self.theta_sign > 0 and dx * self.x_sign > 0
+        return [
+            f"After {self.window:g} s the pendulum has fallen {side} (θ {dth:+.3f} rad) and the cart has moved "
+            f"{'right' if dx > 0 else 'left'} ({dx:+.4f} m), {'as' if as_seed else 'not as'} seed 000 reports.",
+            f"The nonlinear model stays within {abs(nonlinear[:, 1] - physics[:, 1]).max():.1e} rad of MuJoCo; the "
+            f"linear one drifts {abs(linear[:, 1] - physics[:, 1]).max():.1e} rad away as the angle grows.",
+        ]
+
     def __call__(self, plant: Plant, runs) -> list[Row]:
         physics, nonlinear, linear = self.models(plant, runs[0])
         w = f"{self.window:g} s"
