@@ -13,6 +13,7 @@ from invpend.scenario import load_scenario, run, scenario_names
 CATALOGUE = {
     "open_loop_step", "open_loop_tilt", "pole_placement_slow", "pole_placement", "pole_placement_rig", "observer",
     "lqr_balance", "kalman_balance", "tracking_integral", "disturbance", "model_mismatch", "sampling_and_delay",
+    "swingup", "swingup_observer",
 }
 
 
@@ -117,6 +118,36 @@ def test_sampling_and_delay_finds_where_it_breaks(results):
     assert all(held[f"1 kHz + {d} ms delay"] for d in (1, 2, 5))
     assert not held["1 kHz + 150 ms delay"]
     assert "it breaks at" in result.findings[0] and "it breaks with" in result.findings[1]
+
+
+def _swingup_rows(result):
+    return {r.name: r.value for r in result.rows}
+
+
+@pytest.mark.parametrize("name", ["swingup", "swingup_observer"])
+def test_swingup_on_quanser_within_its_limits(results, name):
+    """Caught by 10 s, balanced 5 s later, inside the track, 48+ of 50 random starts (here: the count)."""
+    result = results[name]
+    r = _swingup_rows(result)
+    assert r["caught (last switch to balance) at"] <= 10.0
+    assert r["max |θ| from 5 s after the catch"] < 0.05 and r["max |x| from 5 s after the catch"] < 0.05
+    assert r["largest |x| / (travel/2)"] < 0.9  # no end-stop contact, with margin
+    assert np.abs(result.trace.u_applied).max() <= result.plant.input_limit
+    print(f"{name}: {r['random hanging starts caught (of 50)']:.0f} of 50 random hanging starts caught")
+    assert r["random hanging starts caught (of 50)"] >= 48
+    assert result.trace.state[:, 1].min() < 0.5 < np.pi - 0.3 < result.trace.state[0, 1]  # it really came up
+
+
+def test_swingup_on_the_other_shipped_plants():
+    """usp_lasi swings up; ifam_lqr's long pendulum cannot within its (assumed) track, and says why."""
+    from invpend import load_plant
+
+    scenario = replace(load_scenario("swingup"), checks=replace(load_scenario("swingup").checks, campaign=5, required=5))
+    lasi = run(scenario=scenario, plant=load_plant("usp_lasi"))
+    assert lasi.passed
+    ifam = run(scenario=scenario, plant=load_plant("ifam_lqr"))
+    assert not ifam.passed
+    assert "track budget" in ifam.findings[0] and "of the 0.88 J it needs" in ifam.findings[0]
 
 
 @pytest.mark.parametrize("name", sorted(CATALOGUE))

@@ -205,3 +205,106 @@ class TrackingSteps:
         half = plant.cart.travel / 2
         rows.append(Row.bound("largest |x| / (travel/2)", np.abs(tr.state[:, 0]).max() / half, 1.0))
         return rows
+
+
+@dataclass(frozen=True)
+class SwingUpChecks:
+    """Swing-up and catch: caught in time, balanced after, inside the track and the input limit.
+
+    Also runs a campaign of random hanging starts (θ within ``spread`` of
+    hanging, θ̇ within ±1 rad/s, x within ±0.1 m; the scenario's sensors
+    and estimator, a fresh noise seed each) and counts those caught with the
+    same margins.
+
+    Attributes:
+        deadline: caught (last switch to balance) by this time [s].
+        settle: after the catch, within this long [s] ...
+        angle, position: ... |θ| and |x| stay below these [rad, m].
+        margin: largest |x| as a fraction of the half-travel [-].
+        campaign: number of random starts; 0 for none.
+        required: how many of them must be caught.
+        spread: half-width of the random hanging angle [rad].
+        seed: seed of the random starts.
+    """
+
+    deadline: float = 10.0
+    settle: float = 5.0
+    angle: float = 0.05
+    position: float = 0.05
+    margin: float = 0.9
+    campaign: int = 50
+    required: int = 48
+    spread: float = 0.3
+    seed: int = 2026
+
+    def catch_time(self, trace) -> float:
+        """Time of the last switch into balance [s], inf if the run does not end balancing."""
+        switches = [e for e in trace.events if e[1] == "mode"]
+        if not switches or not switches[-1][2].endswith("balance"):
+            return math.inf
+        return switches[-1][0]
+
+    def caught(self, plant: Plant, trace) -> bool:
+        """Whether a run meets every margin."""
+        t_catch = self.catch_time(trace)
+        if not trace.completed or t_catch > self.deadline:
+            return False
+        after = trace.t >= t_catch + self.settle
+        wrapped = (trace.state[after, 1] + math.pi) % (2 * math.pi) - math.pi
+        return bool(after.any() and np.abs(wrapped).max() < self.angle and np.abs(trace.state[after, 0]).max() < self.position
+                    and np.abs(trace.state[:, 0]).max() < self.margin * plant.cart.travel / 2)
+
+    def starts(self) -> list[tuple[float, float, float, float]]:
+        rng = np.random.default_rng(self.seed)
+        return [(rng.uniform(-0.1, 0.1), math.pi + rng.uniform(-self.spread, self.spread), 0.0, rng.uniform(-1.0, 1.0))
+                for _ in range(self.campaign)]
+
+    def run_campaign(self, plant: Plant, scenario) -> list[bool]:
+        """Each random start, run as the scenario runs: caught or not."""
+        from dataclasses import replace
+
+        from invpend.scenario import simulate
+
+        return [self.caught(plant, simulate(replace(scenario, x0=x0, seed=self.seed + i), plant)[0])
+                for i, x0 in enumerate(self.starts())]
+
+    def __call__(self, plant: Plant, runs) -> list[Row]:
+        run = runs[0]
+        tr = run.trace
+        t_catch = self.catch_time(tr)
+        after = tr.t >= t_catch + self.settle
+        wrapped = (tr.state[:, 1] + math.pi) % (2 * math.pi) - math.pi
+        late_th = float(np.abs(wrapped[after]).max()) if after.any() else math.inf
+        late_x = float(np.abs(tr.state[after, 0]).max()) if after.any() else math.inf
+        half = plant.cart.travel / 2
+        rows = [
+            Row.bound("caught (last switch to balance) at", t_catch, self.deadline, "s"),
+            Row.bound(f"max |θ| from {self.settle:g} s after the catch", late_th, self.angle, "rad"),
+            Row.bound(f"max |x| from {self.settle:g} s after the catch", late_x, self.position, "m"),
+            Row.bound("largest |x| / (travel/2)", np.abs(tr.state[:, 0]).max() / half, self.margin),
+            Row.bound("largest |u| applied / limit", np.abs(tr.u_applied).max() / tr.input_limit, 1.0),
+        ]
+        if self.campaign:
+            caught = self.run_campaign(plant, run.scenario)
+            rows.append(Row.bound(f"random hanging starts caught (of {self.campaign})", sum(caught), self.required,
+                                  at_least=True))
+        return rows
+
+    def diagnosis(self, plant: Plant, run) -> str:
+        """Why a swing-up did not make it: the energy, force or track budget."""
+        from invpend.swingup import pendulum_energy
+
+        tr = run.trace
+        need = 2 * plant.pendulum.mass * plant.gravity * plant.pendulum.com_distance
+        reached = (float(np.max(pendulum_energy(plant, tr.state[:, 1], tr.state[:, 3]))) + need) / need
+        swing = getattr(run.controller, "modes", {}).get("swing")
+        guard = swing.guard_steps / max(1, swing.steps) if swing is not None else 0.0
+        saturated = float(tr.saturated.mean())
+        if guard > 0.2:
+            budget = (f"track budget: the track guard braked the cart {100 * guard:.0f} % of the time to keep it within "
+                      f"{swing.x_soft:.2f} m of the centre")
+        elif saturated > 0.3:
+            budget = f"force budget: the input was at its limit {100 * saturated:.0f} % of the time"
+        else:
+            budget = "energy budget: the pumping could not add energy faster than the losses"
+        return (f"the swing reached {100 * min(reached, 9.99):.0f} % of the {need:.2f} J it needs to reach the top; {budget}")

@@ -13,7 +13,7 @@ import numpy as np
 
 from invpend.design import Estimator
 
-__all__ = ["DirtyDerivative", "LinearObserver"]
+__all__ = ["DirtyDerivative", "LinearObserver", "NonlinearObserver"]
 
 
 class DirtyDerivative:
@@ -157,3 +157,45 @@ class LinearObserver:
             return (np.add(dev, x0, out=out) if offset else dev), u
 
         return step_with_feedback
+
+
+class NonlinearObserver:
+    """Observer on the nonlinear model: valid at any angle, across swing-up and balance.
+
+    Predicts with the analytic dynamics over one period (two Euler half
+    steps, ``f`` of :func:`invpend.model.dynamics`), then corrects with a
+    constant gain in the current form, the angle innovation wrapped to
+    (−π, π] so a potentiometer's wrap or many turns do not upset it:
+    ``x̄ = x̂ + ∫f``, ``x̂ = x̄ + L·(y − C·x̄)``.
+
+    Args:
+        plant: the model (four-state: inductance neglected).
+        L: correction gain (4×2), e.g. :func:`invpend.design.observer` with dt.
+        dt: sample period [s].
+        initial: the first prediction (absolute state); default hanging at rest.
+    """
+
+    def __init__(self, plant, L: np.ndarray, dt: float, initial=None):
+        from invpend.model import dynamics  # a pure function of (plant, x, u)
+
+        self._f = dynamics
+        self.plant = plant
+        self.L = np.asarray(L, float)
+        self.dt = dt
+        self._initial = np.array([0.0, math.pi, 0.0, 0.0] if initial is None else initial, float)
+        self.reset()
+
+    def reset(self) -> None:
+        self._x = None
+
+    def step(self, y, u_prev: float) -> np.ndarray:
+        if self._x is None:
+            bar = self._initial.copy()
+        else:
+            h = 0.5 * self.dt
+            bar = self._x
+            for _ in range(2):
+                bar = bar + h * self._f(self.plant, bar, u_prev)
+        innovation = np.array([y[0] - bar[0], (y[1] - bar[1] + math.pi) % (2 * math.pi) - math.pi])
+        self._x = bar + self.L @ innovation
+        return self._x

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from invpend import design
-from invpend.controllers import IntegralTracking, OpenLoop, StateFeedbackControl
-from invpend.estimators import DirtyDerivative, LinearObserver
+from invpend.controllers import IntegralTracking, OpenLoop, StateFeedbackControl, Switching
+from invpend.estimators import DirtyDerivative, LinearObserver, NonlinearObserver
 from invpend.model import linearize
 from invpend.params import Plant
 
@@ -37,6 +37,8 @@ __all__ = [
     "PolePlacement",
     "SquareWave",
     "Step",
+    "SwingUp",
+    "SwingUpObserver",
     "design_model",
     "measured_outputs",
 ]
@@ -165,6 +167,48 @@ class Kalman:
         G = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
         Qn = np.diag((np.asarray(self.acceleration_noise) * dt) ** 2)
         return LinearObserver(design.kalman(A, G, measured_outputs(), Qn, np.diag(noise), B=B, dt=dt))
+
+
+@dataclass(frozen=True)
+class SwingUp:
+    """Energy swing-up, then a catch into LQR balance, and back if it falls.
+
+    See :mod:`invpend.swingup`. The balancing LQR has ``Q = diag(q)``,
+    ``R = r``; the catch region is ``catch_level`` times the largest LQR
+    level set on which |K·e| stays within the input limit.
+    """
+
+    q: tuple[float, ...] = (10.0, 10.0, 1.0, 1.0)
+    r: float = 1.0
+    catch_level: float = 2.0
+    energy_margin: float = 0.05
+    accel_fraction: float = 0.5
+
+    def __call__(self, plant: Plant, dt: float, limit: float) -> Switching:
+        from invpend.swingup import EnergySwingUp, LyapunovCatch, WrappedFeedback
+
+        A, B = design_model(plant)
+        gain = design.lqr(A, B, np.diag(self.q), self.r)
+        swing = EnergySwingUp(plant, limit, energy_margin=self.energy_margin, accel_fraction=self.accel_fraction)
+        rule = LyapunovCatch(gain, limit, level=self.catch_level)
+        return Switching({"swing": swing, "balance": WrappedFeedback(gain)}, rule, "swing")
+
+
+@dataclass(frozen=True)
+class SwingUpObserver:
+    """A :class:`~invpend.estimators.NonlinearObserver` for swing-up and balance, from x and θ.
+
+    Its constant gain is the discrete observer with error poles ``poles``
+    [1/s] designed at upright; the nonlinear model carries it across every angle.
+    """
+
+    poles: tuple[complex, ...] = (-40.0, -41.0, -42.0, -43.0)
+
+    def __call__(self, plant: Plant, dt: float) -> NonlinearObserver:
+        A, B = design_model(plant)
+        gain = design.observer(A, measured_outputs(), self.poles, B=B, dt=dt)
+        model = plant.with_values({"motor.inductance": 0.0}) if plant.has_current_state else plant
+        return NonlinearObserver(model, gain.L, dt)
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,8 @@ What a recording holds (entity paths; every series carries its name and unit):
 ``rates``              dx/dt true, estimated [m/s]; dθ/dt true, estimated [rad/s]
 ``input/voltage``      u commanded, applied, and the limits ±limit [V]
 ``motor/current``      i [A] (motor plants)
+``pendulum/energy``    E = ½·Jp·θ̇² + m·g·l·(cos θ − 1), true and estimated [J]
+                       (0 upright at rest, −2·m·g·l hanging at rest)
 ``estimation_error``   estimate − true: x [m], θ [rad], dx/dt [m/s], dθ/dt [rad/s]
 ``events``             text log: mode switches, saturation, disturbances, stops, errors
 ``rig/...``            3D scene at ``display_rate``: track and end stops, cart,
@@ -45,6 +47,7 @@ import rerun.blueprint as rrb
 
 from invpend.errors import InvpendError
 from invpend.params import Plant
+from invpend.swingup import pendulum_energy
 
 __all__ = ["Recorder", "TIMELINE"]
 
@@ -70,6 +73,7 @@ def _series_styles(estimated: bool, unit: str) -> dict[str, tuple[list[str], lis
         "input/voltage": ([f"u commanded [{unit}]", f"u applied [{unit}]", f"−limit [{unit}]", f"+limit [{unit}]"],
                           [_EST, _TRUE, _LIMIT, _LIMIT]),
         "motor/current": (["i [A]"], [_TRUE]),
+        "pendulum/energy": (["E true [J]", *(["E estimated [J]"] if e else [])], [_TRUE, *est]),
     }
     if e:
         styles["estimation_error"] = (["x error [m]", "θ error [rad]", "dx/dt error [m/s]", "dθ/dt error [rad/s]"],
@@ -86,6 +90,7 @@ def _blueprint(estimated: bool) -> rrb.Blueprint:
         series("cart position", "cart/position"),
         series("voltage", "input/voltage"),
         series("estimation error", "estimation_error") if estimated else series("rates", "rates"),
+        series("pendulum energy", "pendulum/energy"),
     )
     left = rrb.Vertical(
         rrb.Spatial3DView(origin="rig", name="rig"),
@@ -212,6 +217,10 @@ class Recorder:
         send("input/voltage", trace.u_commanded[rows], trace.u_applied[rows], -limit, limit)
         if trace.plant.motor is not None:
             send("motor/current", trace.current[rows])
+        energy = [pendulum_energy(trace.plant, state[:, 1], state[:, 3])]
+        if est is not None:
+            energy.append(pendulum_energy(trace.plant, est[:, 1], est[:, 3]))
+        send("pendulum/energy", *energy)
         if est is not None:
             send("estimation_error", *(est[:, j] - state[:, j] for j in range(4)))
         self._send_scene(trace, rows)

@@ -213,7 +213,8 @@ def _describe(controller, estimator) -> list[str]:
     return lines
 
 
-def _run_one(sc: Scenario, plant: Plant, label: str, informative: bool, recorder) -> Run:
+def simulate(sc: Scenario, plant: Plant, *, recorder=None, label: str = ""):
+    """Design from ``plant`` and run ``sc`` once: ``(trace, controller, estimator, design lines)``."""
     n = len(plant.state_names)
     x0 = np.zeros(n)
     x0[: len(sc.x0)] = sc.x0[:n]
@@ -231,6 +232,11 @@ def _run_one(sc: Scenario, plant: Plant, label: str, informative: bool, recorder
         reference=sc.reference, control_period=dt, timestep=sc.timestep, input_limit=limit,
         delay=sc.delay, disturbances=sc.disturbances, stop=sc.stop, seed=sc.seed, recorder=recorder,
     )
+    return trace, controller, estimator, design
+
+
+def _run_one(sc: Scenario, plant: Plant, label: str, informative: bool, recorder) -> Run:
+    trace, controller, estimator, design = simulate(sc, plant, recorder=recorder, label=label)
     values = figures(trace, step_time=sc.step_time, pendulum_band_floor=sc.pendulum_band_floor)
     rows = sc.spec.check(values)
     if plant.motor is None:  # a force drive's input is a command, not volts

@@ -265,7 +265,7 @@ def run(
     s = np.empty(n)  # the true state, handed to a full-state controller
     # A linear estimator followed by linear state feedback: one fused product per sample.
     fused = None
-    if hasattr(estimator, "fuse") and hasattr(controller, "affine"):
+    if hasattr(estimator, "fuse") and getattr(controller, "affine", None) is not None:
         fused = estimator.fuse(controller.affine)
     u_prev = 0.0
     reason = None

@@ -1,0 +1,50 @@
+"""Swing-up and catch within the rig's voltage and track limits (seed 002's first control problem).
+
+From hanging at rest, energy shaping (Åström & Furuta) pumps the pendulum
+up while a track guard keeps the cart within 70 % of the half-travel; when
+the state enters the catch region of the balancing LQR (a level set of its
+Riccati solution, twice the largest on which its command stays within the
+voltage limit) the controller switches to balance, and back if the
+pendulum falls again. Full state. Judged: caught by 10 s; from 5 s after
+the catch |θ| < 0.05 rad and |x| < 0.05 m; the cart within 90 % of the
+half-travel; |u| within the plant's own limit; and 48 of 50 random hanging
+starts caught with the same margins. On a plant that cannot do it within
+its limits, the finding says which budget ran out.
+"""
+
+import math
+
+from invpend.checks import SwingUpChecks
+from invpend.metrics import Spec
+from invpend.recipes import SwingUp
+from invpend.scenario import Scenario, main
+from invpend.sim import StopRules
+
+CHECK = SwingUpChecks()
+
+
+def findings(plant, runs):
+    run = runs[0]
+    t_catch = CHECK.catch_time(run.trace)
+    if CHECK.caught(plant, run.trace):
+        turns = len([e for e in run.trace.events if e[1] == "mode"])
+        return [f"From hanging at rest the pendulum is caught at t = {t_catch:.2f} s "
+                f"({turns} mode switch{'es' if turns != 1 else ''}) and balanced within the margins."]
+    return [f"{plant.name} is not swung up within its limits: {CHECK.diagnosis(plant, run)}."]
+
+
+SCENARIO = Scenario(
+    name="swingup",
+    summary="energy swing-up from hanging and LQR catch within the voltage and track limits; 50 random starts",
+    plant="quanser_ip01",
+    duration=15.0,
+    x0=(0.0, math.pi, 0.0, 0.0),
+    controller=SwingUp(),
+    stop=StopRules(fall_angle=None),
+    spec=Spec(info=("u_peak_commanded", "saturation_time")),
+    checks=CHECK,
+    findings=findings,
+)
+
+if __name__ == "__main__":
+    main(SCENARIO)
