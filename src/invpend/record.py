@@ -186,16 +186,21 @@ class Recorder:
         rec.log("rig/cart/pendulum", rr.LineStrips3D([[[0, 0, 0], [0, 0, 2 * l]]], radii=0.006,
                                                       colors=[[230, 153, 26]]), static=True)
 
-    def send(self, trace) -> None:
-        """Send the samples of ``trace`` not sent yet, and its new events."""
+    def send(self, trace, *, final: bool = True) -> None:
+        """Send the samples of ``trace`` not sent yet; with ``final``, also its events.
+
+        Events wait for the final send because one still in progress (a
+        saturation span) may grow in a later chunk.
+        """
         n = len(trace)
         rows = np.arange(self._sent, n)
         rows = rows[rows % self.every == 0]
         self._sent = max(self._sent, n)
         if rows.size:
             self._send_rows(trace, rows)
-        self._send_events(trace.events[self._events_sent:])
-        self._events_sent = len(trace.events)
+        if final:
+            self._send_events(trace.events[self._events_sent:])
+            self._events_sent = len(trace.events)
 
     def _send_rows(self, trace, rows: np.ndarray) -> None:
         rec = self._rec

@@ -369,7 +369,7 @@ def run(
                 mujoco.mj_step(model, data, todo)
                 done += todo
                 if recorder is not None and done < total_steps:
-                    recorder.send(trace_so_far())
+                    recorder.send(trace_so_far(), final=False)
             mujoco.mj_forward(model, data)  # runs the callback once more: the final sample
         except _Stop:
             pass
@@ -386,6 +386,23 @@ def run(
     return trace
 
 
+SATURATION_MERGE = 0.02
+"""Saturation spans closer than this [s] are reported as one event."""
+
+
+def _spans(flags: np.ndarray, merge: int) -> list[tuple[int, int]]:
+    """[start, stop) index spans where ``flags`` is set, gaps shorter than ``merge`` samples bridged."""
+    padded = np.concatenate([[0], flags.astype(np.int8), [0]])
+    edges = np.flatnonzero(np.diff(padded))
+    spans: list[list[int]] = []
+    for a, b in zip(edges[::2], edges[1::2]):
+        if spans and a - spans[-1][1] < merge:
+            spans[-1][1] = b
+        else:
+            spans.append([a, b])
+    return [(a, b) for a, b in spans]
+
+
 def _assemble(plant, times, state, measured, estimate, ref, u_cmd, u_app, count, reason,
               control_period, h, limit, disturbances, controller) -> Trace:
     """Cut the arrays to the samples taken, add the current and the events."""
@@ -400,14 +417,8 @@ def _assemble(plant, times, state, measured, estimate, ref, u_cmd, u_app, count,
         current = (u_app - mot.back_emf_constant * mot.transmission * state[:, 2]) / mot.resistance
     u_cmd = u_cmd[cut]
     saturated = np.abs(u_cmd) > limit
-    events = []
-    edges = np.flatnonzero(np.diff(saturated.astype(np.int8)))
-    if count and saturated[0]:
-        events.append((float(times[0]), "saturation", f"input saturated at ±{limit:g}"))
-    for i in edges:
-        on = saturated[i + 1]
-        events.append((float(times[i + 1]), "saturation",
-                       f"input saturated at ±{limit:g}" if on else "input back within the limit"))
+    events = [(float(times[a]), "saturation", f"input held at its ±{limit:g} limit for {(b - a) * control_period:.3f} s")
+              for a, b in _spans(saturated, merge=round(SATURATION_MERGE / control_period))]
     end = times[count - 1] if count else 0.0
     for dist in disturbances:
         if dist.time <= end:
