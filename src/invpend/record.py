@@ -33,7 +33,7 @@ for the pendulum angle, the cart position, the voltage and the estimation
 error.
 
 What it costs is Rerun's, per call and per row, not per value: a 10 s run
-at 1 kHz records in about 20 ms (``benchmarks/bench_record.py``).
+at 1 kHz adds about 25 ms (``benchmarks/bench_record.py``).
 """
 
 from __future__ import annotations
