@@ -135,6 +135,36 @@ def _cmd_validate(args) -> int:
     return 0 if all(r.agree for r in reports) else 1
 
 
+def _cmd_identify_motor(args) -> int:
+    from invpend.identify import fit_motor, read_bench_csv
+
+    fit = fit_motor(read_bench_csv(args.data), spin_down_tau=args.spin_down_tau, spin_down_from=args.spin_down_from,
+                    inductance=args.inductance)
+    if args.json:
+        def est(e):
+            return {"value": e.value, "stderr": e.stderr, "ci95": [e.low, e.high], "unit": e.unit}
+
+        print(json.dumps({"rows": fit.rows, "resistance": est(fit.resistance),
+                          "back_emf_constant": est(fit.back_emf_constant), "coulomb_friction": est(fit.coulomb),
+                          "viscous_friction": est(fit.viscous), "rotor_inertia": fit.inertia,
+                          "inductance": fit.inductance, "condition": fit.condition, "correlation": fit.correlation,
+                          "residual_rms": fit.residual_rms, "warnings": fit.warnings}, indent=2))
+        return 0
+    print(f"{args.data}: {fit.rows} rows; V = R·i + Ke·ω, residual RMS {fit.residual_rms:.3g} V, "
+          f"condition {fit.condition:.3g}, corr(i, ω) = {fit.correlation:.2f}")
+    print(f"  R  (resistance)        {fit.resistance.text()}")
+    print(f"  Ke (= Kt)              {fit.back_emf_constant.text()}")
+    print(f"  F  (Coulomb friction)  {fit.coulomb.text()}")
+    print(f"  B  (viscous friction)  {fit.viscous.text()}")
+    if fit.inertia is not None:
+        print(f"  J  (rotor inertia)     {fit.inertia:.4g} kg·m² (from the spin-down)")
+    for warning in fit.warnings:
+        print(f"warning: {warning}")
+    print()
+    print(fit.toml(gear_ratio=args.gear_ratio, pinion_radius=args.pinion_radius, voltage_limit=args.voltage_limit), end="")
+    return 0
+
+
 def _cmd_run(args) -> int:
     from invpend.scenario import load_scenario, run_from_args
 
@@ -182,6 +212,19 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("list", help="list the scenarios")
     p.set_defaults(func=_cmd_list)
+
+    p = sub.add_parser("identify", help="identify parameters from measurements")
+    kinds = p.add_subparsers(dest="kind", required=True)
+    m = kinds.add_parser("motor", help="DC motor from steady-state bench rows (CSV: voltage, current, speed)")
+    m.add_argument("data", help="CSV file with columns voltage [V], current [A], speed [rad/s]")
+    m.add_argument("--spin-down-tau", type=float, metavar="S", help="spin-down time to 36.8 %% of the speed [s]")
+    m.add_argument("--spin-down-from", type=float, metavar="W", help="speed the spin-down starts at [rad/s]")
+    m.add_argument("--inductance", type=float, metavar="H", help="measured inductance [H]")
+    m.add_argument("--gear-ratio", type=float, default=1.0, help="for the [motor] block")
+    m.add_argument("--pinion-radius", type=float, help="for the [motor] block [m]")
+    m.add_argument("--voltage-limit", type=float, help="for the [motor] block [V]")
+    m.add_argument("--json", action="store_true")
+    m.set_defaults(func=_cmd_identify_motor)
 
     p = sub.add_parser("plants", help="list the shipped plant files")
     p.set_defaults(func=_cmd_plants)
