@@ -165,6 +165,47 @@ def _cmd_identify_motor(args) -> int:
     return 0
 
 
+def _cmd_identify_plant(args) -> int:
+    from pathlib import Path
+
+    from invpend.fit_plant import fit_plant, read_recording, write_fitted_plant
+
+    plant = load_plant(args.plant)
+    fields, starts = [], {}
+    for item in args.fit:
+        field, sep, start = item.partition("=")
+        fields.append(field.strip())
+        if sep:
+            try:
+                starts[field.strip()] = float(start)
+            except ValueError:
+                raise InvpendError(f"--fit {item!r}: expected FIELD or FIELD=START, e.g. cart.viscous_friction=1.0") from None
+    plant = plant.with_values(starts)
+    out = Path(args.out) if args.out else Path(f"{Path(plant.path).stem if plant.path else 'plant'}-fitted.toml")
+    if out.exists() and not args.force:
+        raise InvpendError(f"{out}: exists; refusing to overwrite it (use --force)")
+    recording = read_recording(args.recording)
+    fit = fit_plant(recording, plant, fields)
+    if plant.path is None:
+        raise InvpendError("identify plant: --plant must name a plant file")
+    write_fitted_plant(fit, Path(plant.path), out, args.recording)
+    if args.json:
+        print(json.dumps({"fields": {f: {"start": s0, "value": v, "ci95": [lo, hi]} for f, s0, v, lo, hi in
+                                     zip(fit.fields, fit.start, fit.value, fit.low, fit.high)},
+                          "residual_before": fit.residual_before, "residual_after": fit.residual_after,
+                          "rms_x": fit.rms_x, "rms_theta": fit.rms_theta, "written": str(out)}, indent=2))
+        return 0
+    print(f"{args.recording}: {len(recording.t)} samples over {recording.t[-1]:g} s; fitting {', '.join(fields)} "
+          f"of {plant.name} by MuJoCo rollouts")
+    print(f"{'field':<28}{'start':>12}{'fitted':>12}   95 % interval")
+    for f, s0, v, lo, hi in zip(fit.fields, fit.start, fit.value, fit.low, fit.high):
+        print(f"{f:<28}{s0:>12.5g}{v:>12.5g}   {lo:.5g} … {hi:.5g}")
+    print(f"residual (RMS, scaled): {fit.residual_before:.3g} before, {fit.residual_after:.3g} after "
+          f"({fit.residual_before / fit.residual_after:.0f}× smaller); misfit x {fit.rms_x:.2g} m, θ {fit.rms_theta:.2g} rad")
+    print(f"wrote {out}")
+    return 0
+
+
 def _cmd_run(args) -> int:
     from invpend.scenario import load_scenario, run_from_args
 
@@ -225,6 +266,15 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--voltage-limit", type=float, help="for the [motor] block [V]")
     m.add_argument("--json", action="store_true")
     m.set_defaults(func=_cmd_identify_motor)
+    q = kinds.add_parser("plant", help="fit plant fields so MuJoCo reproduces a recorded trajectory")
+    q.add_argument("recording", help="CSV (t, voltage, x, theta) or an .rrd written by invpend")
+    q.add_argument("--plant", required=True, help="the starting plant (shipped name or .toml)")
+    q.add_argument("--fit", action="append", required=True, metavar="FIELD[=START]",
+                   help="a plant field to fit, optionally with its first guess (repeatable)")
+    q.add_argument("--out", help="where to write the fitted plant file (default PLANT-fitted.toml)")
+    q.add_argument("--force", action="store_true", help="overwrite --out")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(func=_cmd_identify_plant)
 
     p = sub.add_parser("plants", help="list the shipped plant files")
     p.set_defaults(func=_cmd_plants)

@@ -13,7 +13,7 @@ import numpy as np
 
 from invpend.design import IntegralFeedback, StateFeedback
 
-__all__ = ["IntegralTracking", "OpenLoop", "StateFeedbackControl", "Switching"]
+__all__ = ["IntegralTracking", "OpenLoop", "Playback", "StateFeedbackControl", "Switching"]
 
 
 def _offsets(gain, n: int) -> np.ndarray:
@@ -31,6 +31,21 @@ class OpenLoop:
 
     def step(self, t: float, x, r: float) -> float:
         return self.u
+
+
+class Playback:
+    """No feedback: plays back a recorded input, ``values[k]`` at sample k [V]."""
+
+    def __init__(self, values, period: float):
+        self.values = [float(v) for v in values]
+        self.period = period
+
+    def reset(self) -> None:
+        """No internal state."""
+
+    def step(self, t: float, x, r: float) -> float:
+        k = min(round(t / self.period), len(self.values) - 1)
+        return self.values[k]
 
 
 class StateFeedbackControl:
