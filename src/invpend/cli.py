@@ -206,6 +206,12 @@ def _cmd_identify_plant(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    from invpend.sweep import command
+
+    return command(args)
+
+
 def _cmd_run(args) -> int:
     from invpend.scenario import load_scenario, run_from_args
 
@@ -253,6 +259,20 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("list", help="list the scenarios")
     p.set_defaults(func=_cmd_list)
+
+    p = sub.add_parser("sweep", help="a scenario's controller on perturbed physics: how often its spec holds")
+    p.add_argument("scenario", help="scenario name (see `invpend list`)")
+    p.add_argument("--vary", action="append", default=[], metavar="FIELD=SPEC",
+                   help="a varied plant field: 0.8x..1.2x, 0.1..0.3, ±10%%, ±0.02 or a,b,c (repeatable)")
+    p.add_argument("--grid", action="append", default=[], metavar="FIELD=a..b:n", help="a grid axis (one or two)")
+    p.add_argument("--samples", type=int, default=100, help="random samples (Latin hypercube)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the samples and of their noise")
+    p.add_argument("--plant", help="the nominal plant the controller is designed on (default: the scenario's)")
+    p.add_argument("--duration", type=float, help="simulated time per sample [s]")
+    p.add_argument("--workers", type=int, help="local processes (default: one per core)")
+    p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://scheduler:8786")
+    p.add_argument("--out", help="folder for results.csv, summary.txt, scatter.png, worst.rrd")
+    p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("identify", help="identify parameters from measurements")
     kinds = p.add_subparsers(dest="kind", required=True)

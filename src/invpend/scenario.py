@@ -213,15 +213,21 @@ def _describe(controller, estimator) -> list[str]:
     return lines
 
 
-def simulate(sc: Scenario, plant: Plant, *, recorder=None, label: str = ""):
-    """Design from ``plant`` and run ``sc`` once: ``(trace, controller, estimator, design lines)``."""
+def simulate(sc: Scenario, plant: Plant, *, design_plant: Plant | None = None, recorder=None, label: str = ""):
+    """Run ``sc`` once on ``plant``: ``(trace, controller, estimator, design lines)``.
+
+    The controller and estimator are designed on ``design_plant`` (default:
+    the plant itself) — a sweep designs on the nominal plant and runs on
+    perturbed physics.
+    """
+    design_for = plant if design_plant is None else design_plant
     n = len(plant.state_names)
     x0 = np.zeros(n)
     x0[: len(sc.x0)] = sc.x0[:n]
     dt = sc.control_period
     limit = plant.input_limit if sc.input_limit is None else min(sc.input_limit, plant.input_limit)
-    controller = sc.controller(plant, dt, limit)
-    estimator = None if sc.estimator is None else sc.estimator(plant, dt)
+    controller = sc.controller(design_for, dt, limit)
+    estimator = None if sc.estimator is None else sc.estimator(design_for, dt)
     design = _describe(controller, estimator)
     if recorder is not None:
         recorder.begin(plant, title=f"{sc.name} {label}".strip(), input_limit=limit, estimated=estimator is not None,

@@ -1,0 +1,366 @@
+"""Robustness sweeps: a scenario's controller, designed once on the nominal plant, on perturbed physics.
+
+``invpend sweep SCENARIO --vary FIELD=SPEC ... --samples N`` draws plant
+parameters by Latin hypercube (``scipy.stats.qmc``, seeded), or lays a 1-D
+or 2-D ``--grid``, runs each sample through a ``concurrent.futures``
+executor — a local process pool, or a Dask cluster's executor — and writes
+one CSV row per sample and a summary.
+
+SPEC forms (relative to the nominal value where marked ``x`` or ``%``):
+
+==================  =====================================================
+``0.8x..1.2x``      uniform between 0.8 and 1.2 times the nominal value
+``0.1..0.3``        uniform between two absolute values
+``±10%``            normal, one sigma 10 % of the nominal value
+``±0.02``           normal, one sigma 0.02 (absolute)
+``0.1,0.2,0.4``     one of the listed values
+==================  =====================================================
+
+Each sample gets its own noise seed, ``seed + index``, so a sweep is
+reproducible and the same whether run locally or on a cluster.
+"""
+
+from __future__ import annotations
+
+import csv
+import functools
+import math
+import re
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+from scipy.stats import qmc
+
+from invpend.errors import InvpendError
+from invpend.params import Plant, load_plant
+
+__all__ = ["Dimension", "Sample", "parse_grid", "parse_vary", "run_sweep", "samples_for", "summarise"]
+
+_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+
+
+@dataclass(frozen=True)
+class Dimension:
+    """One varied plant field.
+
+    Attributes:
+        field: dotted plant field ("pendulum.mass").
+        kind: "uniform", "normal" or "choice".
+        low, high: bounds of a uniform range (absolute).
+        mean, sigma: a normal's centre and spread (absolute).
+        values: the choices.
+    """
+
+    field: str
+    kind: str
+    low: float = math.nan
+    high: float = math.nan
+    mean: float = math.nan
+    sigma: float = math.nan
+    values: tuple[float, ...] = ()
+
+    def value(self, u: float) -> float:
+        """The value at quantile ``u`` in [0, 1)."""
+        if self.kind == "uniform":
+            return self.low + u * (self.high - self.low)
+        if self.kind == "normal":
+            return self.mean + self.sigma * float(stats.norm.ppf(min(max(u, 1e-12), 1 - 1e-12)))
+        return self.values[min(int(u * len(self.values)), len(self.values) - 1)]
+
+
+def _nominal(plant: Plant, field: str) -> float:
+    section, _, name = field.partition(".")
+    part = getattr(plant, section, None)
+    if part is None or not hasattr(part, name):
+        raise InvpendError(f"--vary {field}: the plant has no field {field!r}")
+    return float(getattr(part, name))
+
+
+def parse_vary(item: str, plant: Plant) -> Dimension:
+    """``FIELD=SPEC`` (see module docstring) as a :class:`Dimension`."""
+    field, sep, spec = item.partition("=")
+    field, spec = field.strip(), spec.strip().replace(" ", "")
+    if not sep or not spec:
+        raise InvpendError(f"--vary {item!r}: expected FIELD=SPEC, e.g. pendulum.mass=0.8x..1.2x")
+    nominal = _nominal(plant, field)
+    m = re.fullmatch(rf"({_NUMBER})(x?)\.\.({_NUMBER})(x?)", spec)
+    if m:
+        lo, rel_lo, hi, rel_hi = float(m[1]), m[2], float(m[3]), m[4]
+        lo, hi = lo * nominal if rel_lo else lo, hi * nominal if rel_hi else hi
+        if not lo < hi:
+            raise InvpendError(f"--vary {item!r}: the range must run from low to high")
+        return Dimension(field, "uniform", low=lo, high=hi)
+    m = re.fullmatch(rf"(?:±|\+-)({_NUMBER})(%?)", spec)
+    if m:
+        sigma = float(m[1]) * (abs(nominal) / 100 if m[2] else 1.0)
+        return Dimension(field, "normal", mean=nominal, sigma=sigma)
+    try:
+        values = tuple(float(v) for v in spec.split(","))
+    except ValueError:
+        raise InvpendError(f"--vary {item!r}: SPEC must be a..b, 0.8x..1.2x, ±10%, ±0.02 or a list a,b,c") from None
+    return Dimension(field, "choice", values=values)
+
+
+def parse_grid(item: str, plant: Plant) -> tuple[str, np.ndarray]:
+    """``FIELD=a..b:n`` (a, b absolute or with ``x``) as the grid's values."""
+    field, _, spec = item.partition("=")
+    field = field.strip()
+    m = re.fullmatch(rf"({_NUMBER})(x?)\.\.({_NUMBER})(x?):(\d+)", spec.strip())
+    if not m or int(m[5]) < 2:
+        raise InvpendError(f"--grid {item!r}: expected FIELD=a..b:n with n >= 2, e.g. pendulum.mass=0.1..0.6:11")
+    nominal = _nominal(plant, field)
+    lo = float(m[1]) * (nominal if m[2] else 1.0)
+    hi = float(m[3]) * (nominal if m[4] else 1.0)
+    return field, np.linspace(lo, hi, int(m[5]))
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One sweep sample: plant field values and the noise seed."""
+
+    index: int
+    values: dict[str, float]
+    seed: int
+
+
+def samples_for(dimensions: list[Dimension], n: int, seed: int) -> list[Sample]:
+    """``n`` Latin hypercube samples of the dimensions (seeded)."""
+    if n < 1:
+        raise InvpendError(f"--samples must be >= 1, got {n}")
+    u = qmc.LatinHypercube(d=len(dimensions), seed=seed).random(n)
+    return [Sample(k, {d.field: d.value(u[k, j]) for j, d in enumerate(dimensions)}, seed + k) for k in range(n)]
+
+
+def grid_samples(axes: list[tuple[str, np.ndarray]], seed: int) -> list[Sample]:
+    """Every combination of the grid axes (1-D or 2-D)."""
+    if not 1 <= len(axes) <= 2:
+        raise InvpendError("--grid takes one or two fields")
+    mesh = np.meshgrid(*(v for _, v in axes), indexing="ij")
+    points = np.column_stack([m.ravel() for m in mesh])
+    return [Sample(k, {f: float(points[k, j]) for j, (f, _) in enumerate(axes)}, seed + k) for k in range(len(points))]
+
+
+@functools.lru_cache(maxsize=8)
+def _scenario(name: str, duration: float | None):
+    from invpend.scenario import load_scenario
+
+    sc = load_scenario(name)
+    if sc.variants:  # a sweep runs the first variant
+        sc = replace(sc, **dict(sc.variants[0].changes), variants=())
+    sc = replace(sc, checks=None, findings=None, report=None)
+    return sc if duration is None else replace(sc, duration=duration)
+
+
+@functools.lru_cache(maxsize=8)
+def _plant(name_or_path: str) -> Plant:
+    return load_plant(name_or_path)
+
+
+def evaluate(scenario: str, plant: str, sample: Sample, duration: float | None = None) -> dict:
+    """Run one sample (in a worker): the scenario designed on the nominal plant, run on the perturbed one.
+
+    Returns the sample's row: index, seed, the varied values, pass/fail and every figure.
+    """
+    from invpend.metrics import figures
+    from invpend.scenario import simulate
+
+    sc = replace(_scenario(scenario, duration), seed=sample.seed)
+    nominal = _plant(plant)
+    physics = nominal.with_values(sample.values)
+    trace, *_ = simulate(sc, physics, design_plant=nominal)
+    values = figures(trace, step_time=sc.step_time, pendulum_band_floor=sc.pendulum_band_floor)
+    rows = sc.spec.check(values)
+    return {"index": sample.index, "seed": sample.seed, **sample.values,
+            "passed": all(r.passed for r in rows), "stop_reason": trace.stop_reason or "", **values}
+
+
+def run_sweep(scenario: str, plant: str, samples: list[Sample], executor: Executor, *, duration: float | None = None,
+              progress=None) -> tuple[list[dict], bool]:
+    """Run every sample on ``executor``; returns (rows in sample order, interrupted).
+
+    Ctrl-C stops the sweep: the samples finished so far are returned.
+    """
+    futures = [executor.submit(evaluate, scenario, plant, s, duration) for s in samples]
+    rows, interrupted = [], False
+    try:
+        for future in as_completed(futures):
+            rows.append(future.result())
+            if progress is not None:
+                progress.update(1)
+    except KeyboardInterrupt:
+        interrupted = True
+        for f in futures:
+            f.cancel()
+    return sorted(rows, key=lambda r: r["index"]), interrupted
+
+
+def local_executor(workers: int | None) -> ProcessPoolExecutor:
+    """One process per core by default; each loads MuJoCo and the scenario once.
+
+    The workers' BLAS runs single-threaded (as Dask's workers do): the
+    matrices here are 4×4, and a BLAS thread pool per worker only makes the
+    workers fight over the cores.
+    """
+    import multiprocessing
+    import os
+
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")  # inherited by the spawned workers
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+
+
+def write_rows(rows: list[dict], path: Path) -> None:
+    """One CSV row per sample."""
+    if not rows:
+        path.write_text("", encoding="utf-8")
+        return
+    keys = list(rows[0])
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.DictWriter(fh, fieldnames=keys)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson interval of a success rate."""
+    if n == 0:
+        return math.nan, math.nan
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def summarise(rows: list[dict], fields: list[str], worst_by: str = "final_theta") -> dict:
+    """Success rate and its interval, the worst sample, the metrics' spread, and the parameters
+    failures correlate with (|correlation| between pass and each parameter), strongest first."""
+    n = len(rows)
+    ok = sum(bool(r["passed"]) for r in rows)
+    lo, hi = wilson(ok, n)
+    passed = np.array([float(bool(r["passed"])) for r in rows])
+    influence = []
+    for f in fields:
+        x = np.array([r[f] for r in rows], float)
+        c = float(np.corrcoef(x, passed)[0, 1]) if n > 2 and np.ptp(x) > 0 and np.ptp(passed) > 0 else 0.0
+        influence.append((f, c))
+    influence.sort(key=lambda fc: -abs(fc[1]))
+
+    def badness(r):
+        v = r.get(worst_by, math.nan)
+        return (not r["passed"], v if isinstance(v, float) and math.isfinite(v) else math.inf)
+
+    worst = max(rows, key=badness) if rows else None
+    spread = {}
+    for key in ("final_theta", "x_peak", "u_peak_commanded", "pendulum_peak", "cart_settling_time"):
+        vals = np.array([r[key] for r in rows if isinstance(r.get(key), float) and math.isfinite(r[key])])
+        if vals.size:
+            spread[key] = (float(vals.min()), float(np.median(vals)), float(vals.max()))
+    return {"samples": n, "passed": ok, "rate": ok / n if n else math.nan, "rate_ci95": (lo, hi),
+            "worst": worst, "spread": spread, "influence": influence}
+
+
+def scatter_png(rows: list[dict], fx: str, fy: str | None, path: Path) -> None:
+    """Pass (o) / fail (x) over the one or two most influential parameters."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4.5), dpi=120)
+    for passed, marker, color, label in ((True, "o", "tab:green", "pass"), (False, "x", "tab:red", "fail")):
+        pts = [r for r in rows if bool(r["passed"]) == passed]
+        xs = [r[fx] for r in pts]
+        ys = [r[fy] for r in pts] if fy else [0.0] * len(pts)
+        ax.scatter(xs, ys, marker=marker, c=color, label=f"{label} ({len(pts)})", s=18)
+    ax.set_xlabel(fx)
+    ax.set_ylabel(fy or "")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def command(args) -> int:
+    """``invpend sweep``: run, write ``results.csv``, ``summary.txt``, ``scatter.png``, ``worst.rrd``; 0 when all pass."""
+    from tqdm import tqdm
+
+    from invpend.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    plant_ref = args.plant or scenario.plant
+    nominal = load_plant(plant_ref)
+    plant_ref = str(nominal.path) if nominal.path else plant_ref
+    if bool(args.vary) == bool(args.grid):
+        raise InvpendError("sweep: give --vary FIELD=SPEC ... (random samples) or --grid FIELD=a..b:n (a grid)")
+    if args.grid:
+        axes = [parse_grid(g, nominal) for g in args.grid]
+        samples, fields = grid_samples(axes, args.seed), [f for f, _ in axes]
+    else:
+        dims = [parse_vary(v, nominal) for v in args.vary]
+        samples, fields = samples_for(dims, args.samples, args.seed), [d.field for d in dims]
+    out = Path(args.out or f"sweep-{args.scenario}")
+    out.mkdir(parents=True, exist_ok=True)
+    _scenario(args.scenario, args.duration)  # bad scenario input fails here, before any worker starts
+
+    if args.dask:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise InvpendError("--dask needs the distributed package: pip install 'invpend[dask]'") from None
+        client = Client(args.dask)
+        executor, close = client.get_executor(), client.close
+    else:
+        executor = local_executor(args.workers)
+        close = functools.partial(executor.shutdown, cancel_futures=True)
+    try:
+        with tqdm(total=len(samples), desc=f"sweep {args.scenario}", unit="sample") as bar:
+            rows, interrupted = run_sweep(args.scenario, plant_ref, samples, executor, duration=args.duration,
+                                          progress=bar)
+    finally:
+        close()
+    write_rows(rows, out / "results.csv")
+    summary = summarise(rows, fields)
+    lines = _summary_lines(args.scenario, nominal, summary, interrupted, len(samples))
+    if rows:
+        top = [f for f, _ in summary["influence"][:2]]
+        scatter_png(rows, top[0], top[1] if len(top) > 1 else None, out / "scatter.png")
+        worst = summary["worst"]
+        _record_worst(args, plant_ref, worst, out / "worst.rrd")
+        lines.append(f"files: {out / 'results.csv'}, {out / 'summary.txt'}, {out / 'scatter.png'}, {out / 'worst.rrd'}")
+    (out / "summary.txt").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    print("\n".join(lines))
+    return 0 if rows and summary["passed"] == len(rows) and not interrupted else 1
+
+
+def _summary_lines(name, nominal, s, interrupted, planned) -> list[str]:
+    lo, hi = s["rate_ci95"]
+    lines = [f"{name} on {nominal.name}: {s['passed']} of {s['samples']} samples pass "
+             f"({100 * s['rate']:.1f} %, 95 % interval {100 * lo:.1f}–{100 * hi:.1f} %)"]
+    if interrupted:
+        lines.append(f"interrupted: {s['samples']} of {planned} samples finished (written)")
+    if s["influence"]:
+        lines.append("pass/fail correlates with: " + ", ".join(f"{f} ({c:+.2f})" for f, c in s["influence"]))
+    for key, (lo_v, med, hi_v) in s["spread"].items():
+        lines.append(f"  {key:<20} min {lo_v:.4g}  median {med:.4g}  max {hi_v:.4g}")
+    if s["worst"] is not None:
+        w = s["worst"]
+        params = ", ".join(f"{k} = {v:.4g}" for k, v in w.items() if "." in k)
+        lines.append(f"worst sample #{w['index']}: {params}; "
+                     f"{'passed' if w['passed'] else 'failed'}{': ' + w['stop_reason'] if w['stop_reason'] else ''}")
+    return lines
+
+
+def _record_worst(args, plant_ref, worst, path: Path) -> None:
+    """Re-run the worst sample here, recorded (the same seed gives the same run)."""
+    from invpend.record import Recorder
+    from invpend.scenario import simulate
+
+    sc = replace(_scenario(args.scenario, args.duration), seed=worst["seed"])
+    nominal = _plant(plant_ref)
+    values = {k: v for k, v in worst.items() if "." in k}
+    with Recorder(path, overwrite=True) as recorder:
+        simulate(sc, nominal.with_values(values), design_plant=nominal, recorder=recorder, label=f"worst #{worst['index']}")
