@@ -194,6 +194,9 @@ def run_sweep(scenario: str, plant: str, samples: list[Sample], executor: Execut
         interrupted = True
         for f in futures:
             f.cancel()
+        for f in futures:  # keep results that finished while we were stopping
+            if f.done() and not f.cancelled() and f.exception() is None and f.result() not in rows:
+                rows.append(f.result())
     return sorted(rows, key=lambda r: r["index"]), interrupted
 
 
@@ -209,7 +212,15 @@ def local_executor(workers: int | None) -> ProcessPoolExecutor:
 
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")  # inherited by the spawned workers
-    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_ignore_interrupts)
+
+
+def _ignore_interrupts() -> None:
+    """Workers leave Ctrl-C to the parent, which stops the sweep and keeps what finished."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def write_rows(rows: list[dict], path: Path) -> None:
