@@ -28,7 +28,8 @@ def findings(plant, runs):
     t_catch = CHECK.catch_time(run.trace)
     if CHECK.caught(plant, run.trace):
         turns = len([e for e in run.trace.events if e[1] == "mode"])
-        return [f"From hanging at rest the pendulum is caught at t = {t_catch:.2f} s "
+        how = "from the sensors alone, through one nonlinear observer for both modes" if run.estimator else "full state"
+        return [f"From hanging at rest ({how}) the pendulum is caught at t = {t_catch:.2f} s "
                 f"({turns} mode switch{'es' if turns != 1 else ''}) and balanced within the margins."]
     return [f"{plant.name} is not swung up within its limits: {CHECK.diagnosis(plant, run)}."]
 

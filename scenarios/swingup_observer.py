@@ -10,16 +10,12 @@ innovation wrapped, started at hanging at rest. Same verdict, including
 """
 
 import math
+from dataclasses import replace
 
-from invpend.checks import SwingUpChecks
-from invpend.metrics import Spec
 from invpend.params import Plant
-from invpend.recipes import SwingUp, SwingUpObserver
-from invpend.scenario import Scenario, main
+from invpend.recipes import SwingUpObserver
+from invpend.scenario import load_scenario, main
 from invpend.sensors import Sensors, adc, encoder
-from invpend.sim import StopRules
-
-CHECK = SwingUpChecks()
 
 
 def sensors(plant: Plant) -> Sensors:
@@ -29,27 +25,12 @@ def sensors(plant: Plant) -> Sensors:
                    angle=encoder(4096 / (2 * math.pi), noise_std=1e-3))
 
 
-def findings(plant, runs):
-    run = runs[0]
-    if CHECK.caught(plant, run.trace):
-        return [f"From the sensors alone the pendulum is caught at t = {CHECK.catch_time(run.trace):.2f} s and balanced "
-                "within the margins; one nonlinear observer serves swing-up and balance."]
-    return [f"{plant.name} is not swung up within its limits: {CHECK.diagnosis(plant, run)}."]
-
-
-SCENARIO = Scenario(
+SCENARIO = replace(
+    load_scenario("swingup"),
     name="swingup_observer",
     summary="swing-up and catch from measured x and θ (noisy potentiometer + encoder) via a nonlinear observer",
-    plant="quanser_ip01",
-    duration=15.0,
-    x0=(0.0, math.pi, 0.0, 0.0),
-    controller=SwingUp(),
     estimator=SwingUpObserver(),
     sensors=sensors,
-    stop=StopRules(fall_angle=None),
-    spec=Spec(info=("u_peak_commanded", "saturation_time")),
-    checks=CHECK,
-    findings=findings,
 )
 
 if __name__ == "__main__":

@@ -174,3 +174,23 @@ def test_without_rrd_rerun_is_never_imported():
             "print('rerun' in sys.modules)")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.stdout.strip().splitlines()[-1] == "False"
+
+
+def test_swingup_recording_shows_modes_and_energy(tmp_path):
+    """The mode switches are events; the pendulum energy is a series (−2·m·g·l hanging, 0 upright)."""
+    from dataclasses import replace
+
+    from invpend.scenario import load_scenario, run as run_scenario
+
+    scenario = load_scenario("swingup")
+    scenario = replace(scenario, duration=5.0, checks=replace(scenario.checks, campaign=0))
+    path = tmp_path / "swing.rrd"
+    with Recorder(path) as recorder:
+        result = run_scenario(scenario=scenario, recorders=lambda label: recorder)
+    verify(path)
+    data, events = read_rrd(path)
+    t, energy = data["/pendulum/energy"]
+    p = result.plant.pendulum
+    assert energy[0, 0] == pytest.approx(-2 * p.mass * result.plant.gravity * p.com_distance)
+    assert abs(energy[-1, 0]) < 0.01 and len(t) == len(result.trace)
+    assert [text for _, _, text in events if text.startswith("mode:")] == ["mode: swing -> balance"]

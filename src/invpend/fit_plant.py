@@ -24,7 +24,7 @@ from scipy import stats
 from scipy.optimize import least_squares
 
 from invpend.errors import InvpendError
-from invpend.params import Plant, PlantError
+from invpend.params import Plant
 from invpend.sim import rollout
 
 __all__ = ["PlantFit", "Recording", "fit_plant", "read_recording", "write_fitted_plant"]
@@ -154,14 +154,6 @@ class PlantFit:
     rms_theta: float
 
 
-def _get(plant: Plant, dotted: str) -> float:
-    section, _, name = dotted.partition(".")
-    part = getattr(plant, section, None)
-    if part is None or not hasattr(part, name):
-        raise PlantError(f"{plant.path or plant.name}: no field {dotted!r} to fit")
-    return float(getattr(part, name))
-
-
 def fit_plant(recording: Recording, plant: Plant, fields: list[str], *, timestep: float | None = None) -> PlantFit:
     """Fit ``fields`` of ``plant`` to the recording (see module docstring).
 
@@ -173,7 +165,7 @@ def fit_plant(recording: Recording, plant: Plant, fields: list[str], *, timestep
     """
     if not fields:
         raise InvpendError("--fit: name at least one plant field")
-    start = np.array([_get(plant, f) for f in fields])
+    start = np.array([plant.value(f) for f in fields])
     for f, v in zip(fields, start):
         if v <= 0:
             raise InvpendError(f"--fit {f}: its starting value is {v:g}; give the plant a positive first guess")

@@ -212,6 +212,14 @@ class Plant:
         extra = self.motor.reflected_mass if self.motor is not None else 0.0
         return self.cart.mass + extra
 
+    def value(self, dotted: str) -> float:
+        """A field by its dotted name, e.g. ``"pendulum.mass"``."""
+        section, _, field = dotted.rpartition(".")
+        part = getattr(self, section, None) if section else self
+        if part is None or field not in _SCHEMA.get(section, {}) or not hasattr(part, field):
+            raise PlantError(f"{self._where()}: no field {dotted!r}")
+        return float(getattr(part, field))
+
     def with_values(self, changes: dict[str, float]) -> Plant:
         """A copy with dotted fields changed, e.g. ``{"pendulum.mass": 0.3}``.
 

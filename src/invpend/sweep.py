@@ -71,21 +71,13 @@ class Dimension:
         return self.values[min(int(u * len(self.values)), len(self.values) - 1)]
 
 
-def _nominal(plant: Plant, field: str) -> float:
-    section, _, name = field.partition(".")
-    part = getattr(plant, section, None)
-    if part is None or not hasattr(part, name):
-        raise InvpendError(f"--vary {field}: the plant has no field {field!r}")
-    return float(getattr(part, name))
-
-
 def parse_vary(item: str, plant: Plant) -> Dimension:
     """``FIELD=SPEC`` (see module docstring) as a :class:`Dimension`."""
     field, sep, spec = item.partition("=")
     field, spec = field.strip(), spec.strip().replace(" ", "")
     if not sep or not spec:
         raise InvpendError(f"--vary {item!r}: expected FIELD=SPEC, e.g. pendulum.mass=0.8x..1.2x")
-    nominal = _nominal(plant, field)
+    nominal = plant.value(field)
     m = re.fullmatch(rf"({_NUMBER})(x?)\.\.({_NUMBER})(x?)", spec)
     if m:
         lo, rel_lo, hi, rel_hi = float(m[1]), m[2], float(m[3]), m[4]
@@ -111,7 +103,7 @@ def parse_grid(item: str, plant: Plant) -> tuple[str, np.ndarray]:
     m = re.fullmatch(rf"({_NUMBER})(x?)\.\.({_NUMBER})(x?):(\d+)", spec.strip())
     if not m or int(m[5]) < 2:
         raise InvpendError(f"--grid {item!r}: expected FIELD=a..b:n with n >= 2, e.g. pendulum.mass=0.1..0.6:11")
-    nominal = _nominal(plant, field)
+    nominal = plant.value(field)
     lo = float(m[1]) * (nominal if m[2] else 1.0)
     hi = float(m[3]) * (nominal if m[4] else 1.0)
     return field, np.linspace(lo, hi, int(m[5]))
