@@ -146,8 +146,12 @@ class Recorder:
         self.close()
 
     def close(self) -> None:
-        """Flush everything to disk and close the file."""
+        """Write the summary, flush everything to disk and close the file."""
         if self._rec is not None:
+            doc = [self._about, "", "## plant", "", f"{self._plant.name}", "", *_plant_table(self._plant), "",
+                   self._verdict]
+            self._rec.log("run/summary", rr.TextDocument("\n".join(doc), media_type=rr.MediaType.MARKDOWN),
+                          static=True)
             self._rec.flush()
             self._rec.disconnect()
             self._rec = None
@@ -172,7 +176,7 @@ class Recorder:
         for entity, (names, colors) in _series_styles(estimated, unit).items():
             rec.log(entity, rr.SeriesLines(names=names, colors=colors), static=True)
         self._log_rig(plant)
-        self.summary("")
+        self._verdict = ""
 
     def _log_rig(self, plant: Plant) -> None:
         rec = self._rec
@@ -193,16 +197,16 @@ class Recorder:
         saturation span) may grow in a later chunk.
         """
         n = len(trace)
-        rows = np.arange(self._sent, n)
-        rows = rows[rows % self.every == 0]
+        first = -(-self._sent // self.every) * self.every  # the next multiple of `every`
+        rows = slice(first, n, self.every)  # a slice: views of the trace's arrays, no copies
         self._sent = max(self._sent, n)
-        if rows.size:
+        if first < n:
             self._send_rows(trace, rows)
         if final:
             self._send_events(trace.events[self._events_sent:])
             self._events_sent = len(trace.events)
 
-    def _send_rows(self, trace, rows: np.ndarray) -> None:
+    def _send_rows(self, trace, rows: slice) -> None:
         rec = self._rec
         index = [rr.TimeColumn(TIMELINE, duration=trace.t[rows])]
         state, meas = trace.state[rows], trace.measured[rows]
@@ -215,7 +219,8 @@ class Recorder:
         def estimate(j):
             return [est[:, j]] if est is not None else []
 
-        half, limit = np.full(len(rows), self._half), np.full(len(rows), self._limit)
+        count = len(trace.t[rows])
+        half, limit = np.full(count, self._half), np.full(count, self._limit)
         send("cart/position", state[:, 0], *estimate(0), meas[:, 0], trace.reference[rows], -half, half)
         send("pendulum/angle", state[:, 1], *estimate(1), meas[:, 1])
         send("rates", state[:, 2], *estimate(2), state[:, 3], *estimate(3))
@@ -230,9 +235,10 @@ class Recorder:
             send("estimation_error", *(est[:, j] - state[:, j] for j in range(4)))
         self._send_scene(trace, rows)
 
-    def _send_scene(self, trace, rows: np.ndarray) -> None:
+    def _send_scene(self, trace, rows: slice) -> None:
         step = max(1, round(1.0 / (self.display_rate * trace.control_period)))
-        frames = rows[rows % step == 0]
+        frames = np.arange(rows.start, rows.stop, rows.step)
+        frames = frames[frames % step == 0]
         if not frames.size:
             return
         rec = self._rec
@@ -269,7 +275,5 @@ class Recorder:
         self._send_events([(t, kind, text)])
 
     def summary(self, verdict_markdown: str) -> None:
-        """The run's summary document: what ran, the plant, then ``verdict_markdown``."""
-        doc = [self._about, "", "## plant", "", f"{self._plant.name}", "", *_plant_table(self._plant), "",
-               verdict_markdown]
-        self._rec.log("run/summary", rr.TextDocument("\n".join(doc), media_type=rr.MediaType.MARKDOWN), static=True)
+        """The verdict for the run's summary document (written at close, after what ran and the plant)."""
+        self._verdict = verdict_markdown
