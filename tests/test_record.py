@@ -11,7 +11,7 @@ import rerun as rr
 
 from invpend import InvpendError, load_plant
 from invpend.cli import main
-from invpend.record import Recorder
+from invpend.record import Recorder, read_series
 from invpend.recipes import LQR, Observer
 from invpend.sensors import Sensors, adc
 from invpend.sim import run
@@ -22,27 +22,15 @@ QUIET = {**os.environ, "CI": "1"}  # rerun's CLI sends no analytics on CI
 
 def read_rrd(path):
     """entity -> (times [s], values (n, k)) for scalar entities; events as (t, level, text)."""
-    scalars, events = {}, []
+    events = []
     for chunk in rr.chunk.RrdReader(path).stream():
         batch = chunk.to_record_batch()
-        names = batch.schema.names
-        if "sim_time" not in names:
-            continue
-        t = batch.column("sim_time").cast("int64").to_numpy() * 1e-9
-        if "Scalars:scalars" in names:
-            values = np.array(batch.column("Scalars:scalars").to_pylist(), float)
-            scalars.setdefault(chunk.entity_path, []).append((t, values))
-        elif "TextLog:text" in names:
+        if chunk.entity_path == "/events":
+            t = batch.column("sim_time").cast("int64").to_numpy() * 1e-9
             levels = [v[0] for v in batch.column("TextLog:level").to_pylist()]
             texts = [v[0] for v in batch.column("TextLog:text").to_pylist()]
             events += list(zip(t, levels, texts))
-    out = {}
-    for entity, parts in scalars.items():
-        t = np.concatenate([p[0] for p in parts])
-        v = np.concatenate([p[1] for p in parts])
-        order = np.argsort(t, kind="stable")
-        out[entity] = (t[order], v[order])
-    return out, sorted(events)
+    return read_series(path), sorted(events)
 
 
 def verify(path):

@@ -89,36 +89,17 @@ def _read_csv(path: Path) -> Recording:
 
 
 def _read_rrd(path: Path) -> Recording:
-    import rerun as rr  # only for .rrd input
+    from invpend.record import read_series  # rerun is imported only for .rrd input
 
-    series: dict[str, tuple[list, list]] = {}
-    estimated = False
-    for chunk in rr.chunk.RrdReader(path).stream():
-        entity = chunk.entity_path
-        estimated |= entity == "/estimation_error"
-        batch = chunk.to_record_batch()
-        if "sim_time" not in batch.schema.names or "Scalars:scalars" not in batch.schema.names:
-            continue
-        t = batch.column("sim_time").cast("int64").to_numpy() * 1e-9
-        v = batch.column("Scalars:scalars").to_pylist()
-        times, values = series.setdefault(entity, ([], []))
-        times.extend(t)
-        values.extend(v)
+    series = read_series(path)
     for entity in ("/cart/position", "/pendulum/angle", "/input/voltage"):
         if entity not in series:
             raise RecordingError(f"{path}: no {entity[1:]} series; is this a recording written by invpend?")
-
-    def column(entity, index):
-        times, values = series[entity]
-        order = np.argsort(times, kind="stable")
-        return np.asarray(times)[order], np.array([values[k][index] for k in order])
-
-    measured = 2 if estimated else 1  # [true, (estimated), measured, ...]
-    t, x = column("/cart/position", measured)
-    _, theta = column("/pendulum/angle", measured)
-    _, u = column("/input/voltage", 1)  # [commanded, applied, ...]
+    measured = 2 if "/estimation_error" in series else 1  # [true, (estimated), measured, ...]
+    t, position = series["/cart/position"]
     _check(t, path)
-    return Recording(t - t[0], u, x, theta, str(path))
+    return Recording(t - t[0], series["/input/voltage"][1][:, 1],  # [commanded, applied, ...]
+                     position[:, measured], series["/pendulum/angle"][1][:, measured], str(path))
 
 
 def read_recording(path: str | Path) -> Recording:

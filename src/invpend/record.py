@@ -49,7 +49,7 @@ from invpend.errors import InvpendError
 from invpend.params import Plant
 from invpend.swingup import pendulum_energy
 
-__all__ = ["Recorder", "TIMELINE"]
+__all__ = ["Recorder", "TIMELINE", "read_series"]
 
 TIMELINE = "sim_time"
 """The timeline every sample is on: simulated time [s]."""
@@ -277,3 +277,22 @@ class Recorder:
     def summary(self, verdict_markdown: str) -> None:
         """The verdict for the run's summary document (written at close, after what ran and the plant)."""
         self._verdict = verdict_markdown
+
+
+def read_series(path: str | os.PathLike) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The scalar series of an ``.rrd`` file: entity path -> (times [s], values (n, k)), in time order."""
+    parts: dict[str, list[tuple[np.ndarray, list]]] = {}
+    for chunk in rr.chunk.RrdReader(str(path)).stream():
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        if TIMELINE not in names or "Scalars:scalars" not in names:
+            continue
+        t = batch.column(TIMELINE).cast("int64").to_numpy() * 1e-9
+        parts.setdefault(chunk.entity_path, []).append((t, batch.column("Scalars:scalars").to_pylist()))
+    out = {}
+    for entity, chunks in parts.items():
+        t = np.concatenate([c[0] for c in chunks])
+        values = np.array([row for c in chunks for row in c[1]], dtype=float)
+        order = np.argsort(t, kind="stable")
+        out[entity] = (t[order], values[order])
+    return out
