@@ -15,7 +15,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from invpend.metrics import Row, recovery, rms
-from invpend.model import dynamics, linearize, operating_point
+from invpend.model import dynamics, linearize, operating_point, wrap
 from invpend.params import Plant
 
 __all__ = ["EstimatorComparison", "EstimationError", "OpenLoopChecks", "Recovery", "TrackingSteps", "run_named"]
@@ -250,7 +250,7 @@ class SwingUpChecks:
         if not trace.completed or t_catch > self.deadline:
             return False
         after = trace.t >= t_catch + self.settle
-        wrapped = (trace.state[after, 1] + math.pi) % (2 * math.pi) - math.pi
+        wrapped = wrap(trace.state[after, 1])
         return bool(after.any() and np.abs(wrapped).max() < self.angle and np.abs(trace.state[after, 0]).max() < self.position
                     and np.abs(trace.state[:, 0]).max() < self.margin * plant.cart.travel / 2)
 
@@ -273,7 +273,7 @@ class SwingUpChecks:
         tr = run.trace
         t_catch = self.catch_time(tr)
         after = tr.t >= t_catch + self.settle
-        wrapped = (tr.state[:, 1] + math.pi) % (2 * math.pi) - math.pi
+        wrapped = wrap(tr.state[:, 1])
         late_th = float(np.abs(wrapped[after]).max()) if after.any() else math.inf
         late_x = float(np.abs(tr.state[after, 0]).max()) if after.any() else math.inf
         half = plant.cart.travel / 2

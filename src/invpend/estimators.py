@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from invpend.design import Estimator
+from invpend.model import wrap
 
 __all__ = ["DirtyDerivative", "LinearObserver", "NonlinearObserver"]
 
@@ -165,7 +166,7 @@ class NonlinearObserver:
     Predicts with the analytic dynamics over one period (two Euler half
     steps, ``f`` of :func:`invpend.model.dynamics`), then corrects with a
     constant gain in the current form, the angle innovation wrapped to
-    (−π, π] so a potentiometer's wrap or many turns do not upset it:
+    [−π, π) so a potentiometer's wrap or many turns do not upset it:
     ``x̄ = x̂ + ∫f``, ``x̂ = x̄ + L·(y − C·x̄)``.
 
     Args:
@@ -196,6 +197,6 @@ class NonlinearObserver:
             bar = self._x
             for _ in range(2):
                 bar = bar + h * self._f(self.plant, bar, u_prev)
-        innovation = np.array([y[0] - bar[0], (y[1] - bar[1] + math.pi) % (2 * math.pi) - math.pi])
+        innovation = np.array([y[0] - bar[0], wrap(y[1] - bar[1])])
         self._x = bar + self.L @ innovation
         return self._x

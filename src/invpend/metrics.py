@@ -21,6 +21,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from invpend.model import wrap
 from invpend.sim import Trace
 
 __all__ = ["FIGURES", "Row", "Spec", "figures", "pendulum_settling_time", "recovery", "rms"]
@@ -43,13 +44,9 @@ FIGURES: dict[str, tuple[str, str]] = {
 }
 
 
-def _wrapped(theta: np.ndarray) -> np.ndarray:
-    return (theta + np.pi) % (2 * np.pi) - np.pi
-
-
 def pendulum_settling_time(t: np.ndarray, theta: np.ndarray, band_floor: float = 0.0) -> float:
     """Last time |θ| exceeds max(2 % of its peak, ``band_floor``) [s]; 0 if never."""
-    mag = np.abs(_wrapped(theta))
+    mag = np.abs(wrap(theta))
     band = max(0.02 * mag.max(), band_floor)
     outside = np.nonzero(mag > band)[0]
     if outside.size == 0:
@@ -80,10 +77,10 @@ def figures(trace: Trace, *, step_time: float = 0.0, tail: float = 0.5, pendulum
     out["u_peak_applied"] = float(np.nanmax(np.abs(trace.u_applied)))
     out["saturation_time"] = float(trace.saturated.sum() * trace.control_period)
     out["x_peak"] = float(np.abs(x).max())
-    out["pendulum_peak"] = float(np.abs(_wrapped(th)).max())
+    out["pendulum_peak"] = float(np.abs(wrap(th)).max())
     end = t >= t[-1] - tail
     out["final_x"] = float(x[end].mean())
-    out["final_theta"] = float(np.abs(_wrapped(th[end])).mean())
+    out["final_theta"] = float(np.abs(wrap(th[end])).mean())
 
     after = t >= step_time
     ts = t[after] - step_time

@@ -44,9 +44,14 @@ import numpy as np
 
 from invpend.params import Plant
 
-__all__ = ["dynamics", "energy", "linearize", "operating_point"]
+__all__ = ["dynamics", "energy", "linearize", "linearize_discrete", "operating_point", "wrap"]
 
 _ABOUT = {"upright": 0.0, "hanging": np.pi}
+
+
+def wrap(angle):
+    """An angle (or array of angles) in [−π, π) [rad]: the distance from upright, whatever the turns."""
+    return (angle + np.pi) % (2 * np.pi) - np.pi
 
 
 def _drive(plant: Plant, x_dot: float, u: float, current: float | None) -> float:

@@ -28,6 +28,7 @@ import numpy as np
 
 from invpend.errors import InvpendError
 from invpend.mjcf import build_model
+from invpend.model import wrap
 from invpend.params import Plant
 from invpend.sensors import Sensors
 from invpend.state import StateMap
@@ -110,7 +111,7 @@ class StopRules:
 
     Attributes:
         fall_angle: stop when the pendulum is farther than this from upright
-            [rad] (angle wrapped to (−π, π]); None never stops for the angle.
+            [rad] (angle wrapped to [−π, π)); None never stops for the angle.
         end_stop_margin: stop when |x| ≥ travel/2 − margin [m]; None never
             stops for the track (the cart then rests on the stop).
     """
@@ -173,10 +174,6 @@ def _compiled(plant: Plant, timestep: float) -> mujoco.MjModel:
 
 class _Stop(Exception):
     """Raised inside the callback to end a run early."""
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 def run(
@@ -318,8 +315,8 @@ def run(
         if x >= x_stop or x <= -x_stop:
             reason = f"hit the end stop at x = {x:+.3f} m (track ±{half:.3f} m)"
             raise _Stop
-        if (th > fall or th < -fall) and abs(_wrap(th)) > fall:
-            reason = f"pendulum fell: |θ| = {abs(_wrap(th)):.2f} rad > {fall:.2f} rad"
+        if (th > fall or th < -fall) and abs(wrap(th)) > fall:
+            reason = f"pendulum fell: |θ| = {abs(wrap(th)):.2f} rad > {fall:.2f} rad"
             raise _Stop
 
     pushes: dict[int, list[tuple[float, float]]] = {}

@@ -20,7 +20,7 @@ included: :math:`u = (M a + (c + K_t K_e G^2/R)\,\dot x) / (K_t G / R)`.
 
 :class:`LyapunovCatch` switches to the balancing LQR inside the level set
 :math:`V = e^T P e < c_{in}` of its Riccati solution (``e`` the state with θ
-wrapped to (−π, π]), with :math:`c_{in}` a multiple of the largest level on
+wrapped to [−π, π)), with :math:`c_{in}` a multiple of the largest level on
 which the LQR's command stays within the voltage limit, and back to
 swing-up above :math:`c_{out}` or beyond ``fall_angle`` (hysteresis).
 
@@ -40,14 +40,10 @@ import numpy as np
 
 from invpend.controllers import StateFeedbackControl
 from invpend.design import StateFeedback
+from invpend.model import wrap
 from invpend.params import Plant
 
 __all__ = ["EnergySwingUp", "LyapunovCatch", "WrappedFeedback", "pendulum_energy", "wrap"]
-
-
-def wrap(angle: float) -> float:
-    """An angle in (−π, π] [rad]."""
-    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 def pendulum_energy(plant: Plant, theta, theta_dot):
@@ -118,7 +114,7 @@ class EnergySwingUp:
 
 
 class WrappedFeedback:
-    """State feedback on the state with θ wrapped to (−π, π] (balancing after any number of turns).
+    """State feedback on the state with θ wrapped to [−π, π) (balancing after any number of turns).
 
     Args:
         gain: the :class:`~invpend.design.StateFeedback` to apply.
