@@ -168,7 +168,8 @@ class Recorder:
                 the summary until :meth:`summary` replaces it.
         """
         rec = self._rec = rr.RecordingStream("invpend")
-        rec.save(str(self.path), default_blueprint=_blueprint(estimated))
+        rec.save(str(self.path))
+        rec.send_blueprint(_blueprint(estimated))  # cheaper than save(default_blueprint=...) in rerun 0.41
         self._plant, self._estimated = plant, estimated
         self._half, self._limit = plant.cart.travel / 2, input_limit
         self._about = about
@@ -212,9 +213,16 @@ class Recorder:
         state, meas = trace.state[rows], trace.measured[rows]
         est = trace.estimate[rows] if self._estimated else None
 
+        descriptor = rr.Scalars.descriptor_scalars()
+
         def send(entity, *columns):
-            # An (n, k) array: rerun takes each row as one time step of k series.
-            rec.send_columns(entity, indexes=index, columns=rr.Scalars.columns(scalars=np.column_stack(columns)))
+            # One time step per row, k series: the column built directly (Scalars.columns
+            # re-validates and re-partitions the whole array on every call).
+            values = np.column_stack(columns)
+            n, k = values.shape
+            column = rr.ComponentColumn(descriptor, rr.components.ScalarBatch(values.ravel()),
+                                        offsets=np.arange(0, n * k + 1, k, dtype=np.int32))
+            rec.send_columns(entity, indexes=index, columns=[column])
 
         def estimate(j):
             return [est[:, j]] if est is not None else []
