@@ -13,7 +13,6 @@ positive; the confidence intervals come from the Jacobian at the solution.
 
 from __future__ import annotations
 
-import csv
 import math
 import re
 from dataclasses import dataclass
@@ -23,6 +22,7 @@ import numpy as np
 from scipy import stats
 from scipy.optimize import least_squares
 
+from invpend.csvfile import read_columns
 from invpend.errors import InvpendError
 from invpend.params import Plant
 from invpend.sim import rollout
@@ -67,25 +67,10 @@ def _check(t, source) -> None:
 
 
 def _read_csv(path: Path) -> Recording:
-    lines = [line for line in path.read_text(encoding="utf-8").splitlines() if line.strip() and not line.startswith("#")]
-    reader = csv.reader(lines)
-    header = [h.strip().lower() for h in next(reader, [])]
-    need = ("t", "voltage", "x", "theta")
-    missing = [c for c in need if c not in header]
-    if missing:
-        raise RecordingError(f"{path}: missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)}")
-    cols = {c: [] for c in need}
-    for row_number, row in enumerate(reader, start=2):
-        for c in need:
-            i = header.index(c)
-            try:
-                cols[c].append(float(row[i]))
-            except (ValueError, IndexError):
-                cell = row[i] if i < len(row) else ""
-                raise RecordingError(f"{path}: row {row_number}, column {c}: not a number: {cell!r}") from None
-    t = np.array(cols["t"])
+    cols = read_columns(path, ("t", "voltage", "x", "theta"), RecordingError)
+    t = cols["t"]
     _check(t, path)
-    return Recording(t - t[0], np.array(cols["voltage"]), np.array(cols["x"]), np.array(cols["theta"]), str(path))
+    return Recording(t - t[0], cols["voltage"], cols["x"], cols["theta"], str(path))
 
 
 def _read_rrd(path: Path) -> Recording:

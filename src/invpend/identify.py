@@ -25,7 +25,6 @@ References:
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +32,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from invpend.csvfile import read_columns
 from invpend.errors import InvpendError
 
 __all__ = ["BenchData", "Estimate", "MotorFit", "fit_motor", "read_bench_csv"]
@@ -70,40 +70,14 @@ def read_bench_csv(path: str | Path) -> BenchData:
             a missing column, a non-numeric or non-finite cell, fewer than
             three rows, a column that does not vary.
     """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such file") from None
-    lines = [line for line in text.splitlines() if line.strip() and not line.lstrip().startswith("#")]
-    reader = csv.reader(lines)
-    try:
-        header = [h.strip().lower() for h in next(reader)]
-    except StopIteration:
-        raise DataError(f"{path}: empty file") from None
-    missing = [c for c in REQUIRED if c not in header]
-    if missing:
-        raise DataError(f"{path}: missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)} "
-                        f"(header has: {', '.join(header)})")
-    index = {c: header.index(c) for c in REQUIRED}
-    columns: dict[str, list[float]] = {c: [] for c in REQUIRED}
-    for row_number, row in enumerate(reader, start=2):
-        for c, i in index.items():
-            cell = row[i].strip() if i < len(row) else ""
-            try:
-                value = float(cell)
-            except ValueError:
-                raise DataError(f"{path}: row {row_number}, column {c}: not a number: {cell!r}") from None
-            if not math.isfinite(value):
-                raise DataError(f"{path}: row {row_number}, column {c}: not finite: {cell!r}")
-            columns[c].append(value)
+    columns = read_columns(path, REQUIRED, DataError)
     n = len(columns["voltage"])
     if n < 3:
         raise DataError(f"{path}: {n} data row{'s' if n != 1 else ''}; the fit needs at least 3")
     for c in REQUIRED:
         if np.ptp(columns[c]) == 0:
             raise DataError(f"{path}: column {c} is constant ({columns[c][0]:g}); it must vary across the rows")
-    return BenchData(*(np.array(columns[c]) for c in REQUIRED), source=str(path))
+    return BenchData(*(columns[c] for c in REQUIRED), source=str(path))
 
 
 @dataclass(frozen=True)
