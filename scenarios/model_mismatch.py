@@ -12,6 +12,8 @@ variant uses the filtered derivative with both mistakes, as the rig first
 did. The correct design must balance; the mistakes' runs are the finding.
 """
 
+import functools
+
 import numpy as np
 
 from invpend.metrics import Spec
@@ -35,6 +37,7 @@ def _variant(label, model, derivative=False):
                    informative=label != "correct model")
 
 
+@functools.lru_cache(maxsize=32)  # asked for by the report and by the findings
 def slowest_pole(plant, model, derivative=False) -> float:
     """Largest real part of the true linear closed loop [1/s] (full state for the derivative)."""
     A, B = design_model(plant)

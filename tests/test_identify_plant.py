@@ -1,5 +1,6 @@
 """`invpend identify plant`: fit plant fields so MuJoCo reproduces a recorded trajectory."""
 
+import importlib.util
 import math
 
 import numpy as np
@@ -18,14 +19,18 @@ TRUTH = {"cart.viscous_friction": 1.5, "pendulum.viscous_friction": 0.002, "pend
 START = {"cart.viscous_friction": 1.15, "pendulum.viscous_friction": 0.0026, "pendulum.com_distance": 0.33}  # 13-30 % off
 
 
-def _excite(seed, samples, period=1e-3):
-    rng = np.random.default_rng(seed)
-    u, k, level = np.zeros(samples), 0, 1.5
-    while k < samples:
-        hold = int(rng.uniform(0.2, 0.6) / period)
-        u[k:k + hold] = level
-        level, k = -level, k + hold
-    return u
+def _example(name):
+    """A module of examples/ (the practice-rig generator), loaded by path."""
+    path = models_dir().parent / "examples" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _excite(seed, samples):
+    """The practice rig's ±1.5 V excitation, from another seed."""
+    return _example("make_rig_trajectory").excitation(np.random.default_rng(seed), samples)
 
 
 def _rig_run(seed=3, duration=4.0, recorder=None):

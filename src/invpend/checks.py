@@ -9,7 +9,7 @@ data. Rows come from :meth:`invpend.metrics.Row.bound` (judged) and
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -17,6 +17,8 @@ from scipy.integrate import solve_ivp
 from invpend.metrics import Row, recovery, rms
 from invpend.model import dynamics, linearize, operating_point, wrap
 from invpend.params import Plant
+from invpend.scenario import simulate
+from invpend.swingup import pendulum_energy
 
 __all__ = ["EstimatorComparison", "EstimationError", "OpenLoopChecks", "Recovery", "TrackingSteps", "run_named"]
 
@@ -114,12 +116,12 @@ class EstimationError:
     after: float = 0.5
 
     def __call__(self, plant: Plant, runs) -> list[Row]:
-        rows = []
-        for run in runs:
-            prefix = f"{run.label}: " if run.label else ""
-            for (name, unit), value in zip(_STATE, _estimation_errors(run, self.after)):
-                rows.append(Row.info(f"{prefix}RMS error of {name} estimate", value, unit))
-        return rows
+        return [row for run in runs for row in _error_rows(run, _estimation_errors(run, self.after))]
+
+
+def _error_rows(run, errors: np.ndarray) -> list[Row]:
+    prefix = f"{run.label}: " if run.label else ""
+    return [Row.info(f"{prefix}RMS error of {name} estimate", value, unit) for (name, unit), value in zip(_STATE, errors)]
 
 
 @dataclass(frozen=True)
@@ -134,12 +136,11 @@ class EstimatorComparison:
     after: float = 0.5
 
     def __call__(self, plant: Plant, runs) -> list[Row]:
-        good = _estimation_errors(run_named(runs, self.better), self.after)
-        bad = _estimation_errors(run_named(runs, self.worse), self.after)
-        rows = EstimationError(self.after)(plant, [run_named(runs, self.better), run_named(runs, self.worse)])
+        better, worse = run_named(runs, self.better), run_named(runs, self.worse)
+        good, bad = _estimation_errors(better, self.after), _estimation_errors(worse, self.after)
+        rows = _error_rows(better, good) + _error_rows(worse, bad)
         for j in (2, 3):
-            name, unit = _STATE[j]
-            rows.append(Row.bound(f"RMS {name} error, {self.better} / {self.worse}", good[j] / bad[j], 1.0))
+            rows.append(Row.bound(f"RMS {_STATE[j][0]} error, {self.better} / {self.worse}", good[j] / bad[j], 1.0))
         return rows
 
 
@@ -244,15 +245,23 @@ class SwingUpChecks:
             return math.inf
         return switches[-1][0]
 
-    def caught(self, plant: Plant, trace) -> bool:
-        """Whether a run meets every margin."""
+    def margins(self, plant: Plant, trace) -> list[Row]:
+        """The catch time, the balance after it, the track and input margins, as rows."""
         t_catch = self.catch_time(trace)
-        if not trace.completed or t_catch > self.deadline:
-            return False
         after = trace.t >= t_catch + self.settle
-        wrapped = wrap(trace.state[after, 1])
-        return bool(after.any() and np.abs(wrapped).max() < self.angle and np.abs(trace.state[after, 0]).max() < self.position
-                    and np.abs(trace.state[:, 0]).max() < self.margin * plant.cart.travel / 2)
+        late_th = float(np.abs(wrap(trace.state[after, 1])).max()) if after.any() else math.inf
+        late_x = float(np.abs(trace.state[after, 0]).max()) if after.any() else math.inf
+        return [
+            Row.bound("caught (last switch to balance) at", t_catch, self.deadline, "s"),
+            Row.bound(f"max |θ| from {self.settle:g} s after the catch", late_th, self.angle, "rad"),
+            Row.bound(f"max |x| from {self.settle:g} s after the catch", late_x, self.position, "m"),
+            Row.bound("largest |x| / (travel/2)", np.abs(trace.state[:, 0]).max() / (plant.cart.travel / 2), self.margin),
+            Row.bound("largest |u| applied / limit", np.abs(trace.u_applied).max() / trace.input_limit, 1.0),
+        ]
+
+    def caught(self, plant: Plant, trace) -> bool:
+        """Whether a run completes and meets every margin."""
+        return trace.completed and all(r.passed for r in self.margins(plant, trace))
 
     def starts(self) -> list[tuple[float, float, float, float]]:
         rng = np.random.default_rng(self.seed)
@@ -261,29 +270,12 @@ class SwingUpChecks:
 
     def run_campaign(self, plant: Plant, scenario) -> list[bool]:
         """Each random start, run as the scenario runs: caught or not."""
-        from dataclasses import replace
-
-        from invpend.scenario import simulate
-
         return [self.caught(plant, simulate(replace(scenario, x0=x0, seed=self.seed + i), plant)[0])
                 for i, x0 in enumerate(self.starts())]
 
     def __call__(self, plant: Plant, runs) -> list[Row]:
         run = runs[0]
-        tr = run.trace
-        t_catch = self.catch_time(tr)
-        after = tr.t >= t_catch + self.settle
-        wrapped = wrap(tr.state[:, 1])
-        late_th = float(np.abs(wrapped[after]).max()) if after.any() else math.inf
-        late_x = float(np.abs(tr.state[after, 0]).max()) if after.any() else math.inf
-        half = plant.cart.travel / 2
-        rows = [
-            Row.bound("caught (last switch to balance) at", t_catch, self.deadline, "s"),
-            Row.bound(f"max |θ| from {self.settle:g} s after the catch", late_th, self.angle, "rad"),
-            Row.bound(f"max |x| from {self.settle:g} s after the catch", late_x, self.position, "m"),
-            Row.bound("largest |x| / (travel/2)", np.abs(tr.state[:, 0]).max() / half, self.margin),
-            Row.bound("largest |u| applied / limit", np.abs(tr.u_applied).max() / tr.input_limit, 1.0),
-        ]
+        rows = self.margins(plant, run.trace)
         if self.campaign:
             caught = self.run_campaign(plant, run.scenario)
             rows.append(Row.bound(f"random hanging starts caught (of {self.campaign})", sum(caught), self.required,
@@ -292,8 +284,6 @@ class SwingUpChecks:
 
     def diagnosis(self, plant: Plant, run) -> str:
         """Why a swing-up did not make it: the energy, force or track budget."""
-        from invpend.swingup import pendulum_energy
-
         tr = run.trace
         need = 2 * plant.pendulum.mass * plant.gravity * plant.pendulum.com_distance
         reached = (float(np.max(pendulum_energy(plant, tr.state[:, 1], tr.state[:, 3]))) + need) / need

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from invpend.design import Estimator
-from invpend.model import wrap
+from invpend.model import dynamics, wrap
 
 __all__ = ["DirtyDerivative", "LinearObserver", "NonlinearObserver"]
 
@@ -177,8 +177,6 @@ class NonlinearObserver:
     """
 
     def __init__(self, plant, L: np.ndarray, dt: float, initial=None):
-        from invpend.model import dynamics  # a pure function of (plant, x, u)
-
         self._f = dynamics
         self.plant = plant
         self.L = np.asarray(L, float)

@@ -197,12 +197,9 @@ class Spec:
             limit = getattr(self, f.name)
             if limit is None or limit is False:
                 continue
-            value = values[f.name]
             unit = FIGURES[f.name][0]
-            if f.name == "completed":
-                rows.append(Row(f.name, value, 1.0, unit, value == 1.0, at_least=True))
+            if f.name == "completed":  # 1.0 or 0.0
+                rows.append(Row.bound(f.name, values[f.name], 1.0, unit, at_least=True))
             else:
-                rows.append(Row(f.name, value, float(limit), unit, bool(value <= limit)))
-        for name in self.info:
-            rows.append(Row(name, values[name], None, FIGURES[name][0], True))
-        return rows
+                rows.append(Row.bound(f.name, values[f.name], limit, unit))
+        return rows + [Row.info(name, values[name], FIGURES[name][0]) for name in self.info]

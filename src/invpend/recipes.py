@@ -25,6 +25,7 @@ from invpend.controllers import IntegralTracking, OpenLoop, StateFeedbackControl
 from invpend.estimators import DirtyDerivative, LinearObserver, NonlinearObserver
 from invpend.model import linearize
 from invpend.params import Plant
+from invpend.swingup import EnergySwingUp, LyapunovCatch, WrappedFeedback
 
 __all__ = [
     "DirtyDerivativeRecipe",
@@ -185,8 +186,6 @@ class SwingUp:
     accel_fraction: float = 0.5
 
     def __call__(self, plant: Plant, dt: float, limit: float) -> Switching:
-        from invpend.swingup import EnergySwingUp, LyapunovCatch, WrappedFeedback
-
         A, B = design_model(plant)
         gain = design.lqr(A, B, np.diag(self.q), self.r)
         swing = EnergySwingUp(plant, limit, energy_margin=self.energy_margin, accel_fraction=self.accel_fraction)

@@ -241,10 +241,15 @@ def simulate(sc: Scenario, plant: Plant, *, design_plant: Plant | None = None, r
     return trace, controller, estimator, design
 
 
+def judge(sc: Scenario, trace: Trace) -> tuple[dict[str, float], list[Row]]:
+    """A run's figures and its spec's rows."""
+    values = figures(trace, step_time=sc.step_time, pendulum_band_floor=sc.pendulum_band_floor)
+    return values, sc.spec.check(values)
+
+
 def _run_one(sc: Scenario, plant: Plant, label: str, informative: bool, recorder) -> Run:
     trace, controller, estimator, design = simulate(sc, plant, recorder=recorder, label=label)
-    values = figures(trace, step_time=sc.step_time, pendulum_band_floor=sc.pendulum_band_floor)
-    rows = sc.spec.check(values)
+    values, rows = judge(sc, trace)
     if plant.motor is None:  # a force drive's input is a command, not volts
         rows = [replace(r, unit="") if r.unit == "V" else r for r in rows]
     if label:

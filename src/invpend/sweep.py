@@ -36,6 +36,7 @@ from scipy.stats import qmc
 
 from invpend.errors import InvpendError
 from invpend.params import Plant, load_plant
+from invpend.scenario import judge, load_scenario, simulate
 
 __all__ = ["Dimension", "Sample", "parse_grid", "parse_vary", "run_sweep", "samples_for", "summarise"]
 
@@ -137,8 +138,6 @@ def grid_samples(axes: list[tuple[str, np.ndarray]], seed: int) -> list[Sample]:
 
 @functools.lru_cache(maxsize=8)
 def _scenario(name: str, duration: float | None):
-    from invpend.scenario import load_scenario
-
     sc = load_scenario(name)
     if sc.variants:  # a sweep runs the first variant
         sc = replace(sc, **dict(sc.variants[0].changes), variants=())
@@ -156,15 +155,10 @@ def evaluate(scenario: str, plant: str, sample: Sample, duration: float | None =
 
     Returns the sample's row: index, seed, the varied values, pass/fail and every figure.
     """
-    from invpend.metrics import figures
-    from invpend.scenario import simulate
-
     sc = replace(_scenario(scenario, duration), seed=sample.seed)
     nominal = _plant(plant)
-    physics = nominal.with_values(sample.values)
-    trace, *_ = simulate(sc, physics, design_plant=nominal)
-    values = figures(trace, step_time=sc.step_time, pendulum_band_floor=sc.pendulum_band_floor)
-    rows = sc.spec.check(values)
+    trace, *_ = simulate(sc, nominal.with_values(sample.values), design_plant=nominal)
+    values, rows = judge(sc, trace)
     return {"index": sample.index, "seed": sample.seed, **sample.values,
             "passed": all(r.passed for r in rows), "stop_reason": trace.stop_reason or "", **values}
 
@@ -291,8 +285,6 @@ def command(args) -> int:
     """``invpend sweep``: run, write ``results.csv``, ``summary.txt``, ``scatter.png``, ``worst.rrd``; 0 when all pass."""
     from tqdm import tqdm
 
-    from invpend.scenario import load_scenario
-
     scenario = load_scenario(args.scenario)
     plant_ref = args.plant or scenario.plant
     nominal = load_plant(plant_ref)
@@ -359,8 +351,7 @@ def _summary_lines(name, nominal, s, interrupted, planned) -> list[str]:
 
 def _record_worst(args, plant_ref, worst, path: Path) -> None:
     """Re-run the worst sample here, recorded (the same seed gives the same run)."""
-    from invpend.record import Recorder
-    from invpend.scenario import simulate
+    from invpend.record import Recorder  # rerun is imported only here
 
     sc = replace(_scenario(args.scenario, args.duration), seed=worst["seed"])
     nominal = _plant(plant_ref)
