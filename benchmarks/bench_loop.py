@@ -13,9 +13,9 @@ loop (how Python code steps MuJoCo), and one ``mj_step(m, d, nstep)`` call
 import argparse
 import time
 
-import mujoco
+from invpend import build_model, load_plant  # first: it makes BLAS single-threaded, as in the CLI
 
-from invpend import build_model, load_plant
+import mujoco  # noqa: E402, I001
 from invpend.recipes import LQR, Observer
 from invpend.sim import run
 

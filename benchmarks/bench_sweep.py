@@ -9,16 +9,10 @@ of 2 workers (the machine's cores); the ratio is the pool's scaling.
 """
 
 import argparse
-import os
 import time
 
-# The workers run single-threaded BLAS (see invpend.sweep.local_executor); so
-# does this process, so the one-process baseline is not slowed by BLAS threads.
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
-
-from invpend import load_plant  # noqa: E402  (after the thread settings)
-from invpend.sweep import evaluate, local_executor, parse_vary, run_sweep, samples_for  # noqa: E402
+from invpend import load_plant  # first: it makes BLAS single-threaded, here and in the workers
+from invpend.sweep import evaluate, local_executor, parse_vary, run_sweep, samples_for
 
 
 def main() -> None:

@@ -1,5 +1,9 @@
 """The 1 kHz closed loop inside MuJoCo's control callback."""
 
+import os
+import subprocess
+import sys
+
 import mujoco
 import numpy as np
 import pytest
@@ -189,3 +193,13 @@ def test_switching_records_mode_changes(quanser):
     trace = run(quanser, ctrl, x0=[0, 0.02, 0, 0], duration=2.0)
     assert trace.completed
     assert [e[2] for e in trace.events if e[1] == "mode"] == ["idle -> balance"]
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="threads are counted in Linux's /proc")
+def test_a_process_that_imports_invpend_first_starts_no_blas_thread_pool():
+    # A BLAS pool gains nothing on 4×4 matrices, and its idle workers spin a core through every run.
+    code = ("import os, invpend, numpy, scipy.linalg, mujoco; numpy.ones((300, 300)) @ numpy.ones((300, 300)); "
+            "print(len(os.listdir('/proc/self/task')))")
+    env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
+    result = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert result.stdout.strip() == "1"  # the main thread only

@@ -155,6 +155,10 @@ def test_cli_run_with_rrd_writes_a_verified_file_with_summary(tmp_path, capsys):
             for row in c.to_record_batch().column("TextDocument:text").to_pylist()]
     text = docs[-1]  # static: the last one written is what the viewer shows
     assert "verdict: PASS" in text and "cart_rise_time" in text and "torque_constant" in text
+    names = [row[0] for c in rr.chunk.RrdReader(path).stream() if c.entity_path == "/__properties"
+             and "RecordingInfo:name" in c.to_record_batch().schema.names
+             for row in c.to_record_batch().column("RecordingInfo:name").to_pylist()]
+    assert names == ["pole_placement"]  # the recording's name in the viewer
 
 
 def test_without_rrd_rerun_is_never_imported():

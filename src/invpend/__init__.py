@@ -10,6 +10,16 @@ Conventions (everywhere in the package):
 - SI units, time in seconds.
 """
 
+import os as _os
+
+# Every matrix here is small (4×4 to 5×5, a few thousand rows in a fit): a BLAS
+# thread pool gains nothing, and its idle workers spin a second core at 100 %
+# through every run — taking it from Rerun's writer threads, from sweep workers
+# and from anything else on the machine. Set before numpy loads BLAS (and
+# inherited by worker processes); a value the user set wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    _os.environ.setdefault(_var, "1")
+
 from invpend.errors import InvpendError
 from invpend.linearize import linearize_mujoco, transition_mujoco
 from invpend.mjcf import build_model, build_spec

@@ -32,8 +32,10 @@ The file's default blueprint puts the 3D view beside time-series panels
 for the pendulum angle, the cart position, the voltage and the estimation
 error.
 
-What it costs is Rerun's, per call and per row, not per value: a 10 s run
-at 1 kHz adds about 25 ms (``benchmarks/bench_record.py``).
+What it costs is Rerun's, mostly per call: each chunk of the run goes out as
+one record batch for all the scalar entities and one for the 3D scene, and the
+static content as one more. A 10 s run at 1 kHz adds about 15 ms
+(``benchmarks/bench_record.py``).
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -100,6 +103,32 @@ def _blueprint(estimated: bool) -> rrb.Blueprint:
     return rrb.Blueprint(rrb.Horizontal(left, panels, column_shares=[2, 3]), collapse_panels=True)
 
 
+def _send_batch(rec: rr.RecordingStream, entities: dict[str, list], times: np.ndarray | None = None) -> None:
+    """Send several entities' component columns in one call: one record batch, split by Rerun per entity.
+
+    ``entities`` maps an entity path to its columns (``rr.ComponentColumn``, one
+    row per time in ``times`` [s]) or, with ``times`` None, to an archetype
+    logged statically. One call per run chunk instead of one per entity: each
+    call into Rerun costs about 0.2 ms, whatever its size.
+    """
+    fields, arrays = [], []
+    if times is not None:
+        index = rr.TimeColumn(TIMELINE, duration=times).as_arrow_array()
+        fields.append(pa.field(TIMELINE, index.type, metadata={"rerun:kind": "index", "rerun:index_name": TIMELINE}))
+        arrays.append(index)
+    for entity, content in entities.items():
+        for column in (content if times is not None else content.as_component_batches()):
+            descriptor, array = column.component_descriptor(), column.as_arrow_array()
+            if times is None:  # a static archetype: all its instances in one row
+                array = pa.ListArray.from_arrays(pa.array([0, len(array)], pa.int32()), array)
+            fields.append(pa.field(f"/{entity}:{descriptor.component}", array.type, metadata={
+                "rerun:kind": "data", "rerun:entity_path": f"/{entity}", "rerun:archetype": descriptor.archetype,
+                "rerun:component": descriptor.component, "rerun:component_type": descriptor.component_type}))
+            arrays.append(array)
+    rec.send_record_batch(pa.RecordBatch.from_arrays(arrays, schema=pa.schema(fields)),
+                          index=TIMELINE if times is not None else None)
+
+
 def _plant_table(plant: Plant) -> list[str]:
     lines = ["| parameter | value |", "|---|---|", f"| gravity | {plant.gravity:g} m/s² |"]
     for section in ("cart", "pendulum", "motor", "force"):
@@ -107,6 +136,20 @@ def _plant_table(plant: Plant) -> list[str]:
         if part is not None:
             lines += [f"| {section}.{key} | {value:g} |" for key, value in vars(part).items()]
     return lines
+
+
+def _rig(plant: Plant) -> dict[str, object]:
+    """The 3D rig's static parts: entity -> archetype (metres; z up, the track along x)."""
+    half, l = plant.cart.travel / 2, plant.pendulum.com_distance
+    stop = half + 0.055  # where the cart's end (0.05 m from its centre) meets the stop
+    return {
+        "rig": rr.ViewCoordinates.RIGHT_HAND_Z_UP,
+        "rig/track": rr.Boxes3D(centers=[[0, 0, -0.03], [-stop, 0, -0.01], [stop, 0, -0.01]],
+                                half_sizes=[[half + 0.06, 0.01, 0.004], [0.005, 0.02, 0.02], [0.005, 0.02, 0.02]],
+                                colors=[[115, 115, 128], _LIMIT, _LIMIT]),
+        "rig/cart": rr.Boxes3D(half_sizes=[[0.05, 0.04, 0.02]], colors=[[51, 102, 204]]),
+        "rig/cart/pendulum": rr.LineStrips3D([[[0, 0, 0], [0, 0, 2 * l]]], radii=0.006, colors=[[230, 153, 26]]),
+    }
 
 
 class Recorder:
@@ -124,7 +167,7 @@ class Recorder:
     """
 
     def __init__(self, path: str | os.PathLike, *, overwrite: bool = False, every: int = 1,
-                 chunk_seconds: float = 10.0, display_rate: float = 100.0):
+                 chunk_seconds: float = 5.0, display_rate: float = 100.0):
         self.path = Path(path)
         if self.path.exists() and not overwrite:
             raise InvpendError(f"{self.path}: exists; refusing to overwrite it (use --force)")
@@ -152,8 +195,7 @@ class Recorder:
                    self._verdict]
             self._rec.log("run/summary", rr.TextDocument("\n".join(doc), media_type=rr.MediaType.MARKDOWN),
                           static=True)
-            self._rec.flush()
-            self._rec.disconnect()
+            self._rec.disconnect()  # flushes, writes the footer and closes the file before returning
             self._rec = None
 
     def begin(self, plant: Plant, *, title: str, input_limit: float, estimated: bool, about: str = "") -> None:
@@ -169,27 +211,16 @@ class Recorder:
         """
         rec = self._rec = rr.RecordingStream("invpend")
         rec.save(str(self.path))
+        rec.send_recording_name(title)
         rec.send_blueprint(_blueprint(estimated))  # cheaper than save(default_blueprint=...) in rerun 0.41
         self._plant, self._estimated = plant, estimated
         self._half, self._limit = plant.cart.travel / 2, input_limit
         self._about = about
         unit = "V" if plant.motor is not None else "unit"
-        for entity, (names, colors) in _series_styles(estimated, unit).items():
-            rec.log(entity, rr.SeriesLines(names=names, colors=colors), static=True)
-        self._log_rig(plant)
+        styles = {entity: rr.SeriesLines(names=names, colors=colors)
+                  for entity, (names, colors) in _series_styles(estimated, unit).items()}
+        _send_batch(rec, {**styles, **_rig(plant)})
         self._verdict = ""
-
-    def _log_rig(self, plant: Plant) -> None:
-        rec = self._rec
-        half, l = plant.cart.travel / 2, plant.pendulum.com_distance
-        rec.log("rig", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        stop = half + 0.055  # where the cart's end (0.05 m from its centre) meets the stop
-        rec.log("rig/track", rr.Boxes3D(centers=[[0, 0, -0.03], [-stop, 0, -0.01], [stop, 0, -0.01]],
-                                        half_sizes=[[half + 0.06, 0.01, 0.004], [0.005, 0.02, 0.02], [0.005, 0.02, 0.02]],
-                                        colors=[[115, 115, 128], _LIMIT, _LIMIT]), static=True)
-        rec.log("rig/cart", rr.Boxes3D(half_sizes=[[0.05, 0.04, 0.02]], colors=[[51, 102, 204]]), static=True)
-        rec.log("rig/cart/pendulum", rr.LineStrips3D([[[0, 0, 0], [0, 0, 2 * l]]], radii=0.006,
-                                                      colors=[[230, 153, 26]]), static=True)
 
     def send(self, trace, *, final: bool = True) -> None:
         """Send the samples of ``trace`` not sent yet; with ``final``, also its events.
@@ -208,39 +239,38 @@ class Recorder:
             self._events_sent = len(trace.events)
 
     def _send_rows(self, trace, rows: slice) -> None:
-        rec = self._rec
-        index = [rr.TimeColumn(TIMELINE, duration=trace.t[rows])]
         state, meas = trace.state[rows], trace.measured[rows]
         est = trace.estimate[rows] if self._estimated else None
-
         descriptor = rr.Scalars.descriptor_scalars()
 
-        def send(entity, *columns):
+        def scalars(*columns):
             # One time step per row, k series: the column built directly (Scalars.columns
             # re-validates and re-partitions the whole array on every call).
             values = np.column_stack(columns)
             n, k = values.shape
-            column = rr.ComponentColumn(descriptor, rr.components.ScalarBatch(values.ravel()),
-                                        offsets=np.arange(0, n * k + 1, k, dtype=np.int32))
-            rec.send_columns(entity, indexes=index, columns=[column])
+            return [rr.ComponentColumn(descriptor, rr.components.ScalarBatch(values.ravel()),
+                                       offsets=np.arange(0, n * k + 1, k, dtype=np.int32))]
 
         def estimate(j):
             return [est[:, j]] if est is not None else []
 
         count = len(trace.t[rows])
         half, limit = np.full(count, self._half), np.full(count, self._limit)
-        send("cart/position", state[:, 0], *estimate(0), meas[:, 0], trace.reference[rows], -half, half)
-        send("pendulum/angle", state[:, 1], *estimate(1), meas[:, 1])
-        send("rates", state[:, 2], *estimate(2), state[:, 3], *estimate(3))
-        send("input/voltage", trace.u_commanded[rows], trace.u_applied[rows], -limit, limit)
+        series = {
+            "cart/position": scalars(state[:, 0], *estimate(0), meas[:, 0], trace.reference[rows], -half, half),
+            "pendulum/angle": scalars(state[:, 1], *estimate(1), meas[:, 1]),
+            "rates": scalars(state[:, 2], *estimate(2), state[:, 3], *estimate(3)),
+            "input/voltage": scalars(trace.u_commanded[rows], trace.u_applied[rows], -limit, limit),
+        }
         if trace.plant.motor is not None:
-            send("motor/current", trace.current[rows])
+            series["motor/current"] = scalars(trace.current[rows])
         energy = [pendulum_energy(trace.plant, state[:, 1], state[:, 3])]
         if est is not None:
             energy.append(pendulum_energy(trace.plant, est[:, 1], est[:, 3]))
-        send("pendulum/energy", *energy)
+        series["pendulum/energy"] = scalars(*energy)
         if est is not None:
-            send("estimation_error", *(est[:, j] - state[:, j] for j in range(4)))
+            series["estimation_error"] = scalars(*(est[:, j] - state[:, j] for j in range(4)))
+        _send_batch(self._rec, series, trace.t[rows])
         self._send_scene(trace, rows)
 
     def _send_scene(self, trace, rows: slice) -> None:
@@ -249,14 +279,9 @@ class Recorder:
         frames = frames[frames % step == 0]
         if not frames.size:
             return
-        rec = self._rec
-        index = [rr.TimeColumn(TIMELINE, duration=trace.t[frames])]
         x, theta = trace.state[frames, 0], trace.state[frames, 1]
         zeros = np.zeros_like(x)
-        rec.send_columns("rig/cart", indexes=index,
-                         columns=rr.Transform3D.columns(translation=np.column_stack([x, zeros, zeros])))
         quaternion = np.column_stack([zeros, np.sin(theta / 2), zeros, np.cos(theta / 2)])  # about +y, xyzw
-        rec.send_columns("rig/cart/pendulum", indexes=index, columns=rr.Transform3D.columns(quaternion=quaternion))
         plant = trace.plant
         if plant.motor is None:
             force, biggest = plant.force.gain * trace.u_applied[frames], plant.force.limit
@@ -265,9 +290,12 @@ class Recorder:
             force = mot.torque_constant * mot.transmission * trace.current[frames]
             biggest = mot.torque_constant * mot.transmission * mot.voltage_limit / mot.resistance  # stall force
         length = 0.15 * force / biggest  # the drive's largest force draws 0.15 m
-        rec.send_columns("rig/cart/force", indexes=index,
-                         columns=rr.Arrows3D.columns(vectors=np.column_stack([length, zeros, zeros]),
-                                                     origins=np.tile([0.0, 0.0, 0.03], (len(frames), 1))))
+        _send_batch(self._rec, {
+            "rig/cart": rr.Transform3D.columns(translation=np.column_stack([x, zeros, zeros])),
+            "rig/cart/pendulum": rr.Transform3D.columns(quaternion=quaternion),
+            "rig/cart/force": rr.Arrows3D.columns(vectors=np.column_stack([length, zeros, zeros]),
+                                                  origins=np.tile([0.0, 0.0, 0.03], (len(frames), 1))),
+        }, trace.t[frames])
 
     def _send_events(self, events) -> None:
         if not events:

@@ -189,15 +189,13 @@ def run_sweep(scenario: str, plant: str, samples: list[Sample], executor: Execut
 def local_executor(workers: int | None) -> ProcessPoolExecutor:
     """One process per core by default; each loads MuJoCo and the scenario once.
 
-    The workers' BLAS runs single-threaded (as Dask's workers do): the
-    matrices here are 4×4, and a BLAS thread pool per worker only makes the
-    workers fight over the cores.
+    The workers' BLAS runs single-threaded (as Dask's workers do; the
+    setting is made when ``invpend`` is imported, and inherited): the matrices
+    here are 4×4, and a BLAS thread pool per worker only makes the workers
+    fight over the cores.
     """
     import multiprocessing
-    import os
 
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")  # inherited by the spawned workers
     return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
                                initializer=_ignore_interrupts)
 
