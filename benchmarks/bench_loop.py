@@ -10,14 +10,14 @@ loop (how Python code steps MuJoCo), and one ``mj_step(m, d, nstep)`` call
     .venv/bin/python benchmarks/bench_loop.py [--repeats N]
 """
 
-import argparse
+import argparse  # noqa: I001  (invpend before mujoco: it makes BLAS single-threaded before numpy loads, as the CLI does)
 import time
 
-from invpend import build_model, load_plant  # first: it makes BLAS single-threaded, as in the CLI
-
-import mujoco  # noqa: E402, I001
+from invpend import build_model, load_plant
 from invpend.recipes import LQR, Observer
 from invpend.sim import run
+
+import mujoco
 
 STEPS = 10_000
 
