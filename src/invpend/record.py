@@ -2,8 +2,9 @@
 
 A :class:`Recorder` is fed by :func:`invpend.sim.run` while the loop runs: at
 every chunk boundary (``chunk_seconds`` of simulated time) and on every exit
-path, it sends the new samples as column chunks (``send_columns`` on the
-``sim_time`` timeline, in seconds) — never one ``log`` call per sample.
+path, it sends the new samples as column chunks on the ``sim_time``
+timeline, in seconds (``send_record_batch``: ``send_columns`` for several
+entities in one call) — never one ``log`` call per sample.
 
 What a recording holds (entity paths; every series carries its name and unit):
 
@@ -301,10 +302,9 @@ class Recorder:
         if not events:
             return
         times, kinds, texts = zip(*events)
-        self._rec.send_columns(
-            "events", indexes=[rr.TimeColumn(TIMELINE, duration=np.array(times, float))],
-            columns=rr.TextLog.columns(text=[f"{k}: {t}" for k, t in zip(kinds, texts)],
-                                       level=[_LEVEL.get(k, "INFO") for k in kinds]))
+        _send_batch(self._rec, {"events": rr.TextLog.columns(text=[f"{k}: {t}" for k, t in zip(kinds, texts)],
+                                                             level=[_LEVEL.get(k, "INFO") for k in kinds])},
+                    np.array(times, float))
 
     def event(self, t: float, kind: str, text: str) -> None:
         """One text event at simulated time ``t`` [s] (``kind``: stop, error, mode, ...)."""
