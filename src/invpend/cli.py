@@ -13,7 +13,8 @@ import sys
 
 import numpy as np
 
-from invpend.errors import InvpendError
+from invpend.argtypes import Parser
+from invpend.errors import Interrupted, InvpendError
 from invpend.params import Plant, load_plant, plant_names
 
 __all__ = ["main"]
@@ -234,7 +235,8 @@ def _cmd_plants(args) -> int:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="invpend", description=__doc__.splitlines()[0])
+    parser = Parser(prog="invpend", description="invpend: a MuJoCo laboratory for the inverted pendulum on a DC-motor-driven cart.",
+                    epilog="Exit codes: 0 success, 1 a negative verdict, 2 bad input, 130 interrupted (Ctrl-C).")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("validate", help="analytic model against MuJoCo (linear, discrete, nonlinear)")
@@ -308,6 +310,12 @@ def main(argv: list[str] | None = None) -> int:
     except InvpendError as exc:
         print(f"invpend: error: {exc}", file=sys.stderr)
         return 2
+    except Interrupted as exc:
+        print(f"invpend: {exc}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print("invpend: interrupted", file=sys.stderr)
+        return 130
     except BrokenPipeError:  # output piped into a reader that stopped early (e.g. head)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1

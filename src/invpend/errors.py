@@ -7,3 +7,10 @@ anything else is a bug and keeps its traceback.
 
 class InvpendError(Exception):
     """Bad input (a file, a field, an argument) described in one line."""
+
+
+class Interrupted(Exception):
+    """The user stopped a command (Ctrl-C); the message says where and what was kept.
+
+    The command line prints it as one line and exits 130, the shell's code for SIGINT.
+    """
