@@ -55,12 +55,24 @@ def test_cli_prints_estimates_warning_and_toml(capsys):
     assert "Ke (= Kt)              0.006189" in out and "warning: R is poorly determined" in out and "[motor]" in out
 
 
-BAD = {
-    "missing column": ("voltage,current\n1,0.5\n2,0.6\n3,0.7\n", "missing column speed"),
-    "non-numeric cell": ("voltage,current,speed\n1,0.5,10\n2,abc,20\n3,0.7,30\n", "row 3, column current: not a number"),
+BAD = {  # text of the file, the message after "invpend: error: FILE: "
+    "missing column": ("voltage,current\n1,0.5\n2,0.6\n3,0.7\n", "missing column speed (header has: voltage, current)"),
+    "non-numeric cell": ("voltage,current,speed\n1,0.5,10\n2,abc,20\n3,0.7,30\n",
+                         "line 3, column current: not a number: 'abc'"),
+    # The line of the file, counting comments, blank lines and the header.
+    "after comments": ("# bench, 2026\n\n# V, A, rad/s\nvoltage,current,speed\n1,0.5,10\n2,0.6,inf\n",
+                       "line 6, column speed: not finite: 'inf'"),
     "too few rows": ("voltage,current,speed\n1,0.5,10\n2,0.6,20\n", "2 data rows; the fit needs at least 3"),
-    "constant column": ("voltage,current,speed\n5,0.5,10\n5,0.6,20\n5,0.7,30\n", "column voltage is constant"),
-    "empty cell": ("voltage,current,speed\n1,0.5,10\n2,0.6\n3,0.7,30\n", "row 3, column speed: not a number"),
+    "constant column": ("voltage,current,speed\n5,0.5,10\n5,0.6,20\n5,0.7,30\n",
+                        "column voltage is constant (5); it must vary across the rows"),
+    "empty cell": ("voltage,current,speed\n1,0.5,10\n2,0.6\n3,0.7,30\n", "line 3, column speed: not a number: ''"),
+    "PNG": (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\x00\x00", "line 3: a NUL byte; not a text (CSV) file"),
+    "NUL": (b"voltage,current,speed\n1,0.5,10\n2,0.6\x00,20\n", "line 3: a NUL byte; not a text (CSV) file"),
+    "not UTF-8": (b"voltage,current,speed\n1,0.5,10\n# r\xe9sistance\n", "line 3: not UTF-8 text (byte 0xe9); "
+                                                                         "expected a CSV file"),
+    "current proportional to speed": ("voltage,current,speed\n1,0.1,10\n2,0.2,20\n4,0.4,40\n",
+                                      "current and speed are proportional across the rows, so R and Ke cannot be "
+                                      "separated; add rows at other loads, or a locked-rotor test (ω = 0)"),
 }
 
 
@@ -68,7 +80,58 @@ BAD = {
 def test_bad_bench_data_one_line_exit_2(kind, tmp_path, capsys):
     text, expected = BAD[kind]
     path = tmp_path / "bench.csv"
-    path.write_text(text)
+    path.write_bytes(text if isinstance(text, bytes) else text.encode())
     assert main(["identify", "motor", str(path)]) == 2
-    err = capsys.readouterr().err
-    assert expected in err and str(path) in err and err.count("\n") == 1
+    assert capsys.readouterr().err == f"invpend: error: {path}: {expected}\n"
+
+
+def test_a_folder_is_not_a_bench_file(tmp_path, capsys):
+    assert main(["identify", "motor", str(tmp_path)]) == 2
+    assert capsys.readouterr().err == f"invpend: error: {tmp_path}: is a folder, not a CSV file\n"
+
+
+@pytest.mark.parametrize("option, value, expected", [
+    ("--spin-down-tau", "-2", "argument --spin-down-tau: must be > 0, got '-2'"),
+    ("--spin-down-tau", "0", "argument --spin-down-tau: must be > 0, got '0'"),
+    ("--spin-down-from", "-100", "argument --spin-down-from: must be > 0, got '-100'"),
+    ("--gear-ratio", "0", "argument --gear-ratio: must be > 0, got '0'"),
+    ("--pinion-radius", "-0.006", "argument --pinion-radius: must be > 0, got '-0.006'"),
+    ("--voltage-limit", "nan", "argument --voltage-limit: must be a finite number, got 'nan'"),
+    ("--inductance", "-0.001", "argument --inductance: must be >= 0, got '-0.001'"),
+])
+def test_unphysical_options_are_refused(capsys, option, value, expected):
+    with pytest.raises(SystemExit) as stop:  # argparse's own errors exit from inside parse_args
+        main(["identify", "motor", str(QUADRO1), option, value])
+    assert stop.value.code == 2
+    assert capsys.readouterr().err == f"invpend identify motor: error: {expected}\n"
+
+
+def test_spin_down_speed_without_its_time_is_refused(capsys):
+    assert main(["identify", "motor", str(QUADRO1), "--spin-down-from", "1786"]) == 2
+    assert capsys.readouterr().err == "invpend: error: --spin-down-from: needs --spin-down-tau (the time the spin-down took)\n"
+
+
+def test_a_negative_resistance_is_a_negative_verdict(tmp_path, capsys):
+    """Rows where V = −1 Ω·i + 0.01 V·s/rad·ω exactly: the fit is exact, and unphysical."""
+    i, w = np.array([0.5, 0.8, 0.6, 0.9]), np.array([100.0, 200.0, 300.0, 400.0])
+    path = tmp_path / "bench.csv"
+    path.write_text("voltage,current,speed\n" + "".join(f"{v:.17g},{a:.17g},{s:.17g}\n" for v, a, s in zip(-i + 0.01 * w, i, w)))
+    assert main(["identify", "motor", str(path), "--spin-down-tau", "2"]) == 1
+    out, err = capsys.readouterr()
+    assert err == ""
+    assert ("warning: R came out -1 Ω, which is not physical (it must be > 0); the [motor] block below would be "
+            "refused: measure R with a locked-rotor test (shaft held, ω = 0, then R = V/I).") in out
+
+
+def test_no_inertia_when_the_fitted_friction_would_not_slow_the_motor():
+    """Torque Ke·i falls with speed (negative B) or a negative Coulomb term: no J, never a negative one."""
+    i, w = np.array([0.9, 0.8, 0.7, 0.6]), np.array([100.0, 200.0, 300.0, 400.0])
+    fit = fit_motor(BenchData(2.0 * i + 0.01 * w, i, w), spin_down_tau=2.0)
+    assert fit.inertia is None and fit.physical
+    assert "No inertia: the fitted viscous friction is not positive, so the spin-down cannot be read." in fit.warnings
+    # Ke·i = F + B·ω with Ke = 0.01, F = −1e-3 N·m, B = 2e-5 N·m·s: from 50 rad/s the fitted friction is
+    # zero, so a spin-down from there could never end.
+    i = np.array([0.1, 0.3, 0.5, 0.7])
+    fit = fit_motor(BenchData(2.0 * i + 0.01 * w, i, w), spin_down_tau=2.0, spin_down_from=50.0)
+    assert fit.coulomb.value < 0 < fit.viscous.value and fit.inertia is None
+    assert any(x.startswith("No inertia: with the fitted friction") for x in fit.warnings)

@@ -88,22 +88,131 @@ def test_cli_writes_a_usable_fitted_plant(tmp_path, capsys):
     assert "refusing to overwrite" in capsys.readouterr().err
 
 
-BAD = {
-    "missing column": ("t,voltage,x\n" + "".join(f"{k / 1000},0,0\n" for k in range(20)), "missing column theta"),
-    "non-numeric": ("t,voltage,x,theta\n0,0,0,0\n0.001,zero,0,0\n" + "".join(f"{k / 1000},0,0,0\n" for k in range(2, 20)),
-                    "row 3, column voltage: not a number"),
+def _rows(n, bad=None):
+    """n evenly spaced zero samples, one line each; ``bad`` replaces the line of sample k: {k: "text"}."""
+    return "".join((bad or {}).get(k, f"{k / 1000},0,0,0") + "\n" for k in range(n))
+
+
+BAD = {  # text of the file, the message after "invpend: error: FILE: "
+    "missing column": ("t,voltage,x\n" + "".join(f"{k / 1000},0,0\n" for k in range(20)),
+                       "missing column theta (header has: t, voltage, x)"),
+    "non-numeric": ("t,voltage,x,theta\n" + _rows(20, {1: "0.001,zero,0,0"}),
+                    "line 3, column voltage: not a number: 'zero'"),
+    # Comments and blank lines count: the message names the line of the file.
+    "non-numeric after comments": ("# rig, 2026\n\n# t [s]\nt,voltage,x,theta\n" + _rows(20, {2: "0.002,0,0,nan"}),
+                                   "line 7, column theta: not finite: 'nan'"),
     "too few rows": ("t,voltage,x,theta\n0,0,0,0\n0.001,0,0,0\n", "2 samples; a fit needs at least 10"),
-    "uneven time": ("t,voltage,x,theta\n" + "".join(f"{k / 1000 if k != 5 else 0.0057},0,0,0\n" for k in range(20)),
-                    "samples must be evenly spaced"),
+    "uneven time": ("# comment\nt,voltage,x,theta\n" + _rows(20, {5: "0.0057,0,0,0"}),
+                    "line 8: samples must be evenly spaced in t (t = 0.004, then 0.0057 s)"),
+    "time backwards": ("t,voltage,x,theta\n" + _rows(20, {0: "0.5,0,0,0"}),
+                       "line 3: samples must be evenly spaced in t (t = 0.5, then 0.001 s)"),
+    "binary": (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR", "line 3: a NUL byte; not a text (CSV) file"),
+    "not UTF-8": (b"t,voltage,x,theta\n0,0,0,0\n# R\xe9sum\xe9\n", "line 3: not UTF-8 text (byte 0xe9); expected a CSV file"),
 }
+
+
+def _identify(path, out, *more):
+    return main(["identify", "plant", str(path), "--plant", "quanser_ip01", "--fit", "cart.viscous_friction=1",
+                 "--out", str(out), *more])
 
 
 @pytest.mark.parametrize("kind", list(BAD))
 def test_bad_recordings_exit_2(kind, tmp_path, capsys):
     text, expected = BAD[kind]
     path = tmp_path / "rec.csv"
-    path.write_text(text)
-    assert main(["identify", "plant", str(path), "--plant", "quanser_ip01", "--fit", "cart.viscous_friction=1",
-                 "--out", str(tmp_path / "o.toml")]) == 2
+    path.write_bytes(text if isinstance(text, bytes) else text.encode())
+    assert _identify(path, tmp_path / "o.toml") == 2
     err = capsys.readouterr().err
-    assert expected in err and err.count("\n") == 1
+    assert err == f"invpend: error: {path}: {expected}\n"
+    assert not (tmp_path / "o.toml").exists()
+
+
+@pytest.fixture(scope="module")
+def rrd(tmp_path_factory):
+    """A real recording, as ``invpend run pole_placement --rrd x.rrd`` writes it (1 s: the spec fails, exit 1)."""
+    path = tmp_path_factory.mktemp("rrd") / "x.rrd"
+    assert main(["run", "pole_placement", "--rrd", str(path), "--duration", "1"]) == 1
+    return path
+
+
+def test_the_real_recording_is_read(rrd):
+    rec = read_recording(rrd)
+    assert len(rec.t) == 1001 and rec.period == pytest.approx(1e-3)
+
+
+def _damaged(rrd, tmp_path, kind):
+    data = rrd.read_bytes()
+    path = tmp_path / f"{kind}.rrd"
+    path.write_bytes({"truncated": data[: len(data) // 2], "empty": b"", "csv": b"t,voltage,x,theta\n0,0,0,0\n",
+                      "png": b"\x89PNG\r\n\x1a\n" + bytes(range(256))}[kind])
+    return path, len(data) // 2
+
+
+def test_truncated_rrd_one_line_exit_2(rrd, tmp_path, capsys):
+    path, size = _damaged(rrd, tmp_path, "truncated")
+    assert _identify(path, tmp_path / "o.toml") == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"invpend: error: {path}: a damaged or truncated Rerun recording (Failed to decode frame: "
+                          "Message payload (start ")
+    assert err.endswith(f") exceeds file size ({size}))\n") and err.count("\n") == 1 and "Traceback" not in err
+
+
+@pytest.mark.parametrize("kind, why", [
+    ("empty", "Failed to decode frame: file too small to be an RRD"),
+    ("csv", 'Not an RRD file: expected FourCC header "RRF2", got "t,vo"'),
+    ("png", 'Not an RRD file: expected FourCC header "RRF2", got "0x89504E47"'),
+])
+def test_empty_or_non_rerun_rrd_one_line_exit_2(rrd, tmp_path, capsys, kind, why):
+    path, _ = _damaged(rrd, tmp_path, kind)
+    assert _identify(path, tmp_path / "o.toml") == 2
+    assert capsys.readouterr().err == f"invpend: error: {path}: not a Rerun recording ({why})\n"
+
+
+CSV = models_dir().parent / "examples" / "rig_trajectory.csv"
+
+
+@pytest.mark.parametrize("fits, expected", [
+    (["cart.viscous_friction=1", "pendulum.mass", "cart.viscous_friction=2"],
+     "--fit 'cart.viscous_friction=2': cart.viscous_friction is already given by --fit 'cart.viscous_friction=1'; "
+     "give each field once"),
+    (["cart.colour=1"], "--fit 'cart.colour=1': no plant field 'cart.colour' in {path}"),
+    (["cart.viscous_friction=abc"], "--fit 'cart.viscous_friction=abc': expected FIELD or FIELD=START, "
+                                    "e.g. cart.viscous_friction=1.0"),
+])
+def test_bad_fit_options_one_line_exit_2(tmp_path, capsys, fits, expected):
+    args = ["identify", "plant", str(CSV), "--plant", "quanser_ip01", "--out", str(tmp_path / "o.toml")]
+    assert main(args + [a for f in fits for a in ("--fit", f)]) == 2
+    path = load_plant("quanser_ip01").path
+    assert capsys.readouterr().err == "invpend: error: " + expected.format(path=path) + "\n"
+
+
+def test_output_path_is_checked_before_the_fit(tmp_path, capsys):
+    (tmp_path / "file").write_text("not a folder")
+    cases = [(tmp_path / "file" / "o.toml", f"--out {tmp_path / 'file' / 'o.toml'}: folder {tmp_path / 'file'} is a file"),
+             (tmp_path / "none" / "o.toml", f"--out {tmp_path / 'none' / 'o.toml'}: folder {tmp_path / 'none'} does not exist"),
+             (tmp_path, f"--out {tmp_path}: is a folder; give the path of the plant file to write")]
+    for out, expected in cases:
+        # The recording does not exist: had the fit run first, the message would be about it.
+        assert _identify(tmp_path / "missing.csv", out) == 2
+        assert capsys.readouterr().err == f"invpend: error: {expected}\n"
+
+
+def test_a_fit_that_did_not_converge_is_not_written_unless_forced(tmp_path, capsys):
+    out = tmp_path / "fitted.toml"
+    args = ["identify", "plant", str(CSV), "--plant", "quanser_ip01", "--fit", "cart.viscous_friction=1.0",
+            "--max-evaluations", "2", "--out", str(out)]
+    assert main(args) == 1
+    text = capsys.readouterr().out
+    assert ("warning: the fit did not converge: least_squares spent its budget of 2 evaluations (--max-evaluations) "
+            "before meeting its tolerances.") in text
+    assert f"not written: {out} (use --force to write it anyway)" in text and not out.exists()
+    assert main(args + ["--force"]) == 0
+    assert "warning: the fit did not converge" in capsys.readouterr().out and load_plant(out)
+
+
+def test_a_value_on_its_bound_is_not_converged(recording):
+    start = load_plant("quanser_ip01").with_values(START)
+    fit = fit_plant(recording, start, ["cart.viscous_friction"], max_factor=1.1)  # the truth is 1.3 times the start
+    assert not fit.converged
+    assert fit.problems == ("cart.viscous_friction ended on its bound, 1.1 times above its start",)
+    assert fit_plant(recording, start, ["cart.viscous_friction"]).converged

@@ -1,12 +1,22 @@
 """Sweeps: sampling, the same results on a process pool and on Dask, the files written."""
 
 import csv
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import pytest
 
-from invpend import InvpendError, load_plant
+from invpend import InvpendError, load_plant, sweep
 from invpend.cli import main
+from invpend.params import PlantError
 from invpend.sweep import grid_samples, local_executor, parse_grid, parse_vary, run_sweep, samples_for, summarise, wilson
 
 Q = load_plant("quanser_ip01")
@@ -98,4 +108,198 @@ def test_cli_writes_results_summary_scatter_and_worst(tmp_path, capsys):
 def test_cli_bad_input_exits_2(capsys):
     assert main(["sweep", "pole_placement", "--vary", "pendulum.mass=heavy"]) == 2
     assert main(["sweep", "pole_placement"]) == 2
-    assert capsys.readouterr().err.count("invpend: error:") == 2
+    assert capsys.readouterr().err == (
+        "invpend: error: --vary 'pendulum.mass=heavy': SPEC must be a..b, 0.8x..1.2x, ±10%, ±0.02 or a list a,b,c\n"
+        "invpend: error: sweep: give --vary FIELD=SPEC ... (random samples) or --grid FIELD=a..b:n (a grid)\n")
+
+
+@pytest.mark.parametrize("option, value, expected", [
+    ("--workers", "0", "argument --workers: must be >= 1, got '0'"),
+    ("--workers", "-2", "argument --workers: must be >= 1, got '-2'"),
+    ("--samples", "0", "argument --samples: must be >= 1, got '0'"),
+    ("--seed", "-1", "argument --seed: must be >= 0, got '-1'"),
+    ("--duration", "inf", "argument --duration: must be a finite number, got 'inf'"),
+    ("--dask-timeout", "0", "argument --dask-timeout: must be > 0, got '0'"),
+])
+def test_unusable_numbers_are_refused(capsys, option, value, expected):
+    with pytest.raises(SystemExit) as stop:  # argparse's own errors exit from inside parse_args
+        main(["sweep", "pole_placement", "--vary", "pendulum.mass=±10%", option, value])
+    assert stop.value.code == 2
+    assert capsys.readouterr().err == f"invpend sweep: error: {expected}\n"
+
+
+def _plant_says(field, value):
+    """What the plant itself says about ``field = value`` (its wording and range, after the file name)."""
+    with pytest.raises(PlantError) as refused:
+        Q.with_values({field: value})
+    return field + ": " + str(refused.value).rpartition(f"{field}: ")[2]
+
+
+@pytest.mark.parametrize("args, expected", [
+    (["--vary", "pendulum.mass=±10%", "--vary", "pendulum.mass=0.1..0.3"],
+     "--vary 'pendulum.mass=0.1..0.3': pendulum.mass is already varied by --vary 'pendulum.mass=±10%'; "
+     "give each field once"),
+    (["--grid", "pendulum.mass=0.1..0.3:3", "--grid", "pendulum.mass=0.2..0.4:3"],
+     "--grid 'pendulum.mass=0.2..0.4:3': pendulum.mass is already varied by --grid 'pendulum.mass=0.1..0.3:3'; "
+     "give each field once"),
+    (["--vary", "cart.mass=±5%", "--grid", " cart.mass=0.4..0.5:2"],
+     "--grid ' cart.mass=0.4..0.5:2': cart.mass is already varied by --vary 'cart.mass=±5%'; give each field once"),
+    (["--vary", "pendulum.colour=1..2"], "--vary 'pendulum.colour=1..2': no plant field 'pendulum.colour' in {path}"),
+    (["--grid", "motor.colour=1..2:3"], "--grid 'motor.colour=1..2:3': no plant field 'motor.colour' in {path}"),
+    (["--vary", "pendulum.mass=-0.5x..2x"],
+     "--vary 'pendulum.mass=-0.5x..2x': the low end -0.105 is outside the physical range ({m1})"),
+    (["--vary", "pendulum.mass=0.1,0.2,-0.3"],
+     "--vary 'pendulum.mass=0.1,0.2,-0.3': the value -0.3 is outside the physical range ({m2})"),
+    (["--grid", "pendulum.mass=-0.1..0.3:5"],
+     "--grid 'pendulum.mass=-0.1..0.3:5': the grid point -0.1 is outside the physical range ({m3})"),
+    (["--vary", "cart.viscous_friction=0.5x..2x"],
+     "--vary 'cart.viscous_friction=0.5x..2x': the nominal cart.viscous_friction is 0, so a relative range is "
+     "empty; give an absolute one, e.g. 0.1..0.3"),
+])
+def test_bad_specs_are_refused_before_any_sample_runs(tmp_path, capsys, args, expected):
+    out = tmp_path / "sw"
+    assert main(["sweep", "pole_placement", *args, "--out", str(out)]) == 2
+    expected = expected.format(path=Q.path, m1=_plant_says("pendulum.mass", -0.105),
+                               m2=_plant_says("pendulum.mass", -0.3), m3=_plant_says("pendulum.mass", -0.1))
+    assert capsys.readouterr().err == f"invpend: error: {expected}\n"
+    assert not out.exists()
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("address, expected", [
+    ("tcp://127.0.0.1:{port}", "--dask tcp://127.0.0.1:{port}: no Dask scheduler reached within 1 s (--dask-timeout): "
+                               "Connection refused"),
+    ("nonsense::", "--dask 'nonsense::': not a scheduler address (invalid address 'nonsense::'; maybe: ipv6 needs "
+                   "brackets like [::1]); expected e.g. tcp://scheduler:8786"),
+    ("tcp://127.0.0.1:99999", "--dask 'tcp://127.0.0.1:99999': not a scheduler address (port 99999 is not in "
+                              "1..65535); expected e.g. tcp://scheduler:8786"),
+])
+def test_unreachable_or_malformed_dask_address_is_one_line(tmp_path, capsys, address, expected):
+    pytest.importorskip("distributed")
+    port = _free_port()  # nothing listens on it
+    out = tmp_path / "sw"
+    start = time.monotonic()
+    assert main(["sweep", "pole_placement", "--vary", "pendulum.mass=±10%", "--dask", address.format(port=port),
+                 "--dask-timeout", "1", "--out", str(out)]) == 2
+    assert time.monotonic() - start < 10
+    assert capsys.readouterr().err == f"invpend: error: {expected.format(port=port)}\n"
+    assert not out.exists()
+
+
+def _threads(monkeypatch):
+    """Samples one at a time in this process (fast; MuJoCo's control callback is process-global)."""
+    monkeypatch.setattr(sweep, "local_executor", lambda workers: ThreadPoolExecutor(max_workers=1))
+
+
+def test_earlier_results_are_kept_unless_forced(tmp_path, capsys, monkeypatch):
+    _threads(monkeypatch)
+    out = tmp_path / "sw"
+    out.mkdir()
+    (out / "results.csv").write_text("earlier\n")
+    args = ["sweep", "pole_placement", "--grid", "pendulum.mass=0.2..0.3:2", "--duration", "0.5", "--out", str(out)]
+    assert main(args) == 2
+    assert capsys.readouterr().err == (f"invpend: error: {out}: holds an earlier sweep's results (results.csv); "
+                                       "refusing to overwrite them (use --force, or --out for another folder)\n")
+    assert (out / "results.csv").read_text() == "earlier\n"
+    assert main(args + ["--force"]) == 1  # 0.5 s is too short for the spec: every sample fails
+    assert (out / "results.csv").read_text().startswith("index,seed,pendulum.mass,passed,valid,invalid_reason")
+
+
+def test_help_names_the_default_folder_and_force(capsys):
+    with pytest.raises(SystemExit):
+        main(["sweep", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default sweep-SCENARIO); a folder holding an earlier sweep's results is refused unless --force" in text
+
+
+def test_an_output_folder_that_cannot_be_written_is_refused_first(tmp_path, capsys):
+    (tmp_path / "file").write_text("")
+    cases = [(tmp_path / "file", f"--out {tmp_path / 'file'}: is a file, not a folder"),
+             (tmp_path / "file" / "sw", f"--out {tmp_path / 'file' / 'sw'}: cannot create the folder: "
+                                        f"{tmp_path / 'file'} is a file")]
+    if os.geteuid() != 0:
+        locked = tmp_path / "locked"
+        locked.mkdir(mode=0o500)
+        cases.append((locked, f"--out {locked}: cannot write in the folder: Permission denied"))
+    elif os.path.isdir("/sys"):
+        try:  # root writes everywhere but in pseudo file systems
+            tempfile.TemporaryFile(dir="/sys").close()
+        except OSError:
+            cases.append((Path("/sys"), "--out /sys: cannot write in the folder: Permission denied"))
+    for out, expected in cases:
+        assert main(["sweep", "pole_placement", "--vary", "pendulum.mass=±10%", "--out", str(out)]) == 2
+        assert capsys.readouterr().err == f"invpend: error: {expected}\n"
+
+
+def test_samples_outside_the_physical_range_are_counted_invalid(tmp_path, capsys):
+    """±100 %: one sample in eight has a negative mass. It is not run, and the others are (on the real pool)."""
+    out = tmp_path / "sw"
+    assert main(["sweep", "pole_placement", "--vary", "pendulum.mass=±100%", "--samples", "8", "--duration", "0.5",
+                 "--workers", "1", "--out", str(out)]) == 1
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err
+    lines = captured.out.splitlines()
+    assert lines[0].startswith("pole_placement on Quanser IP01, long pendulum (seed 000): 0 of 7 valid samples pass")
+    assert lines[1] == ("invalid: 1 sample outside the plant's physical range, not run and not counted in the pass "
+                        "rate (valid = False in results.csv, with the reason)")
+    with (out / "results.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 8
+    bad = [r for r in rows if r["valid"] == "False"]
+    assert len(bad) == 1 and float(bad[0]["pendulum.mass"]) < 0 and bad[0]["completed"] == ""
+    assert bad[0]["invalid_reason"] == _plant_says("pendulum.mass", float(bad[0]["pendulum.mass"]))
+    assert (out / "worst.rrd").exists()
+
+
+def test_a_failing_sample_keeps_the_finished_ones(tmp_path, capsys, monkeypatch):
+    _threads(monkeypatch)
+    real = sweep.evaluate
+
+    def evaluate(scenario, plant, sample, duration=None):
+        if sample.index == 2:
+            raise RuntimeError("the solver fell over")
+        return real(scenario, plant, sample, duration)
+
+    monkeypatch.setattr(sweep, "evaluate", evaluate)
+    out = tmp_path / "sw"
+    assert main(["sweep", "pole_placement", "--grid", "pendulum.mass=0.1..0.4:4", "--duration", "0.5",
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.splitlines()[-1] == (
+        "invpend: error: sample #2 (pendulum.mass = 0.3) failed: RuntimeError: the solver fell over; the sweep "
+        f"stopped, 2 finished samples written to {out / 'results.csv'}")
+    assert "Traceback" not in err
+    with (out / "results.csv").open() as fh:
+        assert [r["index"] for r in csv.DictReader(fh)] == ["0", "1"]
+    assert (out / "summary.txt").exists() and not (out / "worst.rrd").exists()
+
+
+def test_ctrl_c_writes_what_finished_and_exits_130(tmp_path):
+    """SIGINT to a running sweep (a subprocess, as from a terminal): exit 130, one line, the finished rows written."""
+    out = tmp_path / "sw"
+    cmd = [sys.executable, "-m", "invpend.cli", "sweep", "pole_placement", "--vary", "pendulum.mass=0.5x..2x",
+           "--samples", "200", "--duration", "5", "--workers", "1", "--out", str(out)]
+    # SIGINT as a terminal has it (a shell without job control starts background jobs with it ignored).
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    os.set_blocking(proc.stderr.fileno(), False)
+    err, deadline = b"", time.monotonic() + 120
+    while not re.search(rb"\b([3-9]|\d\d+)/200\b", err) and time.monotonic() < deadline:  # the progress bar
+        err += proc.stderr.read() or b""
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    stdout, rest = proc.communicate(timeout=120)
+    err = (err + (rest or b"")).decode()
+    assert proc.returncode == 130 and "Traceback" not in err
+    last = err.replace("\r", "\n").strip().splitlines()[-1]
+    m = re.fullmatch(rf"invpend: interrupted: (\d+) of 200 samples finished, written to {re.escape(str(out))}/results.csv",
+                     last)
+    assert m and 3 <= int(m[1]) < 200
+    with (out / "results.csv").open() as fh:
+        assert len(list(csv.DictReader(fh))) == int(m[1])
+    assert f"stopped: {m[1]} of 200 samples finished (written)" in stdout.decode()

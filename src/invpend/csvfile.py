@@ -2,8 +2,10 @@
 
 Lines that are blank or start with ``#`` are comments. The first other
 line is the header (names are matched case-insensitively, in any order,
-extra columns ignored). Errors name the file and the row (its line in the
-file) or the column at fault.
+extra columns ignored). Errors name the file and the line at fault (its
+physical line in the file, counting comments and the header, from 1) or the
+column. A file that is not text (invalid UTF-8, NUL bytes: a PNG, a
+spreadsheet) is refused with one line.
 """
 
 from __future__ import annotations
@@ -17,22 +19,47 @@ import numpy as np
 __all__ = ["read_columns"]
 
 
-def read_columns(path: str | Path, names: tuple[str, ...], error: type[Exception]) -> dict[str, np.ndarray]:
+def _line_of(data: bytes, offset: int) -> int:
+    """The line (from 1) of the byte at ``offset``."""
+    return data.count(b"\n", 0, offset) + 1
+
+
+def read_columns(path: str | Path, names: tuple[str, ...], error: type[Exception], *,
+                 line_numbers: bool = False):
     """The named columns of a CSV file as float arrays.
 
+    With ``line_numbers``, returns ``(columns, lines)``: ``lines[k]`` is the
+    line of the file that holds data row k.
+
     Raises:
-        error: the file is missing or empty, a column is missing, or a cell
-            is not a finite number.
+        error: the file is missing, unreadable, not text or empty, a column
+            is missing, or a cell is not a finite number.
     """
     path = Path(path)
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
+        data = path.read_bytes()
     except FileNotFoundError:
         raise error(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise error(f"{path}: is a folder, not a CSV file") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read: {exc.strerror}") from None
+    if b"\0" in data:
+        raise error(f"{path}: line {_line_of(data, data.index(0))}: a NUL byte; not a text (CSV) file")
+    data = data.removeprefix(b"\xef\xbb\xbf")  # a UTF-8 byte-order mark, as spreadsheets write, is allowed
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: line {_line_of(data, exc.start)}: not UTF-8 text (byte 0x{data[exc.start]:02x}); "
+                    "expected a CSV file") from None
+    lines = text.splitlines()
     numbered = [(k, line) for k, line in enumerate(lines, start=1) if line.strip() and not line.lstrip().startswith("#")]
     if not numbered:
         raise error(f"{path}: empty file")
-    rows = list(csv.reader(line for _, line in numbered))
+    try:
+        rows = list(csv.reader(line for _, line in numbered))
+    except csv.Error as exc:
+        raise error(f"{path}: not a readable CSV file: {exc}") from None
     header = [h.strip().lower() for h in rows[0]]
     missing = [c for c in names if c not in header]
     if missing:
@@ -46,8 +73,9 @@ def read_columns(path: str | Path, names: tuple[str, ...], error: type[Exception
             try:
                 value = float(cell)
             except ValueError:
-                raise error(f"{path}: row {line_number}, column {c}: not a number: {cell!r}") from None
+                raise error(f"{path}: line {line_number}, column {c}: not a number: {cell!r}") from None
             if not math.isfinite(value):
-                raise error(f"{path}: row {line_number}, column {c}: not finite: {cell!r}")
+                raise error(f"{path}: line {line_number}, column {c}: not finite: {cell!r}")
             columns[c].append(value)
-    return {c: np.array(v) for c, v in columns.items()}
+    arrays = {c: np.array(v) for c, v in columns.items()}
+    return (arrays, [k for k, _ in numbered[1:]]) if line_numbers else arrays

@@ -8,13 +8,20 @@ fields are adjusted by ``scipy.optimize.least_squares`` over MuJoCo
 rollouts driven by the recorded input from the recorded initial position
 (at rest), minimising the misfit in x and θ, each scaled by its own spread.
 Parameters are searched as log-factors of the starting plant, so they stay
-positive; the confidence intervals come from the Jacobian at the solution.
+positive, within a factor :data:`MAX_FACTOR` of their start either way; the
+confidence intervals come from the Jacobian at the solution.
+
+The fit has *not converged* (:attr:`PlantFit.converged` is False, with the
+reasons in :attr:`PlantFit.problems`) when ``least_squares`` stops without
+meeting its tolerances (status 0: the evaluation budget is spent; status -1:
+improper input) or when a fitted value ends on its bound.
 """
 
 from __future__ import annotations
 
 import math
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,10 +31,13 @@ from scipy.optimize import least_squares
 
 from invpend.csvfile import read_columns
 from invpend.errors import InvpendError
-from invpend.params import Plant
+from invpend.params import Plant, PlantError
 from invpend.sim import rollout
 
 __all__ = ["PlantFit", "Recording", "fit_plant", "read_recording", "write_fitted_plant"]
+
+MAX_FACTOR = 1000.0
+"""A fitted value stays within this factor of its start, either way [-]."""
 
 
 class RecordingError(InvpendError):
@@ -57,34 +67,54 @@ class Recording:
         return float(self.t[1] - self.t[0])
 
 
-def _check(t, source) -> None:
+def _check(t, source, where) -> None:
+    """Enough samples, evenly spaced in time; ``where(k)`` names sample k (0-based) in the file."""
     if len(t) < 10:
         raise RecordingError(f"{source}: {len(t)} samples; a fit needs at least 10")
     dt = np.diff(t)
-    if not np.allclose(dt, dt[0], rtol=1e-6, atol=1e-9) or dt[0] <= 0:
-        bad = int(np.argmax(np.abs(dt - dt[0]) > 1e-9)) + 2
-        raise RecordingError(f"{source}: row {bad}: samples must be evenly spaced in t")
+    uneven = ~np.isclose(dt, dt[0], rtol=1e-6, atol=1e-9) | (dt <= 0)
+    if uneven.any():
+        k = int(np.argmax(uneven)) + 1 if dt[0] > 0 else 1
+        raise RecordingError(f"{source}: {where(k)}: samples must be evenly spaced in t "
+                             f"(t = {t[k - 1]:g}, then {t[k]:g} s)")
 
 
 def _read_csv(path: Path) -> Recording:
-    cols = read_columns(path, ("t", "voltage", "x", "theta"), RecordingError)
+    cols, lines = read_columns(path, ("t", "voltage", "x", "theta"), RecordingError, line_numbers=True)
     t = cols["t"]
-    _check(t, path)
+    _check(t, path, lambda k: f"line {lines[k]}")
     return Recording(t - t[0], cols["voltage"], cols["x"], cols["theta"], str(path))
 
 
 def _read_rrd(path: Path) -> Recording:
     from invpend.record import read_series  # rerun is imported only for .rrd input
 
-    series = read_series(path)
+    try:
+        with warnings.catch_warnings():  # rerun's own notes on a damaged file ("no footer"): the error says it
+            warnings.simplefilter("ignore")
+            series = read_series(path)
+    except Exception as exc:  # rerun raises RuntimeError for a damaged file; any failure here is the file's
+        why = " ".join(str(exc).split()).removeprefix(f"Failed to read RRD file at {path}: ")
+        kind = "not a Rerun recording" if "Not an RRD file" in why or "too small" in why \
+            else "a damaged or truncated Rerun recording"
+        raise RecordingError(f"{path}: {kind} ({why})") from None
     for entity in ("/cart/position", "/pendulum/angle", "/input/voltage"):
         if entity not in series:
             raise RecordingError(f"{path}: no {entity[1:]} series; is this a recording written by invpend?")
     measured = 2 if "/estimation_error" in series else 1  # [true, (estimated), measured, ...]
     t, position = series["/cart/position"]
-    _check(t, path)
-    return Recording(t - t[0], series["/input/voltage"][1][:, 1],  # [commanded, applied, ...]
-                     position[:, measured], series["/pendulum/angle"][1][:, measured], str(path))
+    columns = {"x": position[:, measured], "theta": series["/pendulum/angle"][1][:, measured],
+               "voltage": series["/input/voltage"][1][:, 1]}  # voltage: [commanded, applied, ...]
+    for name, entity in (("theta", "/pendulum/angle"), ("voltage", "/input/voltage")):
+        if not np.array_equal(series[entity][0], t):
+            raise RecordingError(f"{path}: the series do not line up (x has {len(t)} samples, {name} "
+                                 f"{len(series[entity][0])}): a truncated recording?")
+    for name, values in columns.items():
+        if not np.all(np.isfinite(values)):
+            k = int(np.argmax(~np.isfinite(values)))
+            raise RecordingError(f"{path}: sample {k + 1} (t = {t[k]:g} s): {name} is not finite")
+    _check(t, path, lambda k: f"sample {k + 1}")
+    return Recording(t - t[0], columns["voltage"], columns["x"], columns["theta"], str(path))
 
 
 def read_recording(path: str | Path) -> Recording:
@@ -92,6 +122,8 @@ def read_recording(path: str | Path) -> Recording:
     path = Path(path)
     if not path.exists():
         raise RecordingError(f"{path}: no such file")
+    if path.is_dir():
+        raise RecordingError(f"{path}: is a folder, not a recording")
     return _read_rrd(path) if path.suffix == ".rrd" else _read_csv(path)
 
 
@@ -106,6 +138,7 @@ class PlantFit:
         low, high: 95 % confidence intervals.
         residual_before, residual_after: RMS of the scaled misfit [-].
         rms_x, rms_theta: RMS misfit after the fit [m, rad].
+        problems: why the fit has not converged, in plain words (empty when it has).
     """
 
     plant: Plant
@@ -118,9 +151,15 @@ class PlantFit:
     residual_after: float
     rms_x: float
     rms_theta: float
+    problems: tuple[str, ...] = ()
+
+    @property
+    def converged(self) -> bool:
+        return not self.problems
 
 
-def fit_plant(recording: Recording, plant: Plant, fields: list[str], *, timestep: float | None = None) -> PlantFit:
+def fit_plant(recording: Recording, plant: Plant, fields: list[str], *, timestep: float | None = None,
+              max_evaluations: int | None = None, max_factor: float = MAX_FACTOR) -> PlantFit:
     """Fit ``fields`` of ``plant`` to the recording (see module docstring).
 
     Args:
@@ -128,9 +167,15 @@ def fit_plant(recording: Recording, plant: Plant, fields: list[str], *, timestep
         plant: the starting plant (the fit keeps every other field).
         fields: dotted plant fields, e.g. ``["cart.viscous_friction", "pendulum.com_distance"]``.
         timestep: physics step [s]; default the recording's sample period.
+        max_evaluations: budget of misfit evaluations (``least_squares``' ``max_nfev``; the
+            finite-difference Jacobian's rollouts come on top); default scipy's, 100 per field.
+        max_factor: each value is searched within this factor of its start, either way [-].
     """
     if not fields:
         raise InvpendError("--fit: name at least one plant field")
+    if len(set(fields)) != len(fields):
+        twice = next(f for f in fields if fields.count(f) > 1)
+        raise InvpendError(f"--fit {twice}: given twice; give each field once")
     start = np.array([plant.value(f) for f in fields])
     for f, v in zip(fields, start):
         if v <= 0:
@@ -144,14 +189,33 @@ def fit_plant(recording: Recording, plant: Plant, fields: list[str], *, timestep
     sx, sth = max(np.std(recording.x), 1e-6), max(np.std(recording.theta - np.mean(recording.theta)), 1e-6)
 
     def residual(z):
-        trial = plant.with_values(dict(zip(fields, start * np.exp(z))))
+        values = dict(zip(fields, start * np.exp(z)))
+        try:
+            trial = plant.with_values(values)
+        except PlantError as exc:
+            raise InvpendError(f"--fit: the search left the plant's physical range ({exc}); "
+                               "give starting values nearer the truth") from None
         _, X = rollout(trial, x0, duration, timestep=h, u=u)
         X = X[::hold]
         return np.concatenate([(X[:, 0] - recording.x) / sx, (X[:, 1] - recording.theta) / sth])
 
     r0 = residual(np.zeros(len(fields)))
-    sol = least_squares(residual, np.zeros(len(fields)), x_scale=0.1, diff_step=1e-4, xtol=1e-10, ftol=1e-10)
+    if not np.all(np.isfinite(r0)):
+        raise InvpendError(f"{recording.source}: the starting plant's rollout is not finite; check the recording's "
+                           "input and the --fit starting values")
+    bound = math.log(max_factor)
+    sol = least_squares(residual, np.zeros(len(fields)), x_scale=0.1, diff_step=1e-4, xtol=1e-10, ftol=1e-10,
+                        bounds=(-bound, bound), max_nfev=max_evaluations)
     r = sol.fun
+    problems = []
+    if sol.status == 0:
+        problems.append(f"least_squares spent its budget of {sol.nfev} evaluations (--max-evaluations) "
+                        "before meeting its tolerances")
+    elif sol.status < 0:
+        problems.append(f"least_squares stopped: {sol.message}")
+    for f, z in zip(fields, sol.x):
+        if abs(z) >= bound * (1 - 1e-6):
+            problems.append(f"{f} ended on its bound, {max_factor:g} times {'above' if z > 0 else 'below'} its start")
     dof = max(1, len(r) - len(fields))
     s2 = float(r @ r) / dof
     try:
@@ -168,6 +232,7 @@ def fit_plant(recording: Recording, plant: Plant, fields: list[str], *, timestep
         low=start * np.exp(sol.x - tq * sz), high=start * np.exp(sol.x + tq * sz),
         residual_before=float(np.sqrt(np.mean(r0**2))), residual_after=float(np.sqrt(np.mean(r**2))),
         rms_x=float(np.sqrt(np.mean((r[:n] * sx) ** 2))), rms_theta=float(np.sqrt(np.mean((r[n:] * sth) ** 2))),
+        problems=tuple(problems),
     )
 
 

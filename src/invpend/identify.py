@@ -139,6 +139,12 @@ class MotorFit:
     rows: int
     warnings: list[str] = field(default_factory=list)
 
+    @property
+    def physical(self) -> bool:
+        """R and Ke are positive (a plant file would accept them) and J, when estimated, too."""
+        return self.resistance.value > 0 and self.back_emf_constant.value > 0 and (
+            self.inertia is None or self.inertia > 0)
+
     def toml(self, *, gear_ratio: float = 1.0, pinion_radius: float | None = None,
              voltage_limit: float | None = None) -> str:
         """A ready ``[motor]`` block for a plant file (unknown fields marked to fill in)."""
@@ -161,7 +167,9 @@ class MotorFit:
 
 def _ols(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Coefficients, their standard errors, and the residuals of y ≈ X·β."""
-    beta, *_ = np.linalg.lstsq(X, y, rcond=None)
+    beta, _, rank, _ = np.linalg.lstsq(X, y, rcond=None)
+    if rank < X.shape[1]:
+        raise np.linalg.LinAlgError("rank deficient")
     resid = y - X @ beta
     dof = max(1, len(y) - X.shape[1])
     s2 = float(resid @ resid) / dof
@@ -186,11 +194,32 @@ def fit_motor(data: BenchData, *, spin_down_tau: float | None = None, spin_down_
             fastest row.
         spin_down_fraction: the fraction the time is measured to [-].
         inductance: L [H], if measured (passed through).
+
+    Raises:
+        DataError: a spin-down time or speed, or an inductance, that is not
+            physical (not > 0, or < 0 for L), or rows in which current and
+            speed are proportional (R and Ke cannot be separated at all).
+
+    A fit whose R, Ke or J comes out not positive is returned with a warning
+    saying so (:attr:`MotorFit.physical` is False).
     """
+    for name, value, ok in (("--spin-down-tau", spin_down_tau, lambda v: v > 0),
+                            ("--spin-down-from", spin_down_from, lambda v: v > 0),
+                            ("--inductance", inductance, lambda v: v >= 0)):
+        if value is not None and not (math.isfinite(value) and ok(value)):
+            raise DataError(f"{name}: must be {'>= 0' if name == '--inductance' else '> 0'}, got {value:g}")
+    if spin_down_from is not None and spin_down_tau is None:
+        raise DataError("--spin-down-from: needs --spin-down-tau (the time the spin-down took)")
+    if not 0 < spin_down_fraction < 1:
+        raise DataError(f"spin-down fraction: must be between 0 and 1, got {spin_down_fraction:g}")
     V, i, w = data.voltage, data.current, data.speed
     n = len(V)
     X = np.column_stack([i, w])
-    (R, Ke), (sR, sKe), resid = _ols(X, V)
+    try:
+        (R, Ke), (sR, sKe), resid = _ols(X, V)
+    except np.linalg.LinAlgError:
+        raise DataError(f"{data.source or 'bench data'}: current and speed are proportional across the rows, so R "
+                        "and Ke cannot be separated; add rows at other loads, or a locked-rotor test (ω = 0)") from None
     dof = n - 2
     scaled = X / np.linalg.norm(X, axis=0)
     condition = float(np.linalg.cond(scaled))
@@ -203,14 +232,26 @@ def fit_motor(data: BenchData, *, spin_down_tau: float | None = None, spin_down_
     coulomb = _estimate(F, sF, dof, "N·m")
     viscous = _estimate(B, sB, dof, "N·m·s/rad")
 
-    inertia = None
+    inertia, no_inertia = None, ""
     if spin_down_tau is not None:
         w0 = float(np.max(w)) if spin_down_from is None else spin_down_from
-        if B > 0:
-            ratio = (w0 + F / B) / (spin_down_fraction * w0 + F / B)
-            inertia = B * spin_down_tau / math.log(ratio)
+        if not B > 0:
+            no_inertia = "the fitted viscous friction is not positive, so the spin-down cannot be read"
+        else:
+            start, end = w0 + F / B, spin_down_fraction * w0 + F / B
+            if 0 < end < start:
+                inertia = B * spin_down_tau / math.log(start / end)
+            else:  # a negative Coulomb friction larger than B·ω: the fitted friction would speed the motor up
+                no_inertia = (f"with the fitted friction (F = {F:.3g} N·m, B = {B:.3g} N·m·s/rad) the motor would not "
+                              f"slow down from {w0:g} rad/s, so the spin-down cannot be read")
 
     warnings = []
+    if not R > 0:
+        warnings.append(f"R came out {R:.3g} Ω, which is not physical (it must be > 0); the [motor] block below "
+                        "would be refused: measure R with a locked-rotor test (shaft held, ω = 0, then R = V/I).")
+    if not Ke > 0:
+        warnings.append(f"Ke came out {Ke:.3g} V·s/rad, which is not physical (it must be > 0): check the signs of the "
+                        "current and speed columns.")
     spread = float(np.std(i) / np.mean(np.abs(i)))
     if resistance.relative > 0.1 or resistance.low <= 0:
         warnings.append(
@@ -225,7 +266,7 @@ def fit_motor(data: BenchData, *, spin_down_tau: float | None = None, spin_down_
     if viscous.relative > 0.5 or coulomb.relative > 0.5:
         warnings.append("The friction split into Coulomb and viscous parts is poorly determined: the resistive "
                         "torque barely changes with speed over these rows.")
-    if spin_down_tau is not None and inertia is None:
-        warnings.append("No inertia: the fitted viscous friction is not positive, so the spin-down cannot be read.")
+    if no_inertia:
+        warnings.append(f"No inertia: {no_inertia}.")
     return MotorFit(resistance, back_emf, coulomb, viscous, inertia, inductance, condition, rho,
                     float(np.sqrt(np.mean(resid**2))), n, warnings)
