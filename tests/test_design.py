@@ -105,3 +105,21 @@ def test_uncontrollable_and_unobservable_are_refused(quanser):
         design.place(A, np.zeros_like(B), [-1, -2, -3, -4])
     with pytest.raises(design.DesignError, match="not observable"):
         design.observer(A, np.array([[0.0, 0, 1, 0]]), [-1, -2, -3, -4])  # cart velocity only
+
+
+def test_the_stiff_five_state_model_is_designed_not_refused():
+    """With 0.18 mH the raw controllability matrix has singular values 20 decades apart; PBH says controllable."""
+    from invpend import linearize, load_plant
+
+    plant = load_plant("quanser_ip01").with_values({"motor.inductance": 0.00018})
+    A, B = linearize(plant)
+    gain = design.lqr(A, B, np.diag([1.0, 1, 1, 1, 0.01]), [[0.1]], dt=1e-3)
+    assert gain.K.shape == (1, 5) and np.all(np.abs(gain.poles) < 1)
+
+
+def test_the_refusal_names_the_mode_and_is_one_line(quanser):
+    A, B = quanser
+    with pytest.raises(design.DesignError) as info:
+        design.lqr(A, np.zeros_like(B), np.eye(4), [[1.0]])
+    assert str(info.value).startswith("the pair (A, B) is not controllable: u cannot move the mode(s) at λ = ")
+    assert "\n" not in str(info.value)

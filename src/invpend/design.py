@@ -27,12 +27,14 @@ References:
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import control
 import numpy as np
 
 from invpend.errors import InvpendError
+from invpend.pbh import controllability, observability
 
 __all__ = [
     "DesignError",
@@ -126,9 +128,20 @@ class Estimator:
     P: np.ndarray | None = None
 
 
+@contextlib.contextmanager
+def _solving(what: str):
+    """python-control's numerical failures (no finite Riccati solution, a singular matrix) as one-line DesignErrors."""
+    try:
+        yield
+    except (np.linalg.LinAlgError, ValueError, ArithmeticError, control.ControlArgument) as exc:
+        why = " ".join(str(exc).split()) or type(exc).__name__
+        raise DesignError(f"{what}: python-control could not solve it for this plant: {why}") from None
+
+
 def discretize(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Zero-order-hold discretisation ``(Ad, Bd)`` of ``(A, B)`` for a sample period ``dt`` [s]."""
-    sys = control.c2d(control.ss(A, B, np.eye(A.shape[0]), 0), dt, method="zoh")
+    with _solving("discretize"):
+        sys = control.c2d(control.ss(A, B, np.eye(A.shape[0]), 0), dt, method="zoh")
     return np.asarray(sys.A), np.asarray(sys.B)
 
 
@@ -142,14 +155,34 @@ def _check_poles(poles, n: int, what: str) -> np.ndarray:
     return p
 
 
+def _text(poles) -> str:
+    """Poles on one line, e.g. ``-2.5±1.65j, -10``."""
+    out = []
+    for z in np.sort_complex(np.asarray(poles, complex)):
+        if abs(z.imag) <= 1e-12 * max(1.0, abs(z)):
+            out.append(f"{z.real:.4g}")
+        elif z.imag > 0:
+            out.append(f"{z.real:.4g}±{z.imag:.4g}j")
+    return ", ".join(out)
+
+
 def _to_z(p: np.ndarray, dt: float | None) -> np.ndarray:
     return p if dt is None else np.exp(p * dt)
 
 
-def _check_rank(M, n: int, what: str) -> None:
-    rank = np.linalg.matrix_rank(M)
-    if rank < n:
-        raise DesignError(f"{what} (rank {rank} of {n})")
+def _check_controllable(A, B, what: str) -> None:
+    test = controllability(A, B)
+    if not test.controllable:
+        poles = ", ".join(f"{z:.4g}" for z, _ in test.uncontrollable)
+        raise DesignError(f"{what}: u cannot move the mode(s) at λ = {poles} 1/s (PBH margin {test.margin:.1e})")
+
+
+def _check_observable(A, C, what: str) -> None:
+    test = observability(A, C)
+    if not test.controllable:
+        poles = ", ".join(f"{z:.4g}" for z, _ in test.uncontrollable)
+        raise DesignError(f"{what}: the measurements do not show the mode(s) at λ = {poles} 1/s "
+                          f"(PBH margin {test.margin:.1e})")
 
 
 def _verify(achieved, requested, what: str) -> np.ndarray:
@@ -157,13 +190,14 @@ def _verify(achieved, requested, what: str) -> np.ndarray:
     for z in requested:
         err = np.min(np.abs(achieved - z)) / max(1.0, abs(z))
         if err > POLE_TOLERANCE:
-            raise DesignError(f"{what}: asked for pole {z:.6g}, achieved poles are {np.round(achieved, 6)}")
+            raise DesignError(f"{what}: asked for pole {z:.6g}, achieved poles are {_text(achieved)} "
+                              f"(place is numerically inaccurate for this model)")
     return achieved
 
 
 def _pair(A, B, dt):
     A, B = np.atleast_2d(np.asarray(A, float)), np.asarray(B, float).reshape(np.shape(A)[0], -1)
-    _check_rank(control.ctrb(A, B), A.shape[0], "the pair (A, B) is not controllable")
+    _check_controllable(A, B, "the pair (A, B) is not controllable")
     return (A, B) if dt is None else discretize(A, B, dt)
 
 
@@ -178,7 +212,8 @@ def place(A, B, poles, *, dt: float | None = None, x0=None, u0: float = 0.0) -> 
     """
     Ap, Bp = _pair(A, B, dt)
     requested = _to_z(_check_poles(poles, Ap.shape[0], "place"), dt)
-    K = np.asarray(control.place(Ap, Bp, requested))
+    with _solving("place"):
+        K = np.asarray(control.place(Ap, Bp, requested))
     achieved = _verify(np.linalg.eigvals(Ap - Bp @ K), requested, "place")
     return StateFeedback(K=K, poles=achieved, requested=requested, dt=dt, x0=x0, u0=u0)
 
@@ -191,12 +226,13 @@ def lqr(A, B, Q, R, *, dt: float | None = None, x0=None, u0: float = 0.0) -> Sta
     """
     Ap, Bp = _pair(A, B, dt)
     fn = control.lqr if dt is None else control.dlqr
-    K, P, E = fn(Ap, Bp, np.atleast_2d(Q), np.atleast_2d(R))
+    with _solving("lqr"):
+        K, P, E = fn(Ap, Bp, np.atleast_2d(Q), np.atleast_2d(R))
     K = np.asarray(K)
     achieved = np.sort_complex(np.asarray(E, dtype=complex))
     stable = np.all(np.abs(achieved) < 1) if dt else np.all(achieved.real < 0)
     if not stable:
-        raise DesignError(f"lqr: closed loop not stable, poles {achieved}")
+        raise DesignError(f"lqr: closed loop not stable, poles {_text(achieved)}")
     return StateFeedback(K=K, poles=achieved, requested=None, dt=dt, P=np.asarray(P), x0=x0, u0=u0)
 
 
@@ -207,14 +243,14 @@ def _augment(A, B, C, dt):
     B = np.asarray(B, float).reshape(n, -1)
     C = np.atleast_2d(np.asarray(C, float))
     p = C.shape[0]
-    _check_rank(control.ctrb(A, B), n, "the pair (A, B) is not controllable")
+    _check_controllable(A, B, "the pair (A, B) is not controllable")
     if dt is None:
         Aa = np.block([[A, np.zeros((n, p))], [-C, np.zeros((p, p))]])
     else:
         A, B = discretize(A, B, dt)
         Aa = np.block([[A, np.zeros((n, p))], [-dt * C, np.eye(p)]])
     Ba = np.vstack([B, np.zeros((p, B.shape[1]))])
-    _check_rank(control.ctrb(Aa, Ba), n + p, "the plant augmented with the integrator is not controllable")
+    _check_controllable(Aa, Ba, "the plant augmented with the integrator is not controllable")
     return Aa, Ba, C, n
 
 
@@ -227,7 +263,8 @@ def integral_place(A, B, C, poles, *, dt: float | None = None, x0=None, u0: floa
     """Pole placement for tracking ``C·x → r`` with integral action (n + p poles)."""
     Aa, Ba, C, n = _augment(A, B, C, dt)
     requested = _to_z(_check_poles(poles, Aa.shape[0], "integral_place"), dt)
-    Ka = np.asarray(control.place(Aa, Ba, requested))
+    with _solving("integral_place"):
+        Ka = np.asarray(control.place(Aa, Ba, requested))
     achieved = _verify(np.linalg.eigvals(Aa - Ba @ Ka), requested, "integral_place")
     K, ki = _split(Ka, n)
     return IntegralFeedback(K=K, ki=ki, C=C, poles=achieved, requested=requested, dt=dt, x0=x0, u0=u0)
@@ -237,7 +274,8 @@ def integral_lqr(A, B, C, Q, R, *, dt: float | None = None, x0=None, u0: float =
     """LQR for tracking ``C·x → r`` with integral action; Q is (n + p)×(n + p)."""
     Aa, Ba, C, n = _augment(A, B, C, dt)
     fn = control.lqr if dt is None else control.dlqr
-    Ka, P, E = fn(Aa, Ba, np.atleast_2d(Q), np.atleast_2d(R))
+    with _solving("integral_lqr"):
+        Ka, P, E = fn(Aa, Ba, np.atleast_2d(Q), np.atleast_2d(R))
     K, ki = _split(np.asarray(Ka), n)
     poles = np.sort_complex(np.asarray(E, dtype=complex))
     return IntegralFeedback(K=K, ki=ki, C=C, poles=poles, requested=None, dt=dt, P=np.asarray(P), x0=x0, u0=u0)
@@ -248,7 +286,7 @@ def _estimator_model(A, B, C, dt):
     C = np.atleast_2d(np.asarray(C, float))
     n = A.shape[0]
     B = np.zeros((n, 1)) if B is None else np.asarray(B, float).reshape(n, -1)
-    _check_rank(control.obsv(A, C), n, "the pair (A, C) is not observable")
+    _check_observable(A, C, "the pair (A, C) is not observable")
     if dt is None:
         return A, B, C
     Ad, Bd = discretize(A, B, dt)
@@ -265,7 +303,8 @@ def observer(A, C, poles, *, B=None, dt: float | None = None) -> Estimator:
     requested = _to_z(_check_poles(poles, Ad.shape[0], "observer"), dt)
     # Duality: eig(A − L·C) = eig(Aᵀ − Cᵀ·Lᵀ); current form uses C·Ad in place of C.
     Cx = C if dt is None else C @ Ad
-    L = np.asarray(control.place(Ad.T, Cx.T, requested)).T
+    with _solving("observer"):
+        L = np.asarray(control.place(Ad.T, Cx.T, requested)).T
     error = Ad - L @ C if dt is None else (np.eye(Ad.shape[0]) - L @ C) @ Ad
     achieved = _verify(np.linalg.eigvals(error), requested, "observer")
     if dt is None:
@@ -289,9 +328,11 @@ def kalman(A, G, C, Qn, Rn, *, B=None, dt: float | None = None) -> Estimator:
     Ad, Bd, C = _estimator_model(A, B, C, dt)
     G, Qn, Rn = (np.atleast_2d(np.asarray(v, float)) for v in (G, Qn, Rn))
     if dt is None:
-        L, P, E = control.lqe(Ad, G, C, Qn, Rn)
+        with _solving("kalman"):
+            L, P, E = control.lqe(Ad, G, C, Qn, Rn)
         return Estimator(L=np.asarray(L), poles=np.sort_complex(np.asarray(E, complex)), requested=None, dt=None, P=np.asarray(P))
-    _, P, E = control.dlqe(Ad, G, C, Qn, Rn)
+    with _solving("kalman"):
+        _, P, E = control.dlqe(Ad, G, C, Qn, Rn)
     P = np.asarray(P)
     L = P @ C.T @ np.linalg.inv(C @ P @ C.T + Rn)
     achieved = _verify(np.linalg.eigvals((np.eye(Ad.shape[0]) - L @ C) @ Ad), np.asarray(E, complex), "kalman")

@@ -90,36 +90,67 @@ def _matrix(where, value, shape, what):
     return arr
 
 
+def _number(where, value, what) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise PublishedError(f"{where}: {what}: must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _table(where, raw, key) -> dict:
+    value = raw.get(key, {})
+    if not isinstance(value, dict):
+        raise PublishedError(f"{where}: {key}: must be a table ([{key}]), got {value!r}")
+    return value
+
+
 def load_published(path: str | Path) -> Published:
-    """Load and check a published-matrices file."""
+    """Load and check a published-matrices file; every fault is a :class:`PublishedError` naming the file."""
     path = Path(path)
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise PublishedError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise PublishedError(f"{path}: is a folder, not a published-matrices file") from None
+    except UnicodeDecodeError:
+        raise PublishedError(f"{path}: not a text (UTF-8) file") from None
+    except OSError as exc:
+        raise PublishedError(f"{path}: cannot be read: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise PublishedError(f"{path}: not valid TOML: {exc}") from None
     for key in ("name", "plant", "convention", "published"):
         if key not in raw:
             raise PublishedError(f"{path}: {key}: missing")
-    conv = raw["convention"]
-    state = tuple(conv.get("state", STATE))
-    if sorted(state) != sorted(STATE):
-        raise PublishedError(f"{path}: convention.state: must order {', '.join(STATE)}, got {list(state)}")
+    for key in ("name", "plant"):
+        if not isinstance(raw[key], str):
+            raise PublishedError(f"{path}: {key}: must be a string, got {raw[key]!r}")
+    conv = _table(path, raw, "convention")
+    state = conv.get("state", STATE)
+    if not isinstance(state, (list, tuple)) or sorted(map(str, state)) != sorted(STATE):
+        raise PublishedError(f"{path}: convention.state: must order {', '.join(STATE)}, got {state!r}")
+    state = tuple(state)
     sign = conv.get("theta_sign", 1)
-    if sign not in (1, -1):
+    if sign not in (1, -1) or isinstance(sign, bool):
         raise PublishedError(f"{path}: convention.theta_sign: must be 1 or -1, got {sign!r}")
     about = conv.get("about", "upright")
     if about not in ("upright", "hanging"):
         raise PublishedError(f"{path}: convention.about: must be 'upright' or 'hanging', got {about!r}")
-    pub = raw["published"]
+    pub = _table(path, raw, "published")
     A = _matrix(path, pub["A"], (4, 4), "A") if "A" in pub else None
     B = _matrix(path, pub["B"], (4,), "B") if "B" in pub else None
     eig = _matrix(path, pub["eigenvalues"], (4,), "eigenvalues") if "eigenvalues" in pub else None
     K = _matrix(path, pub["K"], (4,), "K") if "K" in pub else None
     Q = _matrix(path, pub["Q"], (4,), "Q") if "Q" in pub else None
-    R = float(pub["R"]) if "R" in pub else None
-    params = {str(k): float(v) for k, v in raw.get("parameters", {}).items()}
+    R = _number(path, pub["R"], "published.R") if "R" in pub else None
+    if A is None and B is None and eig is None and K is None:
+        raise PublishedError(f"{path}: published: nothing to compare (give A, B, eigenvalues or K)")
+    if K is not None and (Q is None or R is None):
+        raise PublishedError(f"{path}: published.K: needs the LQR weights published.Q and published.R to be compared")
+    if Q is not None and np.any(Q < 0):
+        raise PublishedError(f"{path}: published.Q: must be >= 0 (the diagonal of Q), got {Q.tolist()}")
+    if R is not None and not R > 0:
+        raise PublishedError(f"{path}: published.R: must be > 0, got {R:g}")
+    params = {str(k): _number(path, v, f"parameters.{k}") for k, v in _table(path, raw, "parameters").items()}
     return Published(path, raw["name"], raw.get("source", ""), raw["plant"], state, sign, about, params,
                      A, B, eig, K, Q, R)
 

@@ -1,24 +1,38 @@
-"""Holding the analytic model against MuJoCo: linear, discrete and nonlinear.
+"""Holding the analytic model against MuJoCo, and asking whether the plant is controllable.
 
-:func:`validate` returns a :class:`ValidationReport` with
+:func:`validate` returns a :class:`ValidationReport` with two separate findings.
+
+Whether **the models agree**:
 
 - the continuous ``A, B`` of :func:`invpend.model.linearize` and of
   :func:`invpend.linearize.linearize_mujoco`, their entry-by-entry
-  relative error, open-loop poles from both and the controllability rank;
+  relative error and open-loop poles from both;
 - the discrete pair of one physics step (``mjd_transitionFD``) against the
   analytic model stepped the way MuJoCo's implicitfast integrator steps;
 - the nonlinear models from the same initial state: MuJoCo against
   ``dynamics`` integrated by ``scipy.integrate.solve_ivp`` at tight
   tolerance, as the largest difference in x and θ.
 
-Relative error of an entry: ``|a − b|`` divided by the largest magnitude in
-its row of ``[A | B]`` (of either model). Scaling by the row, not by the
-entry, keeps structural zeros (where finite differences leave ~1e-12)
-from reading as 100 % errors.
+Whether **the plant is controllable** from u (:func:`controllability`, on
+the analytic pair): a property of the rig, not of the models' agreement.
+
+Relative error of an entry (:func:`relative_error`): ``|a − b|`` over the
+larger of ``|a|``, ``|b|`` and a floor of :data:`FLOOR` times the largest
+magnitude in the entry's row of ``[A | B]``. Above the floor an entry is
+compared with itself, so a 9 % error in B reads as 9e-2 however large the
+rest of its row. Below it (structural zeros, h² terms of the discrete map)
+the difference counts against the floor: central differences leave about
+1e-11 of the row there, and with inductance MuJoCo's continuous derivative
+carries about 2.5e-8 of the row (its dcmotor uses the current predicted at
+the end of the 1e-12 s step; see :mod:`invpend.linearize`), 1/L times
+more for a smaller inductance L. With a 1 % floor and the 1e-4 tolerance the
+smallest difference that counts is 1e-6 of the row, as with the row-scaled
+error this replaces, while every larger entry is held to 1e-4 of itself.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,35 +41,77 @@ from scipy.integrate import solve_ivp
 from invpend.linearize import linearize_mujoco, transition_mujoco
 from invpend.model import dynamics, linearize, linearize_discrete, operating_point
 from invpend.params import Plant
+from invpend.pbh import CONTROLLABILITY_TOLERANCE, Controllability, controllability
 from invpend.sim import rollout
 
-__all__ = ["Tolerances", "ValidationReport", "row_relative_error", "validate"]
+__all__ = [
+    "CONTROLLABILITY_TOLERANCE",
+    "FLOOR",
+    "Controllability",
+    "Tolerances",
+    "ValidationReport",
+    "controllability",
+    "motor_constant_note",
+    "relative_error",
+    "validate",
+]
 
+FLOOR = 1e-2
+"""Fraction of its row's largest magnitude below which an entry's error is taken against that fraction [-]
+(structural zeros: finite differences and the dcmotor's end-of-step current leave up to ~1e-6 of the row)."""
 
 @dataclass(frozen=True)
 class Tolerances:
     """When the two models are said to agree.
 
     Attributes:
-        linear: largest relative error of continuous A, B [-].
+        linear: largest relative error of continuous A, B [-] (see :func:`relative_error`).
         discrete: largest relative error of the one-step Ad, Bd [-].
         angle: largest nonlinear difference in θ [rad].
         position: largest nonlinear difference in x [m].
     """
 
-    linear: float = 1e-6
+    linear: float = 1e-4
     discrete: float = 1e-6
     angle: float = 1e-3
     position: float = 1e-3
 
 
+def motor_constant_note(plant: Plant) -> str | None:
+    """Why MuJoCo's motor differs from the analytic one when Kt ≠ Ke, or None."""
+    mot = plant.motor
+    if mot is None or mot.torque_constant == mot.back_emf_constant:
+        return None
+    K = math.sqrt(mot.torque_constant * mot.back_emf_constant)
+    return (f"MuJoCo's dcmotor uses one constant K = √(Kt·Ke) = {K:.4g} for torque and back-EMF; "
+            f"Kt = {mot.torque_constant:.4g} N·m/A, Ke = {mot.back_emf_constant:.4g} V·s/rad "
+            f"(MuJoCo's torque per ampere is K/Kt = {K / mot.torque_constant:.4g} times the analytic model's, "
+            f"its back-EMF K/Ke = {K / mot.back_emf_constant:.4g} times)")
+
+
+def relative_error(A_ref, B_ref, A, B, floor: float = FLOOR) -> tuple[np.ndarray, np.ndarray]:
+    """Entry-wise ``|ref − other| / max(|ref|, |other|, floor·s)``, ``s`` the largest magnitude in the row.
+
+    ``s`` is taken over the row of ``[A | B]`` of either model. Returns the
+    errors of the A part and of the B part [-].
+    """
+    ref, other = np.hstack([A_ref, B_ref]), np.hstack([A, B])
+    mag = np.maximum(np.abs(ref), np.abs(other))
+    scale = np.maximum(mag, floor * mag.max(axis=1, keepdims=True))
+    err = np.abs(ref - other) / np.where(scale > 0, scale, 1.0)
+    n = A_ref.shape[1]
+    return err[:, :n], err[:, n:]
+
+
 @dataclass(frozen=True)
 class ValidationReport:
-    """Analytic against MuJoCo for one plant and operating point.
+    """Analytic against MuJoCo for one plant and operating point, and the plant's controllability.
 
     Matrices are continuous time unless named ``*_discrete``. Poles are
     sorted by real part. ``nonlinear_*`` are the largest absolute
-    differences over the run [m, rad].
+    differences over the run [m, rad]. :attr:`agree` says whether the
+    models agree, :attr:`controllable` whether the plant is controllable;
+    :attr:`ok` is both.
     """
 
     plant: Plant
@@ -68,7 +124,7 @@ class ValidationReport:
     rel_error_B: np.ndarray
     poles_analytic: np.ndarray
     poles_mujoco: np.ndarray
-    ctrb_rank: int
+    controllability: Controllability
     timestep: float
     discrete_rel_error: float
     nonlinear_initial_angle: float
@@ -84,33 +140,55 @@ class ValidationReport:
         return float(max(self.rel_error_A.max(), self.rel_error_B.max()))
 
     @property
+    def floor(self) -> float:
+        """The floor of :func:`relative_error`, as a fraction of the row's largest magnitude [-]."""
+        return FLOOR
+
+    @property
+    def worst_entry(self) -> str:
+        """Where :attr:`max_rel_error` is, e.g. ``"B[x_dot]"`` or ``"A[x_dot, theta]"``."""
+        names = self.plant.state_names
+        i, j = np.unravel_index(np.argmax(np.hstack([self.rel_error_A, self.rel_error_B])), (len(names), len(names) + 1))
+        return f"B[{names[i]}]" if j == len(names) else f"A[{names[i]}, {names[j]}]"
+
+    @property
+    def cause(self) -> str | None:
+        """A known cause of disagreement in this plant (Kt ≠ Ke), or None."""
+        return motor_constant_note(self.plant)
+
+    @property
     def controllable(self) -> bool:
-        """Full rank controllability matrix of the analytic pair."""
-        return self.ctrb_rank == self.A_analytic.shape[0]
+        """The plant is controllable from u (PBH test of the analytic pair)."""
+        return self.controllability.controllable
 
     @property
     def checks(self) -> dict[str, bool]:
-        """Each comparison and whether it is within tolerance."""
+        """Each comparison of the two models and whether it is within tolerance."""
         tol = self.tolerances
         return {
             "continuous A, B": self.max_rel_error <= tol.linear,
             "discrete Ad, Bd": self.discrete_rel_error <= tol.discrete,
             "nonlinear x": self.nonlinear_x <= tol.position,
             "nonlinear theta": self.nonlinear_theta <= tol.angle,
-            "controllable": self.controllable,
         }
 
     @property
     def agree(self) -> bool:
-        """True when every check holds."""
+        """The analytic model and MuJoCo agree: every check holds (controllability is not one of them)."""
         return all(self.checks.values())
 
+    @property
+    def ok(self) -> bool:
+        """The models agree and the plant is controllable (exit code 0 of ``invpend validate``)."""
+        return self.agree and self.controllable
+
     def to_json(self) -> dict:
-        """Plain JSON-ready data (complex poles as ``[re, im]``)."""
+        """Plain JSON-ready data (complex numbers as ``[re, im]``)."""
 
-        def poles(p):
-            return [[float(z.real), float(z.imag)] for z in p]
+        def cx(z):
+            return [float(z.real), float(z.imag)]
 
+        c = self.controllability
         return {
             "plant": self.plant.name,
             "plant_file": str(self.plant.path) if self.plant.path else None,
@@ -123,11 +201,12 @@ class ValidationReport:
             "B_mujoco": self.B_mujoco.tolist(),
             "rel_error_A": self.rel_error_A.tolist(),
             "rel_error_B": self.rel_error_B.tolist(),
+            "rel_error_floor": self.floor,
             "max_rel_error": self.max_rel_error,
-            "poles_analytic": poles(self.poles_analytic),
-            "poles_mujoco": poles(self.poles_mujoco),
-            "ctrb_rank": self.ctrb_rank,
-            "controllable": self.controllable,
+            "worst_entry": self.worst_entry,
+            "cause": self.cause,
+            "poles_analytic": [cx(z) for z in self.poles_analytic],
+            "poles_mujoco": [cx(z) for z in self.poles_mujoco],
             "discrete": {"timestep": self.timestep, "max_rel_error": self.discrete_rel_error},
             "nonlinear": {
                 "initial_angle": self.nonlinear_initial_angle,
@@ -136,24 +215,15 @@ class ValidationReport:
                 "max_abs_error_x": self.nonlinear_x,
                 "max_abs_error_theta": self.nonlinear_theta,
             },
+            "tolerances": vars(self.tolerances),
             "checks": self.checks,
             "agree": self.agree,
+            "controllability": {"test": "PBH", "margin": c.margin, "pole": cx(c.pole), "states": list(c.states),
+                                "tolerance": c.tolerance,
+                                "uncontrollable": [{"pole": cx(z), "states": list(st)} for z, st in c.uncontrollable]},
+            "controllable": self.controllable,
+            "ok": self.ok,
         }
-
-
-def row_relative_error(A_ref, B_ref, A, B) -> tuple[np.ndarray, np.ndarray]:
-    """Entry-wise ``|ref − other|`` over the largest magnitude in its row of ``[A | B]``."""
-    ref, other = np.hstack([A_ref, B_ref]), np.hstack([A, B])
-    scale = np.maximum(np.abs(ref).max(axis=1), np.abs(other).max(axis=1))[:, None]
-    err = np.abs(ref - other) / np.where(scale > 0, scale, 1.0)
-    n = A_ref.shape[1]
-    return err[:, :n], err[:, n:]
-
-
-def _ctrb_rank(A, B) -> int:
-    import control  # imported here: it takes about a second (matplotlib)
-
-    return int(np.linalg.matrix_rank(control.ctrb(A, B)))
 
 
 def compare_nonlinear(
@@ -165,8 +235,10 @@ def compare_nonlinear(
         ``t`` [s], MuJoCo states and analytic states at the same times.
     """
     t, X_mj = rollout(plant, x0, duration, timestep=timestep)
-    # The motor current (inductance) is a fast, stiff state: use an implicit method.
-    method = "Radau" if plant.has_current_state else "DOP853"
+    # Stiff (the motor current, or a back-EMF damping far faster than the run): an implicit method;
+    # an explicit one would take ~|λ|·duration steps.
+    fastest = np.abs(np.linalg.eigvals(linearize(plant)[0])).max()
+    method = "Radau" if plant.has_current_state or fastest * duration > 1e3 else "DOP853"
     sol = solve_ivp(
         lambda _t, s: dynamics(plant, s, 0.0), (0.0, t[-1]), np.asarray(x0, float),
         method=method, t_eval=t, rtol=1e-11, atol=1e-12,
@@ -184,23 +256,23 @@ def validate(
     nonlinear_timestep: float = 1e-4,
     tolerances: Tolerances = Tolerances(),
 ) -> ValidationReport:
-    """Compare the analytic model with MuJoCo (see module docstring).
+    """Compare the analytic model with MuJoCo and test controllability (see module docstring).
 
     Args:
         plant: the rig.
         about: operating point, "upright" or "hanging".
         timestep: physics step for the discrete comparison [s].
         initial_angle: nonlinear run starts this far from ``about`` [rad].
-        duration: nonlinear run length [s].
+        duration: nonlinear run length [s], a whole number of ``nonlinear_timestep``.
         nonlinear_timestep: physics step of the nonlinear run [s].
         tolerances: what counts as agreement.
     """
     A, B = linearize(plant, about)
     Am, Bm = linearize_mujoco(plant, about)
-    errA, errB = row_relative_error(A, B, Am, Bm)
+    errA, errB = relative_error(A, B, Am, Bm)
     Ad, Bd = linearize_discrete(plant, timestep, about)
     Adm, Bdm = transition_mujoco(plant, timestep, about)
-    errAd, errBd = row_relative_error(Ad, Bd, Adm, Bdm)
+    errAd, errBd = relative_error(Ad, Bd, Adm, Bdm)
 
     x0 = operating_point(plant, about)
     x0[1] += initial_angle
@@ -217,7 +289,7 @@ def validate(
         rel_error_B=errB,
         poles_analytic=np.sort_complex(np.linalg.eigvals(A)),
         poles_mujoco=np.sort_complex(np.linalg.eigvals(Am)),
-        ctrb_rank=_ctrb_rank(A, B),
+        controllability=controllability(A, B, plant.state_names),
         timestep=timestep,
         discrete_rel_error=float(max(errAd.max(), errBd.max())),
         nonlinear_initial_angle=float(initial_angle),
