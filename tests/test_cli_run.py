@@ -1,8 +1,11 @@
 """`invpend run` / `invpend list` and the scenario scripts as a user runs them."""
 
 import json
+import os
 import subprocess
 import sys
+
+import pytest
 
 from conftest import GOOD_PLANT
 from invpend.cli import main
@@ -40,18 +43,115 @@ def test_reproduced_failure_passes(capsys):
 
 
 def test_run_on_a_users_plant_file(capsys, write_plant):
+    """The design is made for the plant it runs on: seed 000's spec holds on the test rig too."""
     path = write_plant(GOOD_PLANT)
     code = main(["run", "pole_placement", "--plant", str(path), "--json", "-"])
     data = json.loads(capsys.readouterr().out)
-    assert data["plant"] == "test rig" and code in (0, 1) and data["metrics"]
+    assert data["plant"] == "test rig" and data["plant_file"] == str(path)
+    assert code == 0 and data["verdict"] == "pass"
+    assert {row["metric"] for row in data["metrics"]} >= {"cart_rise_time", "pendulum_settling_time", "u_peak_applied"}
+
+
+def refused(capsys, argv) -> str:
+    """Run ``invpend ARGV`` in-process; it must exit 2 with one line on stderr and nothing on stdout."""
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse's refusals
+        code = exc.code
+    out, err = capsys.readouterr()
+    assert code == 2 and out == "" and "Traceback" not in err and err.count("\n") == 1, (code, out, err)
+    return err.rstrip("\n")
 
 
 def test_bad_input_exits_2(capsys, write_plant):
-    assert main(["run", "no_such_scenario"]) == 2
-    assert main(["run", "pole_placement", "--plant", str(write_plant("name = 1\n"))]) == 2
-    assert main(["run", "pole_placement", "--duration", "-1"]) == 2
-    err = capsys.readouterr().err
-    assert err.count("invpend: error:") == 3 and "Traceback" not in err
+    assert refused(capsys, ["run", "no_such_scenario"]).startswith("invpend: error: no scenario named 'no_such_scenario'")
+    assert refused(capsys, ["run", "pole_placement", "--plant", str(write_plant("name = 1\n"))]).startswith(
+        "invpend: error: ")
+
+
+@pytest.mark.parametrize("option, value, message", [
+    ("--duration", "inf", "argument --duration: must be a finite number, got 'inf'"),
+    ("--duration", "nan", "argument --duration: must be a finite number, got 'nan'"),
+    ("--duration", "0", "argument --duration: must be > 0, got '0'"),
+    ("--duration", "-1", "argument --duration: must be > 0, got '-1'"),
+    ("--duration", "ten", "argument --duration: expected a number, got 'ten'"),
+    ("--seed", "-1", "argument --seed: must be >= 0, got '-1'"),
+    ("--seed", "1.5", "argument --seed: expected a whole number, got '1.5'"),
+    ("--rrd-every", "0", "argument --rrd-every: must be >= 1, got '0'"),
+    ("--rrd", "", "argument --rrd: must be a path, got an empty string"),
+    ("--json", " ", "argument --json: must be a path, got an empty string"),
+])
+def test_unusable_option_values_are_one_line(capsys, option, value, message):
+    assert refused(capsys, ["run", "pole_placement", option, value]) == f"invpend run: error: {message}"
+
+
+def test_a_duration_that_is_not_whole_control_periods_names_the_option(capsys):
+    assert refused(capsys, ["run", "pole_placement", "--duration", "1.0005"]) == (
+        "invpend: error: --duration 1.0005 s is not a whole number of 0.001 s control periods")
+    # Every variant's period counts: sampling_and_delay runs down to 10 Hz.
+    assert refused(capsys, ["run", "sampling_and_delay", "--duration", "0.01"]) == (
+        "invpend: error: --duration 0.01 s is not a whole number of 0.02 s control periods (variant '50 Hz')")
+    assert refused(capsys, ["run", "pole_placement", "--duration", "1e9"]).startswith(
+        "invpend: error: --duration 1e+09 s is too long: its 1e+12 samples would need more than half of this machine's ")
+
+
+def test_output_paths_are_checked_before_the_run(capsys, tmp_path):
+    afile = tmp_path / "afile"
+    afile.write_text("precious")
+    (tmp_path / "sub").mkdir()
+    cases = [
+        ("--rrd", tmp_path / "missing" / "x.rrd", f"folder {tmp_path / 'missing'} does not exist"),
+        ("--json", tmp_path / "missing" / "x.json", f"folder {tmp_path / 'missing'} does not exist"),
+        ("--rrd", afile / "x.rrd", f"{afile} is a file, not a folder"),
+        ("--json", afile / "deeper" / "x.json", f"{afile} is a file, not a folder"),
+        ("--json", tmp_path / "sub", "is a folder, not a file"),
+        ("--rrd", afile, "exists; refusing to overwrite it (use --force)"),
+    ]
+    for option, path, what in cases:
+        # A 10 s run that would print its table and then fail: the refusal comes first, stdout stays empty.
+        assert refused(capsys, ["run", "pole_placement", option, str(path)]) == f"invpend: error: {option} {path}: {what}"
+    assert afile.read_text() == "precious" and sorted(p.name for p in tmp_path.iterdir()) == ["afile", "sub"]
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="needs Linux's /proc, where even root cannot create files")
+def test_an_output_path_that_cannot_be_written_is_refused_even_for_root(capsys):
+    assert refused(capsys, ["run", "pole_placement", "--json", "/proc/invpend.json"]).startswith(
+        "invpend: error: --json /proc/invpend.json: cannot be written (")
+    assert refused(capsys, ["run", "pole_placement", "--rrd", "/proc/invpend.rrd"]).startswith(
+        "invpend: error: --rrd /proc/invpend.rrd: cannot be written (")
+
+
+@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root writes into a 0o500 folder anyway")
+def test_a_read_only_folder_is_refused(capsys, tmp_path):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(0o500)
+    try:
+        assert refused(capsys, ["run", "pole_placement", "--rrd", str(folder / "x.rrd")]) == (
+            f"invpend: error: --rrd {folder / 'x.rrd'}: cannot be written (Permission denied)")
+    finally:
+        folder.chmod(0o700)
+
+
+def test_every_variant_file_is_checked_before_any_is_written(capsys, tmp_path):
+    """kalman_balance writes kb-Kalman.rrd and kb-derivative.rrd: an existing second one stops the run before the first."""
+    (tmp_path / "kb-derivative.rrd").write_bytes(b"earlier run")
+    path = tmp_path / "kb.rrd"
+    assert refused(capsys, ["run", "kalman_balance", "--duration", "1", "--rrd", str(path)]) == (
+        f"invpend: error: --rrd {tmp_path / 'kb-derivative.rrd'}: exists; refusing to overwrite it (use --force)")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["kb-derivative.rrd"]
+    assert (tmp_path / "kb-derivative.rrd").read_bytes() == b"earlier run"
+
+
+def test_a_scenario_script_refuses_bad_input_the_same_way(tmp_path):
+    script = scenarios_dir() / "pole_placement.py"
+    for args, line in [
+        (["--duration", "inf"], "pole_placement.py: error: argument --duration: must be a finite number, got 'inf'"),
+        (["--rrd", str(tmp_path / "no" / "x.rrd")],
+         f"pole_placement.py: error: --rrd {tmp_path / 'no' / 'x.rrd'}: folder {tmp_path / 'no'} does not exist"),
+    ]:
+        result = subprocess.run([sys.executable, str(script), *args], capture_output=True, text=True)
+        assert (result.returncode, result.stdout, result.stderr) == (2, "", line + "\n")
 
 
 def test_scenario_script_runs_standalone(tmp_path):

@@ -1,5 +1,6 @@
 """The 1 kHz closed loop inside MuJoCo's control callback."""
 
+import math
 import os
 import subprocess
 import sys
@@ -164,6 +165,42 @@ def test_bad_timing_is_refused(quanser):
         run(quanser, Constant(0.0), x0=[0, 0, 0, 0], duration=1.0, timestep=3e-4)
     with pytest.raises(InvpendError, match="input limit"):
         run(quanser, Constant(0.0), x0=[0, 0, 0, 0], duration=1.0, input_limit=12.0)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"duration": math.inf}, "duration must be finite and > 0 [s], got inf"),
+    ({"duration": math.nan}, "duration must be finite and > 0 [s], got nan"),
+    ({"duration": 0.0}, "duration must be finite and > 0 [s], got 0"),
+    ({"duration": -1.0}, "duration must be finite and > 0 [s], got -1"),
+    ({"duration": 1.0005}, "duration 1.0005 s is not a whole number of 0.001 s control periods"),
+    ({"duration": 1e12}, "duration 1e+12 s is too long: its 1e+15 samples would need more than half"),
+    ({"control_period": math.nan}, "control period must be finite and > 0 [s], got nan"),
+    ({"timestep": math.inf}, "physics timestep must be finite and > 0 [s], got inf"),
+    ({"timestep": -1e-3}, "physics timestep must be finite and > 0 [s], got -0.001"),
+    ({"input_limit": math.nan}, "input limit must be finite and > 0 [V], got nan"),
+    ({"input_limit": math.inf}, "input limit must be finite and > 0 [V], got inf"),
+    ({"delay": math.inf}, "delay must be finite and >= 0 [s], got inf"),
+    ({"delay": "soon"}, "delay must be a number [s], got 'soon'"),
+    ({"x0": [0, math.nan, 0, 0]}, "x0 must be 4 finite numbers [m, rad, m/s, rad/s], got [0.0, nan, 0.0, 0.0]"),
+    ({"x0": [0, 0]}, "x0 must be 4 finite numbers [m, rad, m/s, rad/s], got [0.0, 0.0]"),
+    ({"seed": -1}, "seed must be a whole number >= 0, got -1"),
+    ({"stop": StopRules(fall_angle=math.nan)}, "stop.fall_angle must be > 0 [rad] or None, got nan"),
+    ({"stop": StopRules(end_stop_margin=math.inf)},
+     "stop.end_stop_margin must be in [0, 0.457) [m] (half the travel) or None, got inf"),
+    ({"disturbances": [Disturbance(math.inf, 0.1, force=1.0)]}, "disturbance time must be finite and >= 0 [s], got inf"),
+])
+def test_unusable_numbers_from_python_are_refused_in_one_line(quanser, kwargs, message):
+    """sim.run refuses what it cannot run (non-finite, out of range) with an InvpendError, never a numpy/OverflowError."""
+    args = {"x0": [0, 0, 0, 0], "duration": 1.0, **kwargs}
+    with pytest.raises(InvpendError) as refused:
+        run(quanser, Constant(0.0), **args)
+    assert str(refused.value).startswith(message) and "\n" not in str(refused.value)
+    assert mujoco.get_mjcb_control() is None
+
+
+def test_a_non_finite_rollout_duration_is_refused(quanser):
+    with pytest.raises(InvpendError, match=r"^duration must be finite and > 0 \[s\], got inf$"):
+        rollout(quanser, [0, 0, 0, 0], math.inf)
 
 
 def test_delay_shifts_the_applied_input(quanser):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from invpend import load_plant
-from invpend.metrics import Spec, figures, pendulum_settling_time
+from invpend.metrics import Spec, figures, pendulum_settling_time, ratio, recovery, rms
 from invpend.sim import Trace
 
 
@@ -57,3 +57,31 @@ def test_spec_rows_pass_and_fail():
     assert not rows["cart_rise_time"].passed and rows["cart_settling_time"].passed
     assert rows["u_peak_commanded"].limit is None and rows["u_peak_commanded"].passed
     assert rows["completed"].passed
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_a_run_too_short_for_the_step_figures_reports_them_not_measurable():
+    """10 ms: the final value (mean of the last 0.5 s) would be the transient itself; NaN, and the spec fails."""
+    t = np.arange(0, 0.0101, 1e-3)
+    x = 0.3 * (1 - np.exp(-t / 0.5))
+    v = figures(_trace(t, x, 0.01 * np.ones_like(t), np.zeros_like(t)))
+    for name in ("cart_rise_time", "cart_settling_time", "cart_overshoot", "steady_state_error"):
+        assert math.isnan(v[name]), name
+    assert v["x_peak"] == pytest.approx(x.max()) and v["completed"] == 1.0  # what can be measured is
+    rows = {r.name: r for r in Spec.seed000().check(v)}
+    assert not rows["cart_rise_time"].passed and not rows["steady_state_error"].passed
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_figures_of_a_run_that_ends_before_its_step():
+    t = np.arange(0, 0.0101, 1e-3)
+    v = figures(_trace(t, np.zeros_like(t), np.zeros_like(t), np.zeros_like(t)), step_time=1.0)
+    assert math.isnan(v["pendulum_settling_time"]) and math.isnan(v["cart_rise_time"])
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_empty_windows_are_not_measurable_without_numpy_warnings():
+    assert math.isnan(pendulum_settling_time(np.array([]), np.array([])))
+    assert math.isnan(rms([]))
+    assert math.isnan(ratio(1.0, 0.0)) and math.isnan(ratio(math.nan, 2.0)) and ratio(1.0, 4.0) == 0.25
+    assert recovery(np.arange(3.0), np.zeros(3), 5.0, 6.0, 0.1) == (pytest.approx(math.nan, nan_ok=True),) * 2

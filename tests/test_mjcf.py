@@ -33,7 +33,9 @@ def test_values_come_from_the_plant():
     drive = model.actuator("drive")
     assert drive.gear[0] == pytest.approx(mot.gear_ratio / mot.pinion_radius)
     assert model.actuator_armature[drive.id] == mot.rotor_inertia
-    assert drive.dyntype[0] == mujoco.mjtDyn.mjDYN_DCMOTOR or model.na == 0
+    # The native dcmotor, also without inductance (then it has no activation state).
+    assert drive.dyntype[0] == mujoco.mjtDyn.mjDYN_DCMOTOR and drive.gaintype[0] == mujoco.mjtGain.mjGAIN_DCMOTOR
+    assert drive.biastype[0] == mujoco.mjtBias.mjBIAS_DCMOTOR and model.na == 0
     assert drive.gainprm[0] == mot.resistance and drive.gainprm[1] == mot.torque_constant
     assert list(drive.ctrlrange) == [-mot.voltage_limit, mot.voltage_limit]
 
@@ -81,3 +83,26 @@ def test_steps_without_warnings_and_is_deterministic(name):
 
 def test_timestep_option():
     assert build_spec(load_plant("quanser_ip01"), timestep=2.5e-4).compile().opt.timestep == 2.5e-4
+
+
+def test_mujoco_warnings_become_python_warnings_and_no_log_file(tmp_path, monkeypatch):
+    """MuJoCo's own handler would append to MUJOCO_LOG.TXT in the working folder."""
+    monkeypatch.chdir(tmp_path)
+    from invpend.errors import MujocoWarning
+
+    model = build_model(load_plant("quanser_ip01"))
+    data = mujoco.MjData(model)
+    data.ctrl[0] = np.nan
+    with pytest.warns(MujocoWarning, match="MuJoCo: Nan, Inf or huge value in CTRL at ACTUATOR 0"):
+        mujoco.mj_step(model, data)
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_a_balanced_pendulum_builds(write_plant):
+    """com_distance = 0 (centre of mass on the pivot): the rod is drawn at its shortest visual length."""
+    from conftest import GOOD_PLANT
+    from invpend.mjcf import ROD_MIN_LENGTH
+
+    plant = load_plant(write_plant(GOOD_PLANT.replace("com_distance = 0.3", "com_distance = 0\ninertia = 0.002")))
+    model = build_model(plant)
+    assert model.body("pendulum").ipos[2] == 0.0 and model.site("tip").pos[2] == ROD_MIN_LENGTH

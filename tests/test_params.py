@@ -43,8 +43,11 @@ def test_with_values_changes_and_rechecks():
     p = load_plant("quanser_ip01")
     q = p.with_values({"pendulum.mass": 0.3, "motor.inductance": 1e-4})
     assert q.pendulum.mass == 0.3 and q.has_current_state and p.pendulum.mass == 0.21
-    with pytest.raises(PlantError, match="pendulum.mass: must be > 0"):
+    with pytest.raises(PlantError) as info:
         p.with_values({"pendulum.mass": -1.0})
+    # The message says what was changed, so the plant file is not blamed for it.
+    assert str(info.value).endswith("quanser_ip01.toml with pendulum.mass = -1: pendulum.mass: "
+                                    "must be in [0.0001, 10000] kg, got -1")
     with pytest.raises(PlantError, match="no field 'force.gain'"):
         p.with_values({"force.gain": 1.0})
 
@@ -63,10 +66,20 @@ BAD = {
     "boolean as number": (_replace(GOOD_PLANT, "gravity = 9.81", "gravity = true"), "gravity: must be a number"),
     "non-finite": (_replace(GOOD_PLANT, "inductance = 0.0", "inductance = nan"), "motor.inductance: must be finite"),
     "infinite": (_replace(GOOD_PLANT, "voltage_limit = 6.0", "voltage_limit = inf"), "motor.voltage_limit: must be finite"),
-    "negative mass": (_replace(GOOD_PLANT, "mass = 0.2", "mass = -0.2"), "pendulum.mass: must be > 0, got -0.2"),
-    "zero length": (_replace(GOOD_PLANT, "com_distance = 0.3", "com_distance = 0"), "pendulum.com_distance: must be > 0"),
-    "travel too short": (_replace(GOOD_PLANT, "travel = 0.8", "travel = 0.0"), "cart.travel: must be > 0"),
-    "negative friction": (_replace(GOOD_PLANT, "viscous_friction = 0.1", "viscous_friction = -1.131e-5"), "cart.viscous_friction: must be >= 0"),
+    "negative mass": (_replace(GOOD_PLANT, "mass = 0.2", "mass = -0.2"),
+                      "pendulum.mass: must be in [0.0001, 10000] kg, got -0.2"),
+    "absurd mass": (_replace(GOOD_PLANT, "mass = 0.2", "mass = 1e300"),
+                    "pendulum.mass: must be in [0.0001, 10000] kg, got 1e+300"),
+    "tiny mass": (_replace(GOOD_PLANT, "mass = 0.5", "mass = 1e-300"), "cart.mass: must be in [0.001, 10000] kg, got 1e-300"),
+    "integer too large for a float": (_replace(GOOD_PLANT, "gear_ratio = 4.0", "gear_ratio = " + "9" * 400),
+                                      "motor.gear_ratio: must be in [0.001, 10000], got an integer of 400 digits"),
+    "balanced pendulum without inertia": (_replace(GOOD_PLANT, "com_distance = 0.3", "com_distance = 0"),
+                                          "pendulum.inertia: missing (needed when pendulum.com_distance = 0"),
+    "travel too short": (_replace(GOOD_PLANT, "travel = 0.8", "travel = 0.0"), "cart.travel: must be in [0.01, 100] m, got 0"),
+    "zero voltage limit": (_replace(GOOD_PLANT, "voltage_limit = 6.0", "voltage_limit = 0"),
+                           "motor.voltage_limit: must be in (0, 100000] V, got 0"),
+    "negative friction": (_replace(GOOD_PLANT, "viscous_friction = 0.1", "viscous_friction = -1.131e-5"),
+                          "cart.viscous_friction: must be in [0, 10000] N·s/m, got -1.131e-05"),
     "both drives": (GOOD_PLANT + "[force]\ngain = 1.0\nlimit = 5.0\n", "exactly one of [motor] or [force], found both"),
     "neither drive": (GOOD_PLANT.split("[motor]")[0], "exactly one of [motor] or [force], found neither"),
     "missing name": (GOOD_PLANT.replace('name = "test rig"\n', ""), "name: missing"),
@@ -104,6 +117,28 @@ def test_cli_exits_2_with_one_line_and_no_traceback(kind, write_plant, capsys):
     assert err.count("\n") == 1 and str(path) in err and "Traceback" not in err
 
 
-def test_shipped_plants_are_finite(shipped_plant):
-    for part in (shipped_plant.cart, shipped_plant.pendulum, shipped_plant.motor or shipped_plant.force):
-        assert all(math.isfinite(v) for v in vars(part).values())
+def test_a_file_that_is_not_utf8_is_refused_in_one_line(tmp_path):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(GOOD_PLANT.replace("test rig", "test rig \xe9").encode("latin-1"))
+    with pytest.raises(PlantError) as info:
+        load_plant(path)
+    assert str(info.value) == f"{path}: not UTF-8 text (byte 0xe9 at position 17)"
+
+
+def test_a_byte_order_mark_is_accepted(tmp_path):
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + GOOD_PLANT.encode())
+    assert load_plant(path).name == "test rig"
+
+
+def test_shipped_plants_lie_inside_every_range(shipped_plant):
+    """The ranges are meant to hold every real rig: the shipped ones lie well inside (a decade from each end)."""
+    from invpend.params import field_names, field_spec
+
+    for dotted in field_names():
+        section = dotted.rpartition(".")[0]
+        if section and getattr(shipped_plant, section) is None:
+            continue
+        spec, value = field_spec(dotted), shipped_plant.value(dotted)
+        if value > 0:
+            assert spec.low * 10 <= value <= spec.high / 10, dotted

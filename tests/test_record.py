@@ -140,6 +140,20 @@ def test_refuses_to_overwrite_without_force(tmp_path):
     assert path.read_bytes() == b"precious"
     with pytest.raises(InvpendError, match="does not exist"):
         Recorder(tmp_path / "no" / "such" / "dir.rrd")
+    with pytest.raises(InvpendError) as refused:
+        Recorder(path / "x.rrd")
+    assert str(refused.value) == f"{path / 'x.rrd'}: {path} is a file, not a folder"
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="needs Linux's /proc, where even root cannot create files")
+def test_a_file_that_cannot_be_created_is_one_error_and_close_does_not_hide_it(plant):
+    """Rerun refuses the file at begin: one InvpendError naming it, and the cleanup adds no second error."""
+    recorder = Recorder("/proc/invpend-test.rrd")
+    with pytest.raises(InvpendError) as refused:
+        with recorder:
+            recorder.begin(plant, title="t", input_limit=6.0, estimated=False)
+    assert str(refused.value).startswith("/proc/invpend-test.rrd: cannot be written (")
+    assert not recorder.created  # (before, close raised an AttributeError that replaced this error)
 
 
 def test_cli_run_with_rrd_writes_a_verified_file_with_summary(tmp_path, capsys):
@@ -186,3 +200,41 @@ def test_swingup_recording_shows_modes_and_energy(tmp_path):
     assert energy[0, 0] == pytest.approx(-2 * p.mass * result.plant.gravity * p.com_distance)
     assert abs(energy[-1, 0]) < 0.01 and len(t) == len(result.trace)
     assert [text for _, _, text in events if text.startswith("mode:")] == ["mode: swing -> balance"]
+
+
+def test_ctrl_c_in_the_loop_keeps_a_valid_file_and_the_samples(plant, tmp_path):
+    """Python API: RunInterrupted (an Interrupted and a KeyboardInterrupt) carries the partial trace; the
+    file has every sample taken, in series of one length, and the interruption as its last event."""
+    import signal
+
+    import mujoco
+
+    from invpend.errors import Interrupted
+    from invpend.sim import RunInterrupted
+
+    class CtrlCAt:
+        def __init__(self, t, inner):
+            self.t, self.inner = t, inner
+
+        def reset(self):
+            self.inner.reset()
+
+        def step(self, t, x, r):
+            if abs(t - self.t) < 1e-9:
+                os.kill(os.getpid(), signal.SIGINT)  # a real SIGINT, raised by Python's handler right here
+            return self.inner.step(t, x, r)
+
+    path = tmp_path / "ctrl-c.rrd"
+    inner = LQR(r=0.1)(plant, 1e-3, plant.input_limit)
+    with pytest.raises(RunInterrupted) as stopped:
+        with Recorder(path, chunk_seconds=0.5) as recorder:
+            _observer_run(plant, recorder, duration=3.0, controller=CtrlCAt(1.234, inner))
+    exc = stopped.value
+    assert isinstance(exc, Interrupted) and isinstance(exc, KeyboardInterrupt)
+    assert str(exc) == "interrupted at t = 1.233 s" and exc.t == pytest.approx(1.233)
+    assert len(exc.trace) == 1234 and not exc.trace.completed and mujoco.get_mjcb_control() is None
+    verify(path)
+    data, events = read_rrd(path)
+    assert {len(t) for t, _ in data.values()} == {1234}
+    assert events[-1][2] == "interrupted: the run was stopped by Ctrl-C" and events[-1][0] == pytest.approx(1.233)
+    assert sum("interrupted" in text for _, _, text in events) == 1

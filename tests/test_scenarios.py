@@ -1,6 +1,7 @@
 """Every scenario of the catalogue, headless: its verdict and the physics it claims."""
 
 import json
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -150,12 +151,33 @@ def test_swingup_on_the_other_shipped_plants():
     assert "track budget" in ifam.findings[0] and "of the 0.88 J it needs" in ifam.findings[0]
 
 
+# Each scenario on the test rig, cut to 2 s: its exit code, and why.
+ON_THE_TEST_RIG_FOR_2_S = {
+    "open_loop_step": 0, "open_loop_tilt": 0,  # their 0.5 s comparison fits
+    "pole_placement": 1,  # the pendulum has not settled within 2 s (spec: settled, 2 % band, by 5 s)
+    "pole_placement_slow": 1,  # slow poles: not settled either, beyond the failures it reproduces
+    "pole_placement_rig": 1,  # the rig's design overshoots the test rig's shorter (0.8 m) track: end stop
+    "observer": 0, "lqr_balance": 0, "kalman_balance": 0, "model_mismatch": 0, "sampling_and_delay": 0,
+    "tracking_integral": 1,  # the first step (to +0.20 m) has not settled by 2 s
+    "disturbance": 1,  # its taps come at 4, 7 and 10 s: their recoveries are not measurable in 2 s
+    "swingup": 1, "swingup_observer": 1,  # not caught by 2 s
+}
+
+
+def test_the_expected_codes_cover_the_catalogue():
+    assert set(ON_THE_TEST_RIG_FOR_2_S) == CATALOGUE
+
+
 @pytest.mark.parametrize("name", sorted(CATALOGUE))
 def test_every_scenario_runs_on_a_users_plant_file(name, write_plant, capsys):
     path = write_plant(GOOD_PLANT)
     code = main(["run", name, "--plant", str(path), "--duration", "2", "--json", "-"])
     data = json.loads(capsys.readouterr().out)
-    assert code in (0, 1) and data["plant"] == "test rig" and data["metrics"]
+    assert data["plant"] == "test rig" and data["duration"] == 2.0 and data["metrics"]
+    assert code == ON_THE_TEST_RIG_FOR_2_S[name]
+    assert data["verdict"] == ("pass" if code == 0 else "fail")
+    if name == "pole_placement_rig":
+        assert data["runs"][0]["stop_reason"].startswith("hit the end stop")
 
 
 def test_variants_record_one_file_each(tmp_path, capsys):
@@ -168,3 +190,31 @@ def test_shortened_runs_still_judge(tmp_path):
     """--duration applies to every variant."""
     result = run(scenario=replace(load_scenario("lqr_balance"), duration=1.0))
     assert [len(r.trace) for r in result.runs[:3]] == [1001] * 3
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+@pytest.mark.parametrize("duration", ["0.01", "0.002"])
+@pytest.mark.parametrize("name", sorted(CATALOGUE))
+def test_runs_too_short_for_their_figures_say_so_without_warnings(name, duration, capsys):
+    """A 10 ms or 2 ms run: no numpy warning (they are errors here) and no traceback; what cannot be
+    measured is NaN, printed "n/a", and a bounded figure that cannot be measured fails the verdict."""
+    if name == "sampling_and_delay":  # its slowest variants sample every 20 ms and 5 ms
+        code = main(["run", name, "--duration", duration])
+        assert code == 2 and "is not a whole number of" in capsys.readouterr().err
+        return
+    code = main(["run", name, "--duration", duration, "--json", "-"])
+    captured = capsys.readouterr()
+    data = json.loads(captured.out)
+    assert captured.err == "" and code == (0 if data["verdict"] == "pass" else 1)
+    nan = {row["metric"] for row in data["metrics"] if row["value"] == "nan"}
+    bounded_nan = [row for row in data["metrics"] if row["metric"] in nan and row["limit"] is not None]
+    assert all(not row["pass"] for row in bounded_nan)
+    if name in ("pole_placement", "pole_placement_slow", "pole_placement_rig", "observer"):
+        assert {"cart_rise_time", "cart_settling_time", "steady_state_error"} <= nan and code == 1
+    if name in ("open_loop_step", "open_loop_tilt"):  # the 0.5 s comparison cannot be made
+        assert code == 1 and "nothing is measured" in data["findings"][0]
+    if name == "observer":
+        assert {"RMS error of θ estimate", "RMS error of dθ/dt estimate"} <= nan
+        main(["run", name, "--duration", duration])
+        table = capsys.readouterr().out
+        assert re.search(r"RMS error of θ estimate +n/a", table) and "cart_rise_time" in table

@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from invpend.metrics import Row, recovery, rms
+from invpend.metrics import Row, ratio, recovery, rms
 from invpend.model import dynamics, linearize, operating_point, wrap
 from invpend.params import Plant
 from invpend.scenario import simulate
@@ -62,8 +62,15 @@ class OpenLoopChecks:
                            rtol=1e-10, atol=1e-12).y.T
         return physics, nonlinear, linear
 
+    def long_enough(self, run) -> bool:
+        """Whether the run lasted the whole window (otherwise nothing here is measurable)."""
+        return run.trace.t[-1] >= self.window - 1e-9
+
     def findings(self, plant: Plant, runs) -> list[str]:
         """The directions and the model agreement in two sentences."""
+        if not self.long_enough(runs[0]):
+            return [f"The run ({runs[0].trace.t[-1]:g} s) is shorter than the {self.window:g} s the comparison "
+                    f"needs: nothing is measured."]
         physics, nonlinear, linear = self.models(plant, runs[0])
         dth, dx = physics[-1, 1] - physics[0, 1], physics[-1, 0] - physics[0, 0]
         side = "to the left" if dth < 0 else "on, the way it leant"
@@ -76,8 +83,11 @@ class OpenLoopChecks:
         ]
 
     def __call__(self, plant: Plant, runs) -> list[Row]:
-        physics, nonlinear, linear = self.models(plant, runs[0])
         w = f"{self.window:g} s"
+        if self.long_enough(runs[0]):
+            physics, nonlinear, linear = self.models(plant, runs[0])
+        else:  # every row NaN: not measurable
+            physics = nonlinear = linear = np.full((2, 2), math.nan)
         dth = physics[-1, 1] - physics[0, 1]
         dx = physics[-1, 0] - physics[0, 0]
         fall = "left (θ decreases)" if self.theta_sign < 0 else "on (θ keeps growing)"
@@ -140,7 +150,7 @@ class EstimatorComparison:
         good, bad = _estimation_errors(better, self.after), _estimation_errors(worse, self.after)
         rows = _error_rows(better, good) + _error_rows(worse, bad)
         for j in (2, 3):
-            rows.append(Row.bound(f"RMS {_STATE[j][0]} error, {self.better} / {self.worse}", good[j] / bad[j], 1.0))
+            rows.append(Row.bound(f"RMS {_STATE[j][0]} error, {self.better} / {self.worse}", ratio(good[j], bad[j]), 1.0))
         return rows
 
 

@@ -1,7 +1,8 @@
 """The ``invpend`` command line.
 
-Exit codes: 0 success (models agree, spec holds), 1 a negative verdict,
-2 bad input (one line on stderr, no traceback).
+Exit codes: 0 success (the models agree and the plant is controllable, the
+spec holds, the fit converged), 1 a negative verdict, 2 bad input (one line
+on stderr, no traceback), 130 interrupted (Ctrl-C; what was written is kept).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ import argparse
 import json
 import os
 import sys
+import warnings
 
 import numpy as np
 
@@ -52,24 +54,25 @@ def _poles_text(poles: np.ndarray) -> str:
 
 
 def _print_report(report) -> None:
+    """The matrices, the models' agreement and the plant's controllability, each with its verdict."""
     plant = report.plant
     where = f"  [{plant.path}]" if plant.path else ""
     print(f"{plant.name}{where}")
     print(f"about {report.about}; state [{', '.join(plant.state_names)}]; input {plant.input_name}")
-    n = report.A_analytic.shape[0]
     names = plant.state_names
     _print_block("[A | B] analytic (closed form)", names, report.A_analytic, report.B_analytic, "{:.5g}")
     _print_block("[A | B] MuJoCo (central differences of mj_forward)", names, report.A_mujoco, report.B_mujoco, "{:.5g}")
-    _print_block("relative error (|difference| / largest entry of the row)", names,
-                 report.rel_error_A, report.rel_error_B, "{:.1e}")
-    tol = report.tolerances
+    _print_block(f"relative error (|difference| / the larger entry, at least {report.floor:g} of the row's largest)",
+                 names, report.rel_error_A, report.rel_error_B, "{:.1e}")
     print(f"open-loop poles, analytic: {_poles_text(report.poles_analytic)}")
     print(f"open-loop poles, MuJoCo:   {_poles_text(report.poles_mujoco)}")
-    print(f"controllability rank: {report.ctrb_rank} of {n}")
     print()
-    ok = report.checks
+    tol, ok = report.tolerances, report.checks
     mark = {True: "ok  ", False: "FAIL"}
-    print(f"{mark[ok['continuous A, B']]} continuous A, B: max relative error {report.max_rel_error:.1e} (tolerance {tol.linear:.0e})")
+    cause = f"; {report.cause}" if report.cause else ""
+    print("the models (analytic against MuJoCo):")
+    print(f"{mark[ok['continuous A, B']]} continuous A, B: max relative error {report.max_rel_error:.1e} at "
+          f"{report.worst_entry} (tolerance {tol.linear:.0e}){cause}")
     print(
         f"{mark[ok['discrete Ad, Bd']]} discrete Ad, Bd (mjd_transitionFD, h = {report.timestep:g} s, implicitfast): "
         f"max relative error {report.discrete_rel_error:.1e} (tolerance {tol.discrete:.0e})"
@@ -80,9 +83,20 @@ def _print_report(report) -> None:
         f"max |Δx| = {report.nonlinear_x:.2e} m, max |Δθ| = {report.nonlinear_theta:.2e} rad "
         f"(tolerance {tol.position:g} m, {tol.angle:g} rad)"
     )
-    print(f"{mark[ok['controllable']]} controllable")
-    verdict = "analytic model and MuJoCo agree" if report.agree else "analytic model and MuJoCo DISAGREE"
-    print(f"verdict: {verdict}")
+    c = report.controllability
+    pole = _poles_text(np.array([c.pole]))
+    print("the plant (analytic pair):")
+    if c.controllable:
+        print(f"ok   controllable from u: PBH test at every pole, smallest margin {c.margin:.1e} at λ = {pole} "
+              f"(tolerance {c.tolerance:.0e})")
+    else:
+        modes = ", ".join(f"λ = {_poles_text(np.array([z]))} ({', '.join(states)})" for z, states in c.uncontrollable)
+        print(f"FAIL not controllable from u: u cannot move the mode{'s' if len(c.uncontrollable) > 1 else ''} "
+              f"at {modes}: PBH margin {c.margin:.1e} (tolerance {c.tolerance:.0e})")
+    failed = [name for name, good in ok.items() if not good]
+    models = "analytic model and MuJoCo agree" if report.agree else \
+        f"analytic model and MuJoCo DISAGREE ({', '.join(failed)})"
+    print(f"verdict: {models}; the plant is {'controllable' if c.controllable else 'NOT controllable'}")
 
 
 def _print_comparison(comparison) -> None:
@@ -102,6 +116,8 @@ def _print_comparison(comparison) -> None:
 
 
 def _cmd_validate(args) -> int:
+    """Exit 0 when the models agree and the plant is controllable, 1 when either fails, 2 on bad input."""
+    from invpend.sim import steps_in
     from invpend.validate import validate  # heavy imports only when needed
 
     if args.against:
@@ -109,8 +125,20 @@ def _cmd_validate(args) -> int:
 
         if args.all:
             raise InvpendError("validate: --against compares one PLANT, not --all")
+        for option, value, why in (("--about", args.about, "the published file declares its operating point"),
+                                   ("--timestep", args.timestep, "it compares matrices, it runs no physics step"),
+                                   ("--nonlinear-timestep", args.nonlinear_timestep, "it runs no nonlinear model")):
+            if value is not None:
+                raise InvpendError(f"{option}: not used with --against ({why})")
         published = load_published(args.against)
-        plant = load_plant(args.plant or published.plant).with_values(_parse_set(args.set))
+        if args.plant:
+            plant = load_plant(args.plant)
+        else:
+            try:
+                plant = load_plant(published.plant)
+            except InvpendError as exc:
+                raise InvpendError(f"{args.against}: plant: {exc}") from None
+        plant = plant.with_values(_parse_set(args.set))
         comparison = compare(published, plant)
         if args.json:
             print(json.dumps(comparison.to_json(), indent=2))
@@ -119,12 +147,21 @@ def _cmd_validate(args) -> int:
         return 0 if comparison.agree else 1
     if args.all == bool(args.plant):
         raise InvpendError("validate: give one PLANT or --all")
+    about = args.about or "upright"
+    timestep = 1e-3 if args.timestep is None else args.timestep
+    nonlinear_timestep = 1e-4 if args.nonlinear_timestep is None else args.nonlinear_timestep
+    duration = 1.0  # of the nonlinear run [s]
+    try:
+        steps_in(duration, nonlinear_timestep)
+    except InvpendError:
+        raise InvpendError(f"--nonlinear-timestep: {nonlinear_timestep:g} s does not divide the {duration:g} s run "
+                           "into whole steps (e.g. 0.0001, 0.0002, 0.0005, 0.001)") from None
     names = plant_names() if args.all else [args.plant]
     changes = _parse_set(args.set)
     plants: list[Plant] = [load_plant(name).with_values(changes) for name in names]
     reports = []
     for i, plant in enumerate(plants):
-        report = validate(plant, args.about, timestep=args.timestep, nonlinear_timestep=args.nonlinear_timestep)
+        report = validate(plant, about, timestep=timestep, duration=duration, nonlinear_timestep=nonlinear_timestep)
         reports.append(report)
         if not args.json:
             if i:
@@ -133,7 +170,7 @@ def _cmd_validate(args) -> int:
     if args.json:
         data = [r.to_json() for r in reports]
         print(json.dumps(data if args.all else data[0], indent=2))
-    return 0 if all(r.agree for r in reports) else 1
+    return 0 if all(r.ok for r in reports) else 1
 
 
 def _cmd_identify_motor(args) -> int:
@@ -149,8 +186,9 @@ def _cmd_identify_motor(args) -> int:
                           "back_emf_constant": est(fit.back_emf_constant), "coulomb_friction": est(fit.coulomb),
                           "viscous_friction": est(fit.viscous), "rotor_inertia": fit.inertia,
                           "inductance": fit.inductance, "condition": fit.condition, "correlation": fit.correlation,
-                          "residual_rms": fit.residual_rms, "warnings": fit.warnings}, indent=2))
-        return 0
+                          "residual_rms": fit.residual_rms, "physical": fit.physical, "warnings": fit.warnings},
+                         indent=2))
+        return 0 if fit.physical else 1
     print(f"{args.data}: {fit.rows} rows; V = R·i + Ke·ω, residual RMS {fit.residual_rms:.3g} V, "
           f"condition {fit.condition:.3g}, corr(i, ω) = {fit.correlation:.2f}")
     print(f"  R  (resistance)        {fit.resistance.text()}")
@@ -163,46 +201,82 @@ def _cmd_identify_motor(args) -> int:
         print(f"warning: {warning}")
     print()
     print(fit.toml(gear_ratio=args.gear_ratio, pinion_radius=args.pinion_radius, voltage_limit=args.voltage_limit), end="")
-    return 0
+    return 0 if fit.physical else 1  # a negative R or Ke: a negative verdict on the data
 
 
 def _cmd_identify_plant(args) -> int:
+    """Fit, then write the fitted plant file; 1 (nothing written) when the fit has not converged, unless --force."""
+    import tempfile
     from pathlib import Path
 
     from invpend.fit_plant import fit_plant, read_recording, write_fitted_plant
+    from invpend.params import PlantError
 
     plant = load_plant(args.plant)
-    fields, starts = [], {}
-    for item in args.fit:
-        field, sep, start = item.partition("=")
-        fields.append(field.strip())
-        if sep:
-            try:
-                starts[field.strip()] = float(start)
-            except ValueError:
-                raise InvpendError(f"--fit {item!r}: expected FIELD or FIELD=START, e.g. cart.viscous_friction=1.0") from None
-    plant = plant.with_values(starts)
-    out = Path(args.out) if args.out else Path(f"{Path(plant.path).stem if plant.path else 'plant'}-fitted.toml")
-    if out.exists() and not args.force:
-        raise InvpendError(f"{out}: exists; refusing to overwrite it (use --force)")
-    recording = read_recording(args.recording)
-    fit = fit_plant(recording, plant, fields)
     if plant.path is None:
         raise InvpendError("identify plant: --plant must name a plant file")
-    write_fitted_plant(fit, Path(plant.path), out, args.recording)
+    fields, starts, given = [], {}, {}
+    for item in args.fit:
+        field, sep, start = item.partition("=")
+        field = field.strip()
+        if field in given:
+            raise InvpendError(f"--fit {item!r}: {field} is already given by --fit {given[field]!r}; give each field once")
+        given[field] = item
+        try:
+            plant.value(field)
+        except PlantError:
+            raise InvpendError(f"--fit {item!r}: no plant field {field!r} in {plant.path}") from None
+        fields.append(field)
+        if sep:
+            try:
+                starts[field] = float(start)
+                plant.with_values({field: starts[field]})
+            except ValueError:
+                raise InvpendError(f"--fit {item!r}: expected FIELD or FIELD=START, e.g. cart.viscous_friction=1.0") from None
+            except PlantError as exc:
+                why = str(exc).rpartition(f"{field}: ")[2] or str(exc)
+                raise InvpendError(f"--fit {item!r}: the starting value {why}") from None
+    plant = plant.with_values(starts)
+    out = Path(args.out) if args.out else Path(f"{Path(plant.path).stem}-fitted.toml")
+    if out.is_dir():
+        raise InvpendError(f"--out {out}: is a folder; give the path of the plant file to write")
+    if out.exists() and not args.force:
+        raise InvpendError(f"{out}: exists; refusing to overwrite it (use --force)")
+    folder = out.parent
+    if not folder.is_dir():
+        why = "is a file" if folder.exists() else "does not exist"
+        raise InvpendError(f"--out {out}: folder {folder} {why}")
+    try:  # can the file be written there? (checked before the fit, which takes a while)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise InvpendError(f"--out {out}: cannot write in {folder}: {exc.strerror}") from None
+    recording = read_recording(args.recording)
+    fit = fit_plant(recording, plant, fields, max_evaluations=args.max_evaluations)
+    write = fit.converged or args.force
+    if write:
+        write_fitted_plant(fit, Path(plant.path), out, args.recording)
     if args.json:
         print(json.dumps({"fields": {f: {"start": s0, "value": v, "ci95": [lo, hi]} for f, s0, v, lo, hi in
                                      zip(fit.fields, fit.start, fit.value, fit.low, fit.high)},
                           "residual_before": fit.residual_before, "residual_after": fit.residual_after,
-                          "rms_x": fit.rms_x, "rms_theta": fit.rms_theta, "written": str(out)}, indent=2))
-        return 0
+                          "rms_x": fit.rms_x, "rms_theta": fit.rms_theta, "converged": fit.converged,
+                          "problems": list(fit.problems), "written": str(out) if write else None}, indent=2))
+        return 0 if write else 1
     print(f"{args.recording}: {len(recording.t)} samples over {recording.t[-1]:g} s; fitting {', '.join(fields)} "
           f"of {plant.name} by MuJoCo rollouts")
     print(f"{'field':<28}{'start':>12}{'fitted':>12}   95 % interval")
     for f, s0, v, lo, hi in zip(fit.fields, fit.start, fit.value, fit.low, fit.high):
         print(f"{f:<28}{s0:>12.5g}{v:>12.5g}   {lo:.5g} … {hi:.5g}")
+    ratio = f"{fit.residual_before / fit.residual_after:.0f}× smaller" if fit.residual_after > 0 else "exact"
     print(f"residual (RMS, scaled): {fit.residual_before:.3g} before, {fit.residual_after:.3g} after "
-          f"({fit.residual_before / fit.residual_after:.0f}× smaller); misfit x {fit.rms_x:.2g} m, θ {fit.rms_theta:.2g} rad")
+          f"({ratio}); misfit x {fit.rms_x:.2g} m, θ {fit.rms_theta:.2g} rad")
+    if not fit.converged:
+        print(f"warning: the fit did not converge: {'; '.join(fit.problems)}. The values above are not a fit "
+              "to trust: try other starting values (FIELD=START), fewer fields or a longer, richer recording.")
+    if not write:
+        print(f"not written: {out} (use --force to write it anyway)")
+        return 1
     print(f"wrote {out}")
     return 0
 
@@ -234,20 +308,75 @@ def _cmd_plants(args) -> int:
     return 0
 
 
+def _cmd_show(args) -> int:
+    """Every field with its unit and range, what follows from them, and the MuJoCo model compiled."""
+    import mujoco
+
+    from invpend.mjcf import build_model
+    from invpend.model import linearize
+    from invpend.params import field_names, field_spec
+
+    plant = load_plant(args.plant).with_values(_parse_set(args.set))
+    print(f"{plant.name}" + (f"  [{plant.path}]" if plant.path else ""))
+    print(f"source: {plant.source}")
+    print(f"{'field':<28}{'value':>12}  {'unit':<16}plausible range")
+    for dotted in field_names():
+        section = dotted.rpartition(".")[0]
+        if section and getattr(plant, section) is None:
+            continue
+        spec = field_spec(dotted)
+        print(f"{dotted:<28}{plant.value(dotted):>12.6g}  {spec.unit:<16}{spec.text()}")
+    print("derived")
+    if plant.motor is not None:
+        mot = plant.motor
+        print(f"  transmission Kg/r          {mot.transmission:.6g} rad/m")
+        print(f"  reflected rotor inertia    {mot.reflected_mass:.6g} kg (Jm·(Kg/r)²)")
+        print(f"  stall force at the limit   {mot.torque_constant * mot.transmission * mot.voltage_limit / mot.resistance:.6g} N")
+        print(f"  back-EMF damping           {mot.torque_constant * mot.back_emf_constant * mot.transmission**2 / mot.resistance:.6g} N·s/m")
+        print(f"  no-load speed at the limit {mot.voltage_limit / (mot.back_emf_constant * mot.transmission):.6g} m/s")
+    else:
+        print(f"  largest force              {plant.force.limit:.6g} N (|u| ≤ {plant.input_limit:.6g})")
+    print(f"  cart mass with rotor       {plant.cart_mass_total:.6g} kg")
+    print(f"  input limit                {plant.input_limit:.6g} ({plant.input_name})")
+    print(f"  state                      [{', '.join(plant.state_names)}]")
+    print(f"  open-loop poles, upright   {_poles_text(np.sort_complex(np.linalg.eigvals(linearize(plant, 'upright')[0])))}")
+    try:
+        model = build_model(plant)
+    except ValueError as exc:  # MuJoCo's compiler refuses the model
+        why = " ".join(str(exc).split())
+        raise InvpendError(f"{plant.path or plant.name}: MuJoCo cannot compile this plant: {why}") from None
+    print(f"  MuJoCo model               compiled: {model.nq} positions, {model.na} actuator states, "
+          f"timestep {model.opt.timestep:g} s, MuJoCo {mujoco.__version__}")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = Parser(prog="invpend", description="invpend: a MuJoCo laboratory for the inverted pendulum on a DC-motor-driven cart.",
                     epilog="Exit codes: 0 success, 1 a negative verdict, 2 bad input, 130 interrupted (Ctrl-C).")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("validate", help="analytic model against MuJoCo (linear, discrete, nonlinear)")
+    from invpend.argtypes import positive_float
+
+    def physics_step(text: str) -> float:
+        """A physics timestep [s] from 1e-6 to 0.01 s."""
+        value = positive_float(text)
+        if not 1e-6 <= value <= 1e-2:
+            raise argparse.ArgumentTypeError(f"must be a physics step from 1e-06 to 0.01 s, got {text!r}")
+        return value
+
+    p = sub.add_parser("validate", help="analytic model against MuJoCo (linear, discrete, nonlinear); controllability",
+                       epilog="Exit codes: 0 the models agree and the plant is controllable, 1 either fails "
+                              "(the verdict line says which), 2 bad input.")
     p.add_argument("plant", nargs="?", help="shipped plant name or path to a plant .toml")
     p.add_argument("--all", action="store_true", help="every shipped plant")
-    p.add_argument("--about", choices=("upright", "hanging"), default="upright")
+    p.add_argument("--about", choices=("upright", "hanging"), help="operating point (default upright)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a plant value, e.g. motor.inductance=0.00018 (repeatable)")
-    p.add_argument("--timestep", type=float, default=1e-3, help="physics step of the discrete check [s]")
-    p.add_argument("--nonlinear-timestep", type=float, default=1e-4, help="physics step of the nonlinear run [s]")
+    p.add_argument("--timestep", type=physics_step, metavar="S",
+                   help="physics step of the discrete check [s], 1e-6 to 0.01 (default 0.001)")
+    p.add_argument("--nonlinear-timestep", type=physics_step, metavar="S",
+                   help="physics step of the 1 s nonlinear run [s], 1e-6 to 0.01, dividing 1 s (default 0.0001)")
     p.add_argument("--against", metavar="FILE.toml",
                    help="compare matrices someone published (A, B, eigenvalues, K) with the tool's, entry by entry")
     p.set_defaults(func=_cmd_validate)
@@ -262,48 +391,81 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("list", help="list the scenarios")
     p.set_defaults(func=_cmd_list)
 
-    p = sub.add_parser("sweep", help="a scenario's controller on perturbed physics: how often its spec holds")
+    from invpend.argtypes import nonneg_float, nonneg_int, output_path, positive_float, positive_int
+
+    p = sub.add_parser("sweep", help="a scenario's controller on perturbed physics: how often its spec holds",
+                       epilog="A sample outside the plant's physical range (a normal spread can reach any value) is "
+                              "not run: it is written as invalid (valid = False, with the reason) and left out of "
+                              "the pass rate. Exit 0 when every sample is valid and passes, 1 otherwise, 2 on bad "
+                              "input, 130 on Ctrl-C (the finished samples are written).")
     p.add_argument("scenario", help="scenario name (see `invpend list`)")
     p.add_argument("--vary", action="append", default=[], metavar="FIELD=SPEC",
-                   help="a varied plant field: 0.8x..1.2x, 0.1..0.3, ±10%%, ±0.02 or a,b,c (repeatable)")
-    p.add_argument("--grid", action="append", default=[], metavar="FIELD=a..b:n", help="a grid axis (one or two)")
-    p.add_argument("--samples", type=int, default=100, help="random samples (Latin hypercube)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the samples and of their noise")
+                   help="a varied plant field: 0.8x..1.2x, 0.1..0.3, ±10%%, ±0.02 or a,b,c (repeatable, each "
+                        "field once)")
+    p.add_argument("--grid", action="append", default=[], metavar="FIELD=a..b:n",
+                   help="a grid axis (one or two, each field once)")
+    p.add_argument("--samples", type=positive_int, default=100, help="random samples (Latin hypercube; default 100)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="seed (>= 0) of the samples and of their noise")
     p.add_argument("--plant", help="the nominal plant the controller is designed on (default: the scenario's)")
-    p.add_argument("--duration", type=float, help="simulated time per sample [s]")
-    p.add_argument("--workers", type=int, help="local processes (default: one per core)")
+    p.add_argument("--duration", type=positive_float, help="simulated time per sample [s]")
+    p.add_argument("--workers", type=positive_int, help="local processes (default: one per core)")
     p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://scheduler:8786")
-    p.add_argument("--out", help="folder for results.csv, summary.txt, scatter.png, worst.rrd")
+    p.add_argument("--dask-timeout", type=positive_float, default=5.0, metavar="SECONDS",
+                   help="how long to try reaching the --dask scheduler [s] (default 5)")
+    p.add_argument("--out", type=output_path, metavar="FOLDER",
+                   help="folder for results.csv, summary.txt, scatter.png, worst.rrd (default sweep-SCENARIO); "
+                        "a folder holding an earlier sweep's results is refused unless --force")
+    p.add_argument("--force", action="store_true", help="overwrite an earlier sweep's results in the --out folder")
     p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("identify", help="identify parameters from measurements")
     kinds = p.add_subparsers(dest="kind", required=True)
     m = kinds.add_parser("motor", help="DC motor from steady-state bench rows (CSV: voltage, current, speed)")
     m.add_argument("data", help="CSV file with columns voltage [V], current [A], speed [rad/s]")
-    m.add_argument("--spin-down-tau", type=float, metavar="S", help="spin-down time to 36.8 %% of the speed [s]")
-    m.add_argument("--spin-down-from", type=float, metavar="W", help="speed the spin-down starts at [rad/s]")
-    m.add_argument("--inductance", type=float, metavar="H", help="measured inductance [H]")
-    m.add_argument("--gear-ratio", type=float, default=1.0, help="for the [motor] block")
-    m.add_argument("--pinion-radius", type=float, help="for the [motor] block [m]")
-    m.add_argument("--voltage-limit", type=float, help="for the [motor] block [V]")
+    m.add_argument("--spin-down-tau", type=positive_float, metavar="S",
+                   help="spin-down time to 36.8 %% of the speed [s], > 0")
+    m.add_argument("--spin-down-from", type=positive_float, metavar="W",
+                   help="speed the spin-down starts at [rad/s], > 0 (default: the fastest row; needs --spin-down-tau)")
+    m.add_argument("--inductance", type=nonneg_float, metavar="H", help="measured inductance [H], >= 0")
+    m.add_argument("--gear-ratio", type=positive_float, default=1.0, help="for the [motor] block, > 0")
+    m.add_argument("--pinion-radius", type=positive_float, help="for the [motor] block [m], > 0")
+    m.add_argument("--voltage-limit", type=positive_float, help="for the [motor] block [V], > 0")
     m.add_argument("--json", action="store_true")
     m.set_defaults(func=_cmd_identify_motor)
-    q = kinds.add_parser("plant", help="fit plant fields so MuJoCo reproduces a recorded trajectory")
+    q = kinds.add_parser("plant", help="fit plant fields so MuJoCo reproduces a recorded trajectory",
+                         epilog="The fit has not converged when scipy's least_squares stops without meeting its "
+                                "tolerances (evaluation budget spent, status 0) or a fitted value ends on its bound "
+                                "(a factor 1000 from its start either way): the tool then says so, writes nothing "
+                                "and exits 1, unless --force (write anyway, exit 0).")
     q.add_argument("recording", help="CSV (t, voltage, x, theta) or an .rrd written by invpend")
     q.add_argument("--plant", required=True, help="the starting plant (shipped name or .toml)")
     q.add_argument("--fit", action="append", required=True, metavar="FIELD[=START]",
-                   help="a plant field to fit, optionally with its first guess (repeatable)")
-    q.add_argument("--out", help="where to write the fitted plant file (default PLANT-fitted.toml)")
-    q.add_argument("--force", action="store_true", help="overwrite --out")
+                   help="a plant field to fit, optionally with its first guess (repeatable, each field once)")
+    q.add_argument("--out", type=output_path, help="where to write the fitted plant file (default PLANT-fitted.toml)")
+    q.add_argument("--max-evaluations", type=positive_int, metavar="N",
+                   help="budget of misfit evaluations of least_squares (max_nfev; default 100 per fitted field)")
+    q.add_argument("--force", action="store_true",
+                   help="overwrite --out, and write the fitted file even when the fit has not converged")
     q.add_argument("--json", action="store_true")
     q.set_defaults(func=_cmd_identify_plant)
 
     p = sub.add_parser("plants", help="list the shipped plant files")
     p.set_defaults(func=_cmd_plants)
+
+    p = sub.add_parser("show", help="a plant's values with units and ranges, what follows from them, its MuJoCo model")
+    p.add_argument("plant", help="shipped plant name or path to a plant .toml")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a plant value, e.g. motor.inductance=0.00018 (repeatable)")
+    p.set_defaults(func=_cmd_show)
     return parser
 
 
+def _one_line_warning(message, category, *_args, **_kwargs) -> str:
+    return f"invpend: warning: {message}\n"
+
+
 def main(argv: list[str] | None = None) -> int:
+    warnings.formatwarning = _one_line_warning  # e.g. MuJoCo's (invpend.errors.MujocoWarning), as one line
     args = _parser().parse_args(argv)
     try:
         return args.func(args)

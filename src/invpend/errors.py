@@ -14,3 +14,7 @@ class Interrupted(Exception):
 
     The command line prints it as one line and exits 130, the shell's code for SIGINT.
     """
+
+
+class MujocoWarning(UserWarning):
+    """A warning MuJoCo raised (e.g. an unstable simulation), passed on as a Python warning."""

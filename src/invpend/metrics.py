@@ -4,7 +4,9 @@ Figures are computed on the *true* state (what the rig did), not on the
 measurements. The cart figures use ``control.step_info`` on the cart
 position relative to its start: rise time 10-90 % of the final value,
 settling time into a 2 % band around the final value, overshoot in %.
-The final value is the mean of the last ``tail`` seconds. The pendulum
+The final value is the mean of the last ``tail`` seconds, so the step
+figures need at least ``2·tail`` of run after the step; a shorter run (or
+one that stops early) reports them as NaN, not measurable. The pendulum
 returns to zero, so its settling time is the last time |θ| leaves a band of
 2 % of its own peak |θ| (with a floor of ``pendulum_band_floor`` [rad], the
 level below which a balancing loop on real sensors always jitters).
@@ -24,7 +26,7 @@ import numpy as np
 from invpend.model import wrap
 from invpend.sim import Trace
 
-__all__ = ["FIGURES", "Row", "Spec", "figures", "pendulum_settling_time", "recovery", "rms"]
+__all__ = ["FIGURES", "Row", "Spec", "figures", "pendulum_settling_time", "ratio", "recovery", "rms"]
 
 # name -> (unit, description)
 FIGURES: dict[str, tuple[str, str]] = {
@@ -45,8 +47,10 @@ FIGURES: dict[str, tuple[str, str]] = {
 
 
 def pendulum_settling_time(t: np.ndarray, theta: np.ndarray, band_floor: float = 0.0) -> float:
-    """Last time |θ| exceeds max(2 % of its peak, ``band_floor``) [s]; 0 if never."""
+    """Last time |θ| exceeds max(2 % of its peak, ``band_floor``) [s]; 0 if never, NaN without samples."""
     mag = np.abs(wrap(theta))
+    if mag.size == 0:
+        return math.nan
     band = max(0.02 * mag.max(), band_floor)
     outside = np.nonzero(mag > band)[0]
     if outside.size == 0:
@@ -83,12 +87,14 @@ def figures(trace: Trace, *, step_time: float = 0.0, tail: float = 0.5, pendulum
     out["final_theta"] = float(np.abs(wrap(th[end])).mean())
 
     after = t >= step_time
+    if not after.any():  # the run ended before the step
+        return out
     ts = t[after] - step_time
     out["pendulum_settling_time"] = pendulum_settling_time(ts, th[after], pendulum_band_floor)
     r = trace.reference[after]
     start = x[after][0]
     step = r[-1] - start
-    if trace.completed and abs(step) > 0:
+    if trace.completed and abs(step) > 0 and ts[-1] >= 2 * tail:
         y = x[after] - start
         final = out["final_x"] - start
         info = control.step_info(y, ts, final_output=final)
@@ -100,9 +106,17 @@ def figures(trace: Trace, *, step_time: float = 0.0, tail: float = 0.5, pendulum
 
 
 def rms(values) -> float:
-    """Root mean square of an array (NaN-free)."""
+    """Root mean square of an array (NaN-free); NaN for an empty one (not measurable)."""
     values = np.asarray(values, float)
+    if values.size == 0:
+        return math.nan
     return float(np.sqrt(np.mean(values**2)))
+
+
+def ratio(a: float, b: float) -> float:
+    """a / b, NaN when either is NaN or b is 0 (not measurable), without numpy's warnings."""
+    a, b = float(a), float(b)
+    return a / b if b != 0 and not math.isnan(a + b) else math.nan
 
 
 def recovery(t: np.ndarray, signal: np.ndarray, start: float, end: float, band: float) -> tuple[float, float]:

@@ -27,12 +27,27 @@ only when Kt = Ke (as for an ideal motor in SI units).
 
 from __future__ import annotations
 
+import warnings
+
 import mujoco
 
+from invpend.errors import MujocoWarning
 from invpend.paths import models_dir
 from invpend.params import Plant
 
 __all__ = ["build_model", "build_spec"]
+
+ROD_MIN_LENGTH = 0.05
+"""Shortest rod drawn [m], for a pendulum balanced on its pivot (visual only)."""
+
+
+def _mujoco_warning(text: str) -> None:
+    warnings.warn(f"MuJoCo: {text.strip()}", MujocoWarning, stacklevel=2)
+
+
+# MuJoCo's own handler appends its warnings to MUJOCO_LOG.TXT in whatever folder
+# the tool runs from; this one makes them Python warnings (the CLI prints one line each).
+mujoco.set_mju_user_warning(_mujoco_warning)
 
 
 def build_spec(plant: Plant, timestep: float | None = None) -> mujoco.MjSpec:
@@ -59,12 +74,14 @@ def build_spec(plant: Plant, timestep: float | None = None) -> mujoco.MjSpec:
     pend = spec.body("pendulum")
     pend.mass = plant.pendulum.mass
     pend.ipos = [0.0, 0.0, l]
-    axial = pend.inertia[2]  # about the rod's own axis: no effect on a hinge about y
+    # About the rod's own axis: no effect on a hinge about y; kept below I for MuJoCo's A + B >= C check.
+    axial = min(pend.inertia[2], plant.pendulum.inertia)
     pend.inertia = [plant.pendulum.inertia, plant.pendulum.inertia, axial]
 
     # Visual geometry follows the plant: a rod of length 2·l, stops at the travel ends.
-    spec.geom("rod").fromto = [0.0, 0.0, 0.0, 0.0, 0.0, 2 * l]
-    spec.site("tip").pos = [0.0, 0.0, 2 * l]
+    rod = max(2 * l, ROD_MIN_LENGTH)
+    spec.geom("rod").fromto = [0.0, 0.0, 0.0, 0.0, 0.0, rod]
+    spec.site("tip").pos = [0.0, 0.0, rod]
     cart_half = spec.geom("cart_box").size[0]
     track = spec.geom("track")
     track.size = [half + 2 * cart_half, track.size[1], track.size[2]]

@@ -48,11 +48,14 @@ from invpend.paths import plants_dir
 
 __all__ = [
     "Cart",
+    "FieldSpec",
     "ForceDrive",
     "Motor",
     "Pendulum",
     "Plant",
     "PlantError",
+    "field_names",
+    "field_spec",
     "load_plant",
     "plant_names",
 ]
@@ -233,47 +236,93 @@ class Plant:
             if not isinstance(table, dict) or field not in _SCHEMA[section]:
                 raise PlantError(f"{self._where()}: no field {dotted!r} to change")
             table[field] = value
-        return _from_raw(raw, self.path)
+        changed = ", ".join(f"{k} = {v:g}" if isinstance(v, (int, float)) else f"{k} = {v!r}" for k, v in changes.items())
+        return _from_raw(raw, self.path, where=f"{self._where()} with {changed}" if changes else None)
 
 
-# Schema: section -> field -> (rule, required). Rules: "pos" > 0, "nonneg" >= 0.
-_SCHEMA: dict[str, dict[str, tuple[str, bool]]] = {
-    "": {"gravity": ("pos", True)},
+@dataclass(frozen=True)
+class FieldSpec:
+    """One numeric field of a plant file: its unit and its plausible physical range.
+
+    A value is accepted when ``low <= value <= high`` (``low < value`` with
+    ``low_open``). The ranges are wide — they hold every rig from a desk toy
+    to a lab crane — and exist to refuse typing mistakes and absurd values
+    (a mass of 1e300 kg) with a message, before MuJoCo or the solvers fail
+    on them.
+    """
+
+    unit: str
+    low: float
+    high: float
+    low_open: bool = False
+    required: bool = True
+
+    def text(self) -> str:
+        """The range as text, e.g. ``(0, 1000] kg``."""
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{'(' if self.low_open else '['}{self.low:g}, {self.high:g}]{unit}"
+
+    def accepts(self, value: float) -> bool:
+        above = value > self.low if self.low_open else value >= self.low
+        return above and value <= self.high
+
+
+# section -> field -> spec; "" is the top level.
+_SCHEMA: dict[str, dict[str, FieldSpec]] = {
+    "": {"gravity": FieldSpec("m/s²", 0.1, 100.0)},
     "cart": {
-        "mass": ("pos", True),
-        "viscous_friction": ("nonneg", True),
-        "travel": ("pos", True),
+        "mass": FieldSpec("kg", 1e-3, 1e4),
+        "viscous_friction": FieldSpec("N·s/m", 0.0, 1e4),
+        "travel": FieldSpec("m", 0.01, 100.0),
     },
     "pendulum": {
-        "mass": ("pos", True),
-        "com_distance": ("pos", True),
-        "inertia": ("pos", False),
-        "viscous_friction": ("nonneg", True),
+        "mass": FieldSpec("kg", 1e-4, 1e4),
+        # 0: balanced on its pivot (the centre of mass on the axis; needs an explicit inertia).
+        "com_distance": FieldSpec("m", 0.0, 10.0),
+        "inertia": FieldSpec("kg·m²", 1e-10, 1e4, required=False),
+        "viscous_friction": FieldSpec("N·m·s/rad", 0.0, 1e3),
     },
     "motor": {
-        "torque_constant": ("pos", True),
-        "back_emf_constant": ("pos", True),
-        "resistance": ("pos", True),
-        "inductance": ("nonneg", True),
-        "rotor_inertia": ("nonneg", True),
-        "gear_ratio": ("pos", True),
-        "pinion_radius": ("pos", True),
-        "voltage_limit": ("pos", True),
+        "torque_constant": FieldSpec("N·m/A", 1e-6, 100.0),
+        "back_emf_constant": FieldSpec("V·s/rad", 1e-6, 100.0),
+        "resistance": FieldSpec("Ω", 1e-4, 1e5),
+        "inductance": FieldSpec("H", 0.0, 10.0),
+        "rotor_inertia": FieldSpec("kg·m²", 0.0, 10.0),
+        "gear_ratio": FieldSpec("", 1e-3, 1e4),
+        "pinion_radius": FieldSpec("m", 1e-4, 1.0),
+        "voltage_limit": FieldSpec("V", 0.0, 1e5, low_open=True),
     },
-    "force": {"gain": ("pos", True), "limit": ("pos", True)},
+    "force": {"gain": FieldSpec("N per unit of u", 0.0, 1e7, low_open=True),
+              "limit": FieldSpec("N", 0.0, 1e7, low_open=True)},
 }
 _TEXT_FIELDS = ("name", "source")
-_RULE_TEXT = {"pos": "must be > 0", "nonneg": "must be >= 0"}
 
 
-def _check_number(where: str, field: str, value: object, rule: str) -> float:
+def field_spec(dotted: str) -> FieldSpec:
+    """The unit and range of a dotted plant field, e.g. ``"pendulum.mass"``."""
+    section, _, field = dotted.rpartition(".")
+    try:
+        return _SCHEMA[section][field]
+    except KeyError:
+        raise PlantError(f"no plant field {dotted!r}") from None
+
+
+def field_names() -> list[str]:
+    """Every numeric plant field, dotted."""
+    return [f"{section}.{field}" if section else field for section, fields in _SCHEMA.items() for field in fields]
+
+
+def _check_number(where: str, field: str, value: object, spec: FieldSpec) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise PlantError(f"{where}: {field}: must be a number, got {value!r}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # an integer too large for a float
+        raise PlantError(f"{where}: {field}: must be in {spec.text()}, got an integer of {len(str(value))} digits") from None
     if not math.isfinite(value):
         raise PlantError(f"{where}: {field}: must be finite, got {value}")
-    if (rule == "pos" and value <= 0) or (rule == "nonneg" and value < 0):
-        raise PlantError(f"{where}: {field}: {_RULE_TEXT[rule]}, got {value:g}")
+    if not spec.accepts(value):
+        raise PlantError(f"{where}: {field}: must be in {spec.text()}, got {value:g}")
     return value
 
 
@@ -283,22 +332,22 @@ def _section(where: str, raw: dict, section: str) -> dict[str, float]:
     if section and not isinstance(table, dict):
         raise PlantError(f"{where}: [{section}] must be a table")
     out = {}
-    for field, (rule, required) in _SCHEMA[section].items():
+    for field, spec in _SCHEMA[section].items():
         if field not in table:
-            if required:
+            if spec.required:
                 raise PlantError(f"{where}: {prefix}{field}: missing")
             continue
-        out[field] = _check_number(where, prefix + field, table[field], rule)
+        out[field] = _check_number(where, prefix + field, table[field], spec)
     return out
 
 
-def _from_raw(raw: dict, path: Path | None) -> Plant:
-    where = str(path) if path else "plant"
+def _from_raw(raw: dict, path: Path | None, where: str | None = None) -> Plant:
+    where = where or (str(path) if path else "plant")
     known_top = set(_TEXT_FIELDS) | set(_SCHEMA[""]) | {s for s in _SCHEMA if s}
     for key, value in raw.items():
         if key not in known_top:
             raise PlantError(f"{where}: unknown key {key!r} (expected one of {', '.join(sorted(known_top))})")
-        if isinstance(value, dict):
+        if isinstance(value, dict) and key in _SCHEMA:  # a section (a text or number given as a table is caught below)
             for sub in value:
                 if sub not in _SCHEMA[key]:
                     raise PlantError(
@@ -319,8 +368,16 @@ def _from_raw(raw: dict, path: Path | None) -> Plant:
     top = _section(where, raw, "")
     cart = Cart(**_section(where, raw, "cart"))
     pend = _section(where, raw, "pendulum")
-    # Default: a uniform rod of length 2·com_distance, I = m·(2l)²/12.
-    pend.setdefault("inertia", pend["mass"] * pend["com_distance"] ** 2 / 3.0)
+    if "inertia" not in pend:
+        if pend["com_distance"] == 0:
+            raise PlantError(f"{where}: pendulum.inertia: missing (needed when pendulum.com_distance = 0, "
+                             f"a pendulum balanced on its pivot)")
+        # Default: a uniform rod of length 2·com_distance, I = m·(2l)²/12.
+        pend["inertia"] = pend["mass"] * pend["com_distance"] ** 2 / 3.0
+        spec = _SCHEMA["pendulum"]["inertia"]
+        if not spec.accepts(pend["inertia"]):
+            raise PlantError(f"{where}: pendulum.com_distance: {pend['com_distance']:g} m gives the default inertia "
+                             f"m·(2l)²/12 = {pend['inertia']:g} kg·m², outside {spec.text()}; give pendulum.inertia")
     motor = Motor(**_section(where, raw, "motor")) if "motor" in raw else None
     force = ForceDrive(**_section(where, raw, "force")) if "force" in raw else None
     return Plant(
@@ -363,11 +420,13 @@ def load_plant(name_or_path: str | Path) -> Plant:
         if not path.exists():
             raise PlantError(f"no plant named {text!r}; shipped plants: {', '.join(plant_names())}")
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        raw = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # -sig: a byte-order mark is not an error
     except FileNotFoundError:
         raise PlantError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise PlantError(f"{path}: cannot read: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise PlantError(f"{path}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at position {exc.start})") from None
+    except OSError as exc:
+        raise PlantError(f"{path}: cannot read: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise PlantError(f"{path}: not valid TOML: {exc}") from None
     return _from_raw(raw, path)

@@ -42,6 +42,8 @@ static content as one more. A 10 s run at 1 kHz adds about 15 ms
 from __future__ import annotations
 
 import os
+import signal
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -49,7 +51,7 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
-from invpend.errors import InvpendError
+from invpend.errors import Interrupted, InvpendError
 from invpend.params import Plant
 from invpend.swingup import pendulum_energy
 
@@ -60,7 +62,37 @@ TIMELINE = "sim_time"
 
 _TRUE, _EST, _MEAS, _REF = [31, 119, 180], [255, 127, 14], [44, 160, 44], [120, 120, 120]
 _LIMIT = [214, 39, 40]
-_LEVEL = {"stop": "WARN", "error": "ERROR", "saturation": "WARN", "mode": "INFO", "disturbance": "INFO"}
+_LEVEL = {"stop": "WARN", "error": "ERROR", "saturation": "WARN", "mode": "INFO", "disturbance": "INFO",
+          "interrupted": "WARN"}
+
+
+class _HeldSigint:
+    """Hold Ctrl-C for a block: a SIGINT that arrives meanwhile only sets ``caught``.
+
+    :meth:`release` then raises it as it would have been (a KeyboardInterrupt
+    under Python's default handler). In threads other than the main one,
+    where Python never runs signal handlers, it does nothing.
+    """
+
+    def __enter__(self) -> _HeldSigint:
+        self.caught = False
+        self._old = None
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._note)
+        return self
+
+    def _note(self, signum, frame) -> None:
+        self.caught = True
+
+    def __exit__(self, *exc) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+    def release(self) -> None:
+        """Deliver a SIGINT that was held (after the block)."""
+        if self.caught:
+            self.caught = False
+            signal.raise_signal(signal.SIGINT)
 
 
 def _series_styles(estimated: bool, unit: str) -> dict[str, tuple[list[str], list[list[int]]]]:
@@ -164,7 +196,11 @@ class Recorder:
         display_rate: rate of the 3D scene [Hz].
 
     Use as a context manager, or call :meth:`close`; the file is complete and
-    readable after close, whatever happened in between.
+    readable after close, whatever happened in between. Its calls hold
+    Ctrl-C until they are done (and then raise it), so an interrupted run
+    leaves whole chunks: every series the same length. Leaving the context
+    on a Ctrl-C (KeyboardInterrupt or :class:`~invpend.errors.Interrupted`)
+    ends the recording with an "interrupted" event.
     """
 
     def __init__(self, path: str | os.PathLike, *, overwrite: bool = False, every: int = 1,
@@ -172,6 +208,8 @@ class Recorder:
         self.path = Path(path)
         if self.path.exists() and not overwrite:
             raise InvpendError(f"{self.path}: exists; refusing to overwrite it (use --force)")
+        if self.path.parent.exists() and not self.path.parent.is_dir():
+            raise InvpendError(f"{self.path}: {self.path.parent} is a file, not a folder")
         if not self.path.parent.is_dir():
             raise InvpendError(f"{self.path}: folder {self.path.parent} does not exist")
         if not (isinstance(every, int) and every >= 1):
@@ -182,22 +220,56 @@ class Recorder:
         self._rec: rr.RecordingStream | None = None
         self._sent = 0  # samples already sent
         self._events_sent = 0
+        self._t_end = 0.0  # time of the last sample sent [s]
+        self._interrupted = False  # an "interrupted" event has been sent
+        self.created = False  # by begin: the file exists and is this recording
+
+    @property
+    def t_end(self) -> float:
+        """Time of the last sample sent [s] (0 before any)."""
+        return self._t_end
 
     def __enter__(self) -> Recorder:
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(interrupted=exc_type is not None and issubclass(exc_type, (KeyboardInterrupt, Interrupted)))
 
-    def close(self) -> None:
-        """Write the summary, flush everything to disk and close the file."""
-        if self._rec is not None:
-            doc = [self._about, "", "## plant", "", f"{self._plant.name}", "", *_plant_table(self._plant), "",
-                   self._verdict]
-            self._rec.log("run/summary", rr.TextDocument("\n".join(doc), media_type=rr.MediaType.MARKDOWN),
-                          static=True)
-            self._rec.disconnect()  # flushes, writes the footer and closes the file before returning
-            self._rec = None
+    def close(self, *, interrupted: bool = False) -> None:
+        """Write the summary, flush everything to disk and close the file.
+
+        With ``interrupted``, the recording ends with an "interrupted" event
+        (unless it has one). Ctrl-C cannot stop a close: it is held until
+        the file is closed, then raised (unless the close is already part of
+        an interruption); one that arrives before the final flush also ends
+        the recording with the event, one during the flush finds it complete.
+        """
+        if self._rec is None:
+            return
+        rec = self._rec
+        with _HeldSigint() as held:
+            try:
+                if interrupted or held.caught:
+                    self._mark_interrupted()
+                doc = [self._about, "", "## plant", "", f"{self._plant.name}", "", *_plant_table(self._plant), "",
+                       self._verdict]
+                rec.log("run/summary", rr.TextDocument("\n".join(doc), media_type=rr.MediaType.MARKDOWN), static=True)
+                if held.caught:
+                    self._mark_interrupted()
+            finally:
+                self._rec = None
+                rec.disconnect()  # flushes, writes the footer and closes the file before returning
+        if not interrupted:
+            held.release()
+
+    @property
+    def interrupted(self) -> bool:
+        """Whether the recording ends with an "interrupted" event (it was cut short by Ctrl-C)."""
+        return self._interrupted
+
+    def _mark_interrupted(self) -> None:
+        if not self._interrupted:
+            self._send_events([(self._t_end, "interrupted", "the recording was stopped by Ctrl-C")])
 
     def begin(self, plant: Plant, *, title: str, input_limit: float, estimated: bool, about: str = "") -> None:
         """Create the file with its static content: series styles, the 3D rig, the blueprint.
@@ -210,18 +282,23 @@ class Recorder:
             about: markdown describing the run (scenario, design), shown in
                 the summary until :meth:`summary` replaces it.
         """
-        rec = self._rec = rr.RecordingStream("invpend")
-        rec.save(str(self.path))
-        rec.send_recording_name(title)
-        rec.send_blueprint(_blueprint(estimated))  # cheaper than save(default_blueprint=...) in rerun 0.41
         self._plant, self._estimated = plant, estimated
         self._half, self._limit = plant.cart.travel / 2, input_limit
-        self._about = about
+        self._about, self._verdict = about, ""
         unit = "V" if plant.motor is not None else "unit"
         styles = {entity: rr.SeriesLines(names=names, colors=colors)
                   for entity, (names, colors) in _series_styles(estimated, unit).items()}
-        _send_batch(rec, {**styles, **_rig(plant)})
-        self._verdict = ""
+        with _HeldSigint() as held:
+            rec = rr.RecordingStream("invpend")
+            try:
+                rec.save(str(self.path))
+            except RuntimeError as exc:  # the folder vanished or became unwritable since the check
+                raise InvpendError(f"{self.path}: cannot be written ({exc})") from None
+            self._rec, self.created = rec, True
+            rec.send_recording_name(title)
+            rec.send_blueprint(_blueprint(estimated))  # cheaper than save(default_blueprint=...) in rerun 0.41
+            _send_batch(rec, {**styles, **_rig(plant)})
+        held.release()
 
     def send(self, trace, *, final: bool = True) -> None:
         """Send the samples of ``trace`` not sent yet; with ``final``, also its events.
@@ -232,12 +309,15 @@ class Recorder:
         n = len(trace)
         first = -(-self._sent // self.every) * self.every  # the next multiple of `every`
         rows = slice(first, n, self.every)  # a slice: views of the trace's arrays, no copies
-        self._sent = max(self._sent, n)
-        if first < n:
-            self._send_rows(trace, rows)
-        if final:
-            self._send_events(trace.events[self._events_sent:])
-            self._events_sent = len(trace.events)
+        with _HeldSigint() as held:
+            if first < n:
+                self._send_rows(trace, rows)
+                self._t_end = float(trace.t[n - 1])
+            self._sent = max(self._sent, n)
+            if final:
+                self._send_events(trace.events[self._events_sent:])
+                self._events_sent = len(trace.events)
+        held.release()
 
     def _send_rows(self, trace, rows: slice) -> None:
         state, meas = trace.state[rows], trace.measured[rows]
@@ -301,14 +381,17 @@ class Recorder:
     def _send_events(self, events) -> None:
         if not events:
             return
+        self._interrupted |= any(kind == "interrupted" for _, kind, _ in events)
         times, kinds, texts = zip(*events)
         _send_batch(self._rec, {"events": rr.TextLog.columns(text=[f"{k}: {t}" for k, t in zip(kinds, texts)],
                                                              level=[_LEVEL.get(k, "INFO") for k in kinds])},
                     np.array(times, float))
 
     def event(self, t: float, kind: str, text: str) -> None:
-        """One text event at simulated time ``t`` [s] (``kind``: stop, error, mode, ...)."""
-        self._send_events([(t, kind, text)])
+        """One text event at simulated time ``t`` [s] (``kind``: stop, error, mode, interrupted, ...)."""
+        with _HeldSigint() as held:
+            self._send_events([(t, kind, text)])
+        held.release()
 
     def summary(self, verdict_markdown: str) -> None:
         """The verdict for the run's summary document (written at close, after what ran and the plant)."""

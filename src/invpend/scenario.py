@@ -21,6 +21,7 @@ import contextlib
 import importlib.util
 import json
 import math
+import os
 import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
@@ -28,12 +29,13 @@ from pathlib import Path
 
 import numpy as np
 
-from invpend.errors import InvpendError
+from invpend.argtypes import Parser, nonneg_int, output_path, positive_float, positive_int
+from invpend.errors import Interrupted, InvpendError
 from invpend.metrics import Row, Spec, figures
 from invpend.params import Plant, load_plant
 from invpend.paths import scenarios_dir
 from invpend.sensors import Sensors
-from invpend.sim import Disturbance, StopRules, Trace, run as run_loop
+from invpend.sim import Disturbance, RunInterrupted, StopRules, Trace, check_length, run as run_loop
 
 __all__ = ["Result", "Run", "Scenario", "Variant", "load_scenario", "main", "run", "scenario_names"]
 
@@ -275,13 +277,19 @@ def run(*, scenario: Scenario, plant: Plant | None = None,
     for v in variants:
         sc = replace(scenario, **dict(v.changes))
         recorder = None if recorders is None else recorders(v.label)
-        runs.append(_run_one(sc, plant, v.label, v.informative, recorder))
+        try:
+            runs.append(_run_one(sc, plant, v.label, v.informative, recorder))
+        except RunInterrupted as exc:
+            exc.label = v.label
+            raise
         if recorder is not None:
             recorder.summary(_verdict_markdown(runs[-1].rows, runs[-1].trace))
             opened.append((recorder, runs[-1]))
     rows = [row for r in runs for row in r.rows]
-    if scenario.checks is not None:
-        rows += scenario.checks(plant, runs)
+    try:
+        rows += scenario.checks(plant, runs) if scenario.checks is not None else []
+    except RunInterrupted:  # in a check's own runs (a swing-up campaign): their time is not the scenario's
+        raise KeyboardInterrupt from None
     expected = set(scenario.expect_fail)
     unknown = expected - {r.name for r in rows}
     if unknown:
@@ -298,8 +306,10 @@ def run(*, scenario: Scenario, plant: Plant | None = None,
 def _format_value(row: Row) -> str:
     if row.name.endswith("completed"):
         return "yes" if row.value == 1.0 else "no"
-    if not math.isfinite(row.value):
-        return "never" if row.unit == "s" else "n/a"
+    if math.isnan(row.value):
+        return "n/a"  # not measurable (a run too short for the figure)
+    if math.isinf(row.value):
+        return "never" if row.unit == "s" else f"{row.value}"
     return f"{row.value:.4g} {row.unit}".strip()
 
 
@@ -388,13 +398,16 @@ def load_scenario(name: str) -> Scenario:
 def add_run_options(parser: argparse.ArgumentParser) -> None:
     """The options every scenario takes, from the command line or its script."""
     parser.add_argument("--plant", help="run on this plant (shipped name or path to a .toml)")
-    parser.add_argument("--duration", type=float, help="simulated time [s]")
-    parser.add_argument("--seed", type=int, help="seed of the sensor noise")
-    parser.add_argument("--json", metavar="PATH", help="also write the verdict as JSON ('-' for stdout)")
-    parser.add_argument("--rrd", metavar="PATH",
+    parser.add_argument("--duration", type=positive_float,
+                        help="simulated time [s], a whole number of control periods (for every variant)")
+    parser.add_argument("--seed", type=nonneg_int, help="seed of the sensor noise (a whole number >= 0)")
+    parser.add_argument("--json", metavar="PATH", type=output_path,
+                        help="also write the verdict as JSON ('-' for stdout)")
+    parser.add_argument("--rrd", metavar="PATH", type=output_path,
                         help="record the run to a Rerun .rrd file (one file per variant: PATH-LABEL.rrd)")
     parser.add_argument("--force", action="store_true", help="overwrite an existing --rrd file")
-    parser.add_argument("--rrd-every", type=int, default=1, metavar="N", help="record every N-th sample (thinning)")
+    parser.add_argument("--rrd-every", type=positive_int, default=1, metavar="N",
+                        help="record every N-th sample (thinning)")
 
 
 def _rrd_path(path: str, label: str, single: bool) -> Path:
@@ -405,49 +418,128 @@ def _rrd_path(path: str, label: str, single: bool) -> Path:
     return p.with_name(f"{p.stem}-{safe}{p.suffix or '.rrd'}")
 
 
+def check_output(option: str, path: str | os.PathLike, *, overwrite: bool = True) -> Path:
+    """Refuse an output file that cannot be written, before anything runs (one line naming option and path).
+
+    A file that does not exist yet is created and removed again, the only
+    test that holds whoever runs it (root writes into a 0o500 folder); an
+    existing one is opened for appending, which changes nothing.
+    """
+    p = Path(path)
+    where = f"{option} {path}"
+    try:
+        if p.is_dir():
+            raise InvpendError(f"{where}: is a folder, not a file")
+        if p.exists() and not overwrite:
+            raise InvpendError(f"{where}: exists; refusing to overwrite it (use --force)")
+        above = next((a for a in (p.parent, *p.parent.parents) if a.exists()), None)
+        if above is not None and not above.is_dir():
+            raise InvpendError(f"{where}: {above} is a file, not a folder")
+        if not p.parent.is_dir():
+            raise InvpendError(f"{where}: folder {p.parent} does not exist")
+        existed = p.exists()
+        with open(p, "ab"):
+            pass
+        if not existed:
+            p.unlink()
+    except OSError as exc:
+        raise InvpendError(f"{where}: cannot be written ({exc.strerror or exc})") from None
+    return p
+
+
+def _interrupted(exc: BaseException, recorders: dict) -> Interrupted:
+    """One line for a Ctrl-C: the simulated time reached and the recordings kept.
+
+    The time is the run's (RunInterrupted) or, stopped outside the loop, the
+    last one recorded; without either the line says only "interrupted".
+    """
+    created = [(label, r) for label, r in recorders.items() if r.created]
+    where = "interrupted"
+    if isinstance(exc, RunInterrupted) or created:
+        label, t = (exc.label, exc.t) if isinstance(exc, RunInterrupted) else (created[-1][0], created[-1][1].t_end)
+        where += f" at t = {t:.3f} s" + (f" of variant {label!r}" if label else "")
+    for what, paths in (("kept", [str(r.path) for _, r in created if r.interrupted]),
+                        ("complete", [str(r.path) for _, r in created if not r.interrupted])):
+        if paths:  # kept: cut short, ending with an "interrupted" event; complete: closed before the Ctrl-C
+            where += f"; recording{'s' if len(paths) > 1 else ''} {what}: {', '.join(paths)}"
+    return Interrupted(where)
+
+
 def run_from_args(scenario: Scenario, args) -> int:
-    """Run with command-line overrides, print the verdict; 0 pass, 1 fail."""
+    """Run with command-line overrides, print the verdict; 0 pass, 1 fail.
+
+    Every option is checked before anything runs (a refusal loses nothing);
+    Ctrl-C raises :class:`~invpend.errors.Interrupted` once the recordings
+    are closed, naming them.
+    """
     changes = {}
     if args.duration is not None:
-        if not args.duration > 0:
-            raise InvpendError(f"--duration must be > 0, got {args.duration:g}")
         changes["duration"] = args.duration
     if args.seed is not None:
         changes["seed"] = args.seed
     scenario = replace(scenario, **changes)
+    labels = [v.label for v in scenario.variants] or [""]
+    if args.duration is not None:
+        for v in scenario.variants or (Variant(""),):
+            sc = replace(scenario, **dict(v.changes))
+            try:
+                check_length(sc.duration, sc.control_period)
+            except InvpendError as exc:  # its messages begin with "duration"
+                raise InvpendError(f"--{exc}" + (f" (variant {v.label!r})" if v.label else "")) from None
+    if args.json and args.json != "-":
+        check_output("--json", args.json)
+    rrd_paths = {}
+    if args.rrd:
+        rrd_paths = {label: check_output("--rrd", _rrd_path(args.rrd, label, len(labels) == 1), overwrite=args.force)
+                     for label in labels}
     plant = load_plant(args.plant) if args.plant else None
-    with contextlib.ExitStack() as stack:
-        recorders = None
-        if args.rrd:
-            from invpend.record import Recorder  # rerun is imported only when recording
+    made = {}
+    try:
+        with contextlib.ExitStack() as stack:
+            recorders = None
+            if args.rrd:
+                from invpend.record import Recorder  # rerun is imported only when recording
 
-            labels = [v.label for v in scenario.variants] or [""]
-            single = len(labels) == 1
-            # Check every path before running anything, so a refusal loses nothing.
-            made = {label: Recorder(_rrd_path(args.rrd, label, single), overwrite=args.force, every=args.rrd_every)
-                    for label in labels}
+                made = {label: Recorder(path, overwrite=args.force, every=args.rrd_every)
+                        for label, path in rrd_paths.items()}
 
-            def recorders(label):
-                return stack.enter_context(made[label])
+                def recorders(label):
+                    return stack.enter_context(made[label])
 
-        result = run(scenario=scenario, plant=plant, recorders=recorders)
-    if args.json == "-":
-        print(json.dumps(result.to_json(), indent=2))
-    else:
-        print_result(result)
-        if args.json:
-            Path(args.json).write_text(json.dumps(result.to_json(), indent=2) + "\n", encoding="utf-8")
+            result = run(scenario=scenario, plant=plant, recorders=recorders)
+        if args.json == "-":
+            print(json.dumps(result.to_json(), indent=2))
+        else:
+            print_result(result)
+            if args.json:
+                try:
+                    Path(args.json).write_text(json.dumps(result.to_json(), indent=2) + "\n", encoding="utf-8")
+                except OSError as exc:  # checked before the run; the disk may still be full
+                    raise InvpendError(f"--json {args.json}: cannot be written ({exc.strerror or exc})") from None
+    except (KeyboardInterrupt, Interrupted) as exc:
+        raise _interrupted(exc, made) from None
     return 0 if result.passed else 1
 
 
 def main(scenario: Scenario, argv: list[str] | None = None) -> None:
-    """Entry point of a scenario script: ``python scenarios/NAME.py [options]``."""
-    parser = argparse.ArgumentParser(prog=f"{scenario.name}.py", description=scenario.summary)
+    """Entry point of a scenario script: ``python scenarios/NAME.py [options]``.
+
+    Exits as ``invpend run`` does: 0 pass, 1 fail, 2 bad input (one line),
+    130 interrupted (one line).
+    """
+    parser = Parser(prog=f"{scenario.name}.py", description=scenario.summary,
+                    epilog="Exit codes: 0 pass, 1 fail, 2 bad input, 130 interrupted (Ctrl-C).")
     add_run_options(parser)
     args = parser.parse_args(argv)
     try:
         code = run_from_args(scenario, args)
     except InvpendError as exc:
-        print(f"{scenario.name}: error: {exc}", file=sys.stderr)
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         code = 2
+    except Interrupted as exc:
+        print(f"{parser.prog}: {exc}", file=sys.stderr)
+        code = 130
+    except KeyboardInterrupt:
+        print(f"{parser.prog}: interrupted", file=sys.stderr)
+        code = 130
     sys.exit(code)

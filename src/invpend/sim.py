@@ -12,7 +12,9 @@
 The callback is installed by :func:`control_callback`, which refuses to
 overwrite another one and always removes its own, also when the controller
 raises (the exception then reaches the caller). A run stops early, with a
-reason, on a non-finite state, a fallen pendulum or an end stop.
+reason, on a non-finite state, a fallen pendulum or an end stop. Ctrl-C
+ends it too: :class:`RunInterrupted` carries the samples taken so far (and
+the recorder, if any, has them, with an "interrupted" event last).
 """
 
 from __future__ import annotations
@@ -20,27 +22,41 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
-from invpend.errors import InvpendError
+from invpend.errors import Interrupted, InvpendError
 from invpend.mjcf import build_model
 from invpend.model import wrap
 from invpend.params import Plant
 from invpend.sensors import Sensors
 from invpend.state import StateMap
 
-__all__ = ["Disturbance", "StopRules", "Trace", "control_callback", "rollout", "run", "steps_in"]
+__all__ = ["Disturbance", "RunInterrupted", "StopRules", "Trace", "check_length", "control_callback", "rollout", "run",
+           "steps_in"]
 
 
-def steps_in(duration: float, timestep: float) -> int:
-    """Whole number of ``timestep`` in ``duration``, or an error if it is not one."""
+def _finite(name: str, value, unit: str, *, positive: bool = True) -> float:
+    """``value`` as a float, or an error naming it unless it is finite and > 0 (>= 0 without ``positive``)."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise InvpendError(f"{name} must be a number [{unit}], got {value!r}") from None
+    if not math.isfinite(number) or number < 0 or (positive and number == 0):
+        raise InvpendError(f"{name} must be finite and {'>' if positive else '>='} 0 [{unit}], got {number:g}")
+    return number
+
+
+def steps_in(duration: float, timestep: float, what: str = "steps") -> int:
+    """Whole number of ``timestep`` in ``duration``, or an error if it is not one (or either is not finite and > 0)."""
+    duration, timestep = _finite("duration", duration, "s"), _finite("timestep", timestep, "s")
     n = round(duration / timestep)
     if n < 1 or not math.isclose(n * timestep, duration, rel_tol=1e-9, abs_tol=1e-12):
-        raise InvpendError(f"duration {duration:g} s is not a whole number of {timestep:g} s steps")
+        raise InvpendError(f"duration {duration:g} s is not a whole number of {timestep:g} s {what}")
     return n
 
 
@@ -176,6 +192,50 @@ class _Stop(Exception):
     """Raised inside the callback to end a run early."""
 
 
+INTERRUPTED = "the run was stopped by Ctrl-C"
+"""The stop reason of an interrupted run (its event's kind is "interrupted")."""
+
+
+class RunInterrupted(Interrupted, KeyboardInterrupt):
+    """Ctrl-C stopped :func:`run`; the samples taken so far are in ``trace``.
+
+    An :class:`~invpend.errors.Interrupted` for the command line and a
+    ``KeyboardInterrupt`` for code that stops on Ctrl-C.
+
+    Attributes:
+        trace: the partial trace (every sample taken, all arrays the same length).
+        t: simulated time reached [s].
+        label: the scenario variant that was running ("" if none; set by the scenario runner).
+    """
+
+    def __init__(self, trace: Trace, label: str = ""):
+        self.trace, self.label = trace, label
+        self.t = float(trace.t[-1]) if len(trace) else 0.0
+        super().__init__(f"interrupted at t = {self.t:.3f} s")
+
+    def __reduce__(self):  # picklable (sweep workers), despite the custom constructor
+        return type(self), (self.trace, self.label)
+
+
+def check_length(duration: float, control_period: float, states: int = 5) -> int:
+    """Samples of a run of ``duration`` [s] at ``control_period`` [s] (one at t = 0 and one per period).
+
+    Refuses (InvpendError) a duration that is not finite and > 0, not a whole
+    number of control periods, or so long that a trace of ``states`` states
+    would not fit in half the machine's memory.
+    """
+    samples = steps_in(duration, control_period, "control periods") + 1
+    need = float(samples) * 8 * (3 * states + 12)  # bytes: the log, the estimate, times, reference, inputs, ...
+    try:
+        have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, ValueError, OSError):
+        return samples
+    if need > have / 2:
+        raise InvpendError(f"duration {duration:g} s is too long: its {float(samples):.4g} samples would need "
+                           f"more than half of this machine's {have / 1e9:.3g} GB")
+    return samples
+
+
 def run(
     plant: Plant,
     controller,
@@ -218,24 +278,48 @@ def run(
             the end; also when the run stops early or the controller raises,
             in which case the error is recorded as an event before it
             propagates. None records nothing and costs nothing.
+
+    Raises:
+        InvpendError: an argument that is not usable (non-finite or out of range).
+        RunInterrupted: Ctrl-C (a KeyboardInterrupt) during the run; it carries
+            the partial trace and the simulated time reached.
     """
-    h = control_period if timestep is None else timestep
+    control_period = _finite("control period", control_period, "s")
+    h = control_period if timestep is None else _finite("physics timestep", timestep, "s")
     sub = round(control_period / h)
     if sub < 1 or not math.isclose(sub * h, control_period, rel_tol=1e-9):
         raise InvpendError(f"physics timestep {h:g} s does not divide the control period {control_period:g} s")
-    samples = steps_in(duration, control_period) + 1
-    limit = plant.input_limit if input_limit is None else float(input_limit)
-    if not 0 < limit <= plant.input_limit:
+    samples = check_length(duration, control_period, len(plant.state_names))
+    limit = plant.input_limit if input_limit is None else _finite("input limit", input_limit, "V")
+    if not limit <= plant.input_limit:
         raise InvpendError(f"input limit {limit:g} must be in (0, {plant.input_limit:g}] (the plant's limit)")
+    delay = _finite("delay", delay, "s", positive=False)
     delay_steps = round(delay / h)
     if delay < 0 or not math.isclose(delay_steps * h, delay, abs_tol=1e-12):
         raise InvpendError(f"delay {delay:g} s is not a whole number of {h:g} s physics steps")
+
+    for dist in disturbances:
+        _finite("disturbance time", dist.time, "s", positive=False)
+        _finite("disturbance duration", dist.duration, "s", positive=False)
+        if not (math.isfinite(dist.force) and math.isfinite(dist.torque)):
+            raise InvpendError(f"disturbance at t = {dist.time:g} s: force and torque must be finite, "
+                               f"got {dist.force:g} N, {dist.torque:g} N·m")
+    if stop.fall_angle is not None and not stop.fall_angle > 0:  # inf: never; NaN refused too
+        raise InvpendError(f"stop.fall_angle must be > 0 [rad] or None, got {stop.fall_angle!r}")
+    if stop.end_stop_margin is not None and not 0 <= stop.end_stop_margin < plant.cart.travel / 2:
+        raise InvpendError(f"stop.end_stop_margin must be in [0, {plant.cart.travel / 2:g}) [m] (half the travel) "
+                           f"or None, got {stop.end_stop_margin!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InvpendError(f"seed must be a whole number >= 0, got {seed!r}")
 
     model = _compiled(plant, h)
     data = mujoco.MjData(model)
     smap = StateMap.of(model)
     n = smap.size
     x0 = np.asarray(x0, float)
+    if x0.ndim != 1 or not 4 <= len(x0) <= n or not np.all(np.isfinite(x0)):
+        count, units = ("4 or 5", ", A") if n > 4 else ("4", "")
+        raise InvpendError(f"x0 must be {count} finite numbers [m, rad, m/s, rad/s{units}], got {x0.tolist()}")
     smap.write(data, x0)
     readout = sensors.start(np.random.default_rng(seed), samples)
     for part in (controller, estimator):
@@ -358,6 +442,10 @@ def run(
         return _assemble(plant, times, log[:, :n], log[:, n:n + 2], estimate, ref, u_cmd, applied, taken,
                          reason, control_period, h, limit, disturbances, controller)
 
+    # Ctrl-C raises KeyboardInterrupt inside the callback (or between chunks): the samples
+    # taken so far are sent to the recorder, ending with an "interrupted" event, and
+    # RunInterrupted carries them to the caller. The recorder's own calls hold SIGINT
+    # until they are done, so what it has been sent stays consistent.
     with control_callback(sample if simple else callback):
         try:
             done = 0
@@ -370,6 +458,8 @@ def run(
             mujoco.mj_forward(model, data)  # runs the callback once more: the final sample
         except _Stop:
             pass
+        except KeyboardInterrupt:
+            reason = INTERRUPTED
         except BaseException as exc:
             if recorder is not None:
                 partial = trace_so_far()
@@ -379,7 +469,14 @@ def run(
             raise
     trace = trace_so_far(reason)
     if recorder is not None:
-        recorder.send(trace)
+        try:
+            recorder.send(trace)
+        except KeyboardInterrupt:  # during the final flush: it completed, the interruption is recorded after it
+            if reason != INTERRUPTED:
+                trace = trace_so_far(INTERRUPTED)
+                recorder.send(trace)
+    if trace.stop_reason == INTERRUPTED:
+        raise RunInterrupted(trace)
     return trace
 
 
@@ -424,7 +521,7 @@ def _assemble(plant, times, state, measured, estimate, ref, u_cmd, u_app, count,
     for t, old, new in getattr(controller, "switches", ()):
         events.append((t, "mode", f"{old} -> {new}"))
     if reason:
-        events.append((float(end), "stop", reason))
+        events.append((float(end), "interrupted" if reason == INTERRUPTED else "stop", reason))
     events.sort(key=lambda e: e[0])
     est = np.empty((count, 0)) if estimate is None else estimate[cut]
     return Trace(

@@ -107,7 +107,7 @@ def relative_error(A_ref, B_ref, A, B, floor: float = FLOOR) -> tuple[np.ndarray
 class ValidationReport:
     """Analytic against MuJoCo for one plant and operating point, and the plant's controllability.
 
-    Matrices are continuous time unless named ``*_discrete``. Poles are
+    Matrices are continuous time (the discrete check keeps only its error). Poles are
     sorted by real part. ``nonlinear_*`` are the largest absolute
     differences over the run [m, rad]. :attr:`agree` says whether the
     models agree, :attr:`controllable` whether the plant is controllable;
