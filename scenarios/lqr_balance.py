@@ -17,7 +17,8 @@ from invpend.metrics import Spec
 from invpend.paths import models_dir
 from invpend.published import compare, load_published
 from invpend.recipes import LQR
-from invpend.scenario import Scenario, Variant, main, poles_text
+from invpend.gains import poles_text
+from invpend.scenario import Scenario, Variant, main
 from invpend.seeds import SEED001_Q, SEED001_R
 
 PUBLISHED = models_dir() / "published" / "ifam_lqr.toml"

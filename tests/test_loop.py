@@ -15,6 +15,7 @@ from invpend.metrics import Spec, figures
 from invpend.recipes import LQR, DirtyDerivativeRecipe, Observer, PolePlacement, Step
 from invpend.sensors import Sensors, adc
 from invpend.sim import Disturbance, StopRules, rollout, run
+from invpend.interfaces import Controller
 
 FINAL = (-2.5 + 1.65j, -2.5 - 1.65j, -10, -9)
 SLOW = (-0.8 + 0.6j, -0.8 - 0.6j, -10, -20)
@@ -25,7 +26,7 @@ def quanser():
     return load_plant("quanser_ip01")
 
 
-class Recorder:
+class Recorder(Controller):
     """A controller that remembers when it was called and what it returned."""
 
     def __init__(self, inner):
@@ -121,7 +122,7 @@ def test_seeded_noise_is_bit_identical_per_seed(quanser):
     assert np.allclose(counts, np.round(counts))
 
 
-class Boom:
+class Boom(Controller):
     def reset(self):
         pass
 
@@ -141,7 +142,7 @@ def test_controller_exception_reaches_caller_and_callback_is_removed(quanser):
     assert clean.completed and np.array_equal(clean.state, again.state)
 
 
-class Constant:
+class Constant(Controller):
     def __init__(self, u):
         self.u = u
 

@@ -7,7 +7,7 @@ import pytest
 
 from invpend import load_plant
 from invpend.metrics import Spec, figures, pendulum_settling_time, ratio, recovery, rms
-from invpend.sim import Trace
+from invpend.trace import Trace
 
 
 def _trace(t, x, theta, u, limit=3.5, reference=0.3):

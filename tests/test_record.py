@@ -15,6 +15,7 @@ from invpend.record import Recorder, read_series
 from invpend.recipes import LQR, Observer
 from invpend.sensors import Sensors, adc
 from invpend.sim import run
+from invpend.interfaces import Controller
 
 RERUN = shutil.which("rerun", path=f"{sys.prefix}/bin")
 QUIET = {**os.environ, "CI": "1"}  # rerun's CLI sends no analytics on CI
@@ -89,7 +90,7 @@ def test_thinning_keeps_every_nth_sample(plant, tmp_path):
     assert len(t) == 201 and np.array_equal(pos[:, 0], trace.state[::10, 0])
 
 
-class FailsAt:
+class FailsAt(Controller):
     def __init__(self, t_fail, inner):
         self.t_fail, self.inner = t_fail, inner
 
@@ -118,7 +119,7 @@ def test_a_run_that_raises_leaves_a_valid_file_up_to_the_failure(plant, tmp_path
 def test_early_stop_and_saturation_are_events(plant, tmp_path):
     path = tmp_path / "fall.rrd"
 
-    class Push:
+    class Push(Controller):
         def step(self, t, x, r):
             return 10.0
 
@@ -212,7 +213,7 @@ def test_ctrl_c_in_the_loop_keeps_a_valid_file_and_the_samples(plant, tmp_path):
     from invpend.errors import Interrupted
     from invpend.sim import RunInterrupted
 
-    class CtrlCAt:
+    class CtrlCAt(Controller):
         def __init__(self, t, inner):
             self.t, self.inner = t, inner
 

@@ -14,11 +14,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from invpend.controllers import Switching
 from invpend.metrics import Row, ratio, recovery, rms
 from invpend.model import dynamics, linearize, operating_point, wrap
 from invpend.params import Plant
 from invpend.scenario import simulate
-from invpend.swingup import pendulum_energy
+from invpend.model import pendulum_energy
 
 __all__ = ["EstimatorComparison", "EstimationError", "OpenLoopChecks", "Recovery", "TrackingSteps", "run_named"]
 
@@ -297,7 +298,7 @@ class SwingUpChecks:
         tr = run.trace
         need = 2 * plant.pendulum.mass * plant.gravity * plant.pendulum.com_distance
         reached = (float(np.max(pendulum_energy(plant, tr.state[:, 1], tr.state[:, 3]))) + need) / need
-        swing = getattr(run.controller, "modes", {}).get("swing")
+        swing = run.controller.modes.get("swing") if isinstance(run.controller, Switching) else None
         guard = swing.guard_steps / max(1, swing.steps) if swing is not None else 0.0
         saturated = float(tr.saturated.mean())
         if guard > 0.2:

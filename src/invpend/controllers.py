@@ -11,16 +11,26 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from invpend.design import IntegralFeedback, StateFeedback
+from invpend.gains import IntegralFeedback, StateFeedback, poles_text
+from invpend.interfaces import Affine, Controller
 
-__all__ = ["IntegralTracking", "OpenLoop", "Playback", "StateFeedbackControl", "Switching"]
+__all__ = ["IntegralTracking", "OpenLoop", "Playback", "StateFeedbackControl", "Switching", "describe_gain"]
+
+
+def describe_gain(gain: StateFeedback | IntegralFeedback) -> list[str]:
+    """A design's gains, sign convention and closed-loop poles, as report lines."""
+    lines = ["K = [" + ", ".join(f"{k:.5g}" for k in np.ravel(gain.K)) + "]  (" + gain.convention + ")"]
+    if isinstance(gain, IntegralFeedback):
+        lines.append(f"ki = {np.ravel(gain.ki)[0]:.5g}")
+    lines.append(f"closed-loop poles (s-plane): {poles_text(gain.poles, gain.dt)}")
+    return lines
 
 
 def _offsets(gain, n: int) -> np.ndarray:
     return np.zeros(n) if gain.x0 is None else np.asarray(gain.x0, float)[:n]
 
 
-class OpenLoop:
+class OpenLoop(Controller):
     """No feedback: the input is held at ``u`` [V] whatever the state."""
 
     def __init__(self, u: float):
@@ -33,7 +43,7 @@ class OpenLoop:
         return self.u
 
 
-class Playback:
+class Playback(Controller):
     """No feedback: plays back a recorded input, ``values[k]`` at sample k [V]."""
 
     def __init__(self, values, period: float):
@@ -48,7 +58,7 @@ class Playback:
         return self.values[k]
 
 
-class StateFeedbackControl:
+class StateFeedbackControl(Controller):
     """``u = u0 − K·(x − x0 − [r, 0, …])``: regulation, or tracking a cart reference r.
 
     Entries of x beyond the gain's length (e.g. a motor current the design
@@ -68,10 +78,12 @@ class StateFeedbackControl:
         self._K = K
         self.reset()
 
-    @property
-    def affine(self) -> tuple[float, float, np.ndarray]:
+    def affine(self) -> Affine:
         """``(c, k0, K)`` with ``u = c + k0·r − K·x``: lets a linear estimator fuse the gain in."""
         return self._c, self._k0, self._K
+
+    def describe(self) -> list[str]:
+        return describe_gain(self.gain)
 
     def reset(self) -> None:
         """No internal state; rebuilds the step function."""
@@ -89,7 +101,7 @@ class StateFeedbackControl:
         return step
 
 
-class IntegralTracking:
+class IntegralTracking(Controller):
     """``u = u0 − K·(x − x0) + ki·ξ``, ``ξ[k+1] = ξ[k] + dt·(r − x)`` with anti-windup.
 
     Anti-windup by conditional integration: while the unclamped command is
@@ -117,6 +129,9 @@ class IntegralTracking:
     def reset(self) -> None:
         self.xi = 0.0
 
+    def describe(self) -> list[str]:
+        return describe_gain(self.gain)
+
     def step(self, t: float, x, r: float) -> float:
         x = np.asarray(x[: self._K.size])
         u = self._u0 - float(self._K @ (x - self._x0)) + self._ki * self.xi
@@ -127,7 +142,7 @@ class IntegralTracking:
         return u
 
 
-class Switching:
+class Switching(Controller):
     """Runs one of several controllers, chosen each sample by a rule.
 
     Args:
@@ -154,6 +169,9 @@ class Switching:
         self.switches.clear()
         for controller in self.modes.values():
             controller.reset()
+
+    def mode_switches(self) -> list[tuple[float, str, str]]:
+        return list(self.switches)
 
     def step(self, t: float, x, r: float) -> float:
         new = self.rule(t, x, self.mode)

@@ -28,17 +28,16 @@ References:
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass
-
 import control
 import numpy as np
 
 from invpend.errors import InvpendError
+from invpend.gains import EstimatorGain, IntegralFeedback, StateFeedback
 from invpend.pbh import controllability, observability
 
 __all__ = [
     "DesignError",
-    "Estimator",
+    "EstimatorGain",
     "IntegralFeedback",
     "StateFeedback",
     "discretize",
@@ -56,76 +55,6 @@ POLE_TOLERANCE = 1e-6
 
 class DesignError(InvpendError):
     """A design that cannot be made as asked."""
-
-
-@dataclass(frozen=True)
-class StateFeedback:
-    """``u = u0 − K·(x − x0)``.
-
-    Attributes:
-        K: gain (1×n) [V per state unit].
-        poles: achieved closed-loop poles, eig(A − B·K) (z-plane when dt is set).
-        requested: poles asked for (same plane as ``poles``), or None for LQR.
-        dt: sample period [s], or None for a continuous design.
-        P: Riccati solution for LQR (cost ``x0ᵀ·P·x0`` from x0), else None.
-        x0, u0: operating point.
-    """
-
-    K: np.ndarray
-    poles: np.ndarray
-    requested: np.ndarray | None
-    dt: float | None
-    P: np.ndarray | None = None
-    x0: np.ndarray | None = None
-    u0: float = 0.0
-    convention: str = "u = u0 - K (x - x0)"
-
-
-@dataclass(frozen=True)
-class IntegralFeedback:
-    """``u = u0 − K·(x − x0) + ki·ξ``, ``ξ̇ = r − C·x``.
-
-    Attributes:
-        K: state gain (1×n).
-        ki: integrator gain (1×p) [V per (unit·s)].
-        C: the tracked output(s) (p×n).
-        poles: achieved poles of the augmented loop (n + p).
-        requested, dt, P: as for :class:`StateFeedback`.
-    """
-
-    K: np.ndarray
-    ki: np.ndarray
-    C: np.ndarray
-    poles: np.ndarray
-    requested: np.ndarray | None
-    dt: float | None
-    P: np.ndarray | None = None
-    x0: np.ndarray | None = None
-    u0: float = 0.0
-    convention: str = "u = u0 - K (x - x0) + ki xi,  d(xi)/dt = r - C x"
-
-
-@dataclass(frozen=True)
-class Estimator:
-    """A linear estimator's gain in the current (filter) form (see module docstring).
-
-    Attributes:
-        L: gain (n×p).
-        poles: achieved error poles (z-plane when dt is set).
-        requested: poles asked for, or None for a Kalman filter.
-        dt: sample period [s], or None for a continuous design.
-        Ad, Bd, C: the discrete model the runtime estimator steps (None when continuous).
-        P: steady-state predicted error covariance for a Kalman filter.
-    """
-
-    L: np.ndarray
-    poles: np.ndarray
-    requested: np.ndarray | None
-    dt: float | None
-    Ad: np.ndarray | None = None
-    Bd: np.ndarray | None = None
-    C: np.ndarray | None = None
-    P: np.ndarray | None = None
 
 
 @contextlib.contextmanager
@@ -293,7 +222,7 @@ def _estimator_model(A, B, C, dt):
     return Ad, Bd, C
 
 
-def observer(A, C, poles, *, B=None, dt: float | None = None) -> Estimator:
+def observer(A, C, poles, *, B=None, dt: float | None = None) -> EstimatorGain:
     """Full-order (Luenberger) observer with error poles ``poles`` (s-plane).
 
     Continuous: eig(A − L·C) = poles. With dt: the current-form gain with
@@ -308,11 +237,11 @@ def observer(A, C, poles, *, B=None, dt: float | None = None) -> Estimator:
     error = Ad - L @ C if dt is None else (np.eye(Ad.shape[0]) - L @ C) @ Ad
     achieved = _verify(np.linalg.eigvals(error), requested, "observer")
     if dt is None:
-        return Estimator(L=L, poles=achieved, requested=requested, dt=None)
-    return Estimator(L=L, poles=achieved, requested=requested, dt=dt, Ad=Ad, Bd=Bd, C=C)
+        return EstimatorGain(L=L, poles=achieved, requested=requested, dt=None)
+    return EstimatorGain(L=L, poles=achieved, requested=requested, dt=dt, Ad=Ad, Bd=Bd, C=C)
 
 
-def kalman(A, G, C, Qn, Rn, *, B=None, dt: float | None = None) -> Estimator:
+def kalman(A, G, C, Qn, Rn, *, B=None, dt: float | None = None) -> EstimatorGain:
     """Steady-state Kalman filter (``control.lqe``, or ``control.dlqe`` with dt).
 
     Args:
@@ -330,10 +259,10 @@ def kalman(A, G, C, Qn, Rn, *, B=None, dt: float | None = None) -> Estimator:
     if dt is None:
         with _solving("kalman"):
             L, P, E = control.lqe(Ad, G, C, Qn, Rn)
-        return Estimator(L=np.asarray(L), poles=np.sort_complex(np.asarray(E, complex)), requested=None, dt=None, P=np.asarray(P))
+        return EstimatorGain(L=np.asarray(L), poles=np.sort_complex(np.asarray(E, complex)), requested=None, dt=None, P=np.asarray(P))
     with _solving("kalman"):
         _, P, E = control.dlqe(Ad, G, C, Qn, Rn)
     P = np.asarray(P)
     L = P @ C.T @ np.linalg.inv(C @ P @ C.T + Rn)
     achieved = _verify(np.linalg.eigvals((np.eye(Ad.shape[0]) - L @ C) @ Ad), np.asarray(E, complex), "kalman")
-    return Estimator(L=L, poles=achieved, requested=None, dt=dt, Ad=Ad, Bd=Bd, C=C, P=P)
+    return EstimatorGain(L=L, poles=achieved, requested=None, dt=dt, Ad=Ad, Bd=Bd, C=C, P=P)

@@ -11,13 +11,14 @@ import math
 
 import numpy as np
 
-from invpend.design import Estimator
+from invpend.gains import EstimatorGain, poles_text
+from invpend.interfaces import Controller, Estimator, FusedStep
 from invpend.model import dynamics, wrap
 
 __all__ = ["DirtyDerivative", "LinearObserver", "NonlinearObserver"]
 
 
-class DirtyDerivative:
+class DirtyDerivative(Estimator):
     r"""Velocities by the filtered derivative :math:`s/(τ s + 1)` of each measurement (seed 000).
 
     Discretised exactly for a piecewise-constant input over the period dt:
@@ -40,6 +41,9 @@ class DirtyDerivative:
     def reset(self) -> None:
         self._w = None
 
+    def describe(self) -> list[str]:
+        return [f"velocities by s/({self.tau:g}·s + 1)"]
+
     def step(self, y, u_prev: float) -> np.ndarray:
         y0, y1 = y[0], y[1]
         w = self._w
@@ -55,7 +59,7 @@ class DirtyDerivative:
         return out
 
 
-class LinearObserver:
+class LinearObserver(Estimator):
     """Discrete Luenberger observer or steady-state Kalman filter, current form.
 
     ``x̄ = Ad·x̂[k−1] + Bd·(u[k−1] − u0)``, ``x̂[k] = x̄ + L·(y[k] − C·x̄)``, in
@@ -63,13 +67,13 @@ class LinearObserver:
     product per sample, ``x̂[k] = [(I − LC)Ad | (I − LC)Bd | L] · [x̂; u; y]``.
 
     Args:
-        design: a discrete :class:`~invpend.design.Estimator` (``dt`` set).
+        design: a discrete :class:`~invpend.gains.EstimatorGain` (``dt`` set).
         x0: operating point of the model [state units]; default 0.
         initial: first prediction x̄[0] (absolute); default the operating point.
         u0: input at the operating point.
     """
 
-    def __init__(self, design: Estimator, *, x0=None, initial=None, u0: float = 0.0):
+    def __init__(self, design: EstimatorGain, *, x0=None, initial=None, u0: float = 0.0):
         if design.dt is None:
             raise ValueError("LinearObserver needs a discrete design (give dt to observer/kalman)")
         self.design = design
@@ -90,16 +94,22 @@ class LinearObserver:
         """Forget the estimate: the next step starts from ``initial``."""
         self.step = self._stepper()
 
-    def fuse(self, affine: tuple[float, float, np.ndarray]):
-        """One step function for this estimator followed by a linear state feedback.
+    def describe(self) -> list[str]:
+        return [f"estimator poles (s-plane): {poles_text(self.design.poles, self.design.dt)}"]
 
-        ``affine = (c, k0, K)`` describes ``u = c + k0·r − K·x̂`` (see
-        :attr:`invpend.controllers.StateFeedbackControl.affine`). The returned
-        ``step(y, u_prev, r) -> (x̂, u)`` computes K·x̂ in the same matrix
-        product as x̂ (one row more), which is what makes a 1 kHz loop cheap;
-        it matches the separate steps to rounding (~1e-15). It has its own
-        estimate, starting from ``initial``.
+    def fuse(self, controller: Controller) -> FusedStep | None:
+        """One step function for this estimator followed by ``controller``, when it is a linear state feedback.
+
+        ``controller.affine() = (c, k0, K)`` describes ``u = c + k0·r − K·x̂``
+        (see :meth:`invpend.controllers.StateFeedbackControl.affine`). The
+        returned ``step(y, u_prev, r) -> (x̂, u)`` computes K·x̂ in the same
+        matrix product as x̂ (one row more), which is what makes a 1 kHz loop
+        cheap; it matches the separate steps to rounding (~1e-15). It has its
+        own estimate, starting from ``initial``. None for any other controller.
         """
+        affine = controller.affine()
+        if affine is None:
+            return None
         c, k0, K = affine
         K = np.concatenate([np.ravel(K), np.zeros(max(0, self._n - np.size(K)))])[: self._n]
         c_dev = c - float(K @ self._x0)  # u in terms of the deviation x̂ − x0
@@ -160,7 +170,7 @@ class LinearObserver:
         return step_with_feedback
 
 
-class NonlinearObserver:
+class NonlinearObserver(Estimator):
     """Observer on the nonlinear model: valid at any angle, across swing-up and balance.
 
     Predicts with the analytic dynamics over one period (two Euler half

@@ -1,4 +1,4 @@
-"""Step-response figures and limit checks of a closed-loop :class:`~invpend.sim.Trace`.
+"""Step-response figures and limit checks of a closed-loop :class:`~invpend.trace.Trace`.
 
 Figures are computed on the *true* state (what the rig did), not on the
 measurements. The cart figures use ``control.step_info`` on the cart
@@ -24,7 +24,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from invpend.model import wrap
-from invpend.sim import Trace
+from invpend.trace import Trace
 
 __all__ = ["FIGURES", "Row", "Spec", "figures", "pendulum_settling_time", "ratio", "recovery", "rms"]
 

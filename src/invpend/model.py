@@ -44,7 +44,7 @@ import numpy as np
 
 from invpend.params import Plant
 
-__all__ = ["dynamics", "energy", "linearize", "linearize_discrete", "operating_point", "wrap"]
+__all__ = ["dynamics", "energy", "linearize", "linearize_discrete", "operating_point", "pendulum_energy", "wrap"]
 
 _ABOUT = {"upright": 0.0, "hanging": np.pi}
 
@@ -230,3 +230,13 @@ def energy(plant: Plant, x) -> float:
     _, th, xd, thd = x[:4]
     kinetic = 0.5 * (M + m) * xd**2 + m * l * np.cos(th) * xd * thd + 0.5 * (J + m * l * l) * thd**2
     return float(kinetic + m * g * l * np.cos(th))
+
+
+def pendulum_energy(plant: Plant, theta, theta_dot):
+    r"""Pendulum energy relative to upright at rest [J]: 0 upright, −2·m·g·l hanging at rest.
+
+    :math:`E = ½ (J + m l²) θ̇² + m g l (\cos θ − 1)`; θ [rad], θ̇ [rad/s], scalars or arrays.
+    """
+    p = plant.pendulum
+    jp = p.inertia + p.mass * p.com_distance**2
+    return 0.5 * jp * np.square(theta_dot) + p.mass * plant.gravity * p.com_distance * (np.cos(theta) - 1.0)

@@ -53,7 +53,7 @@ import rerun.blueprint as rrb
 
 from invpend.errors import Interrupted, InvpendError
 from invpend.params import Plant
-from invpend.swingup import pendulum_energy
+from invpend.model import pendulum_energy
 
 __all__ = ["Recorder", "TIMELINE", "read_series"]
 

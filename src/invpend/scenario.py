@@ -35,7 +35,8 @@ from invpend.metrics import Row, Spec, figures
 from invpend.params import Plant, load_plant
 from invpend.paths import scenarios_dir
 from invpend.sensors import Sensors
-from invpend.sim import Disturbance, RunInterrupted, StopRules, Trace, check_length, run as run_loop
+from invpend.sim import Disturbance, RunInterrupted, StopRules, check_length, run as run_loop
+from invpend.trace import Trace
 
 __all__ = ["Result", "Run", "Scenario", "Variant", "load_scenario", "main", "run", "scenario_names"]
 
@@ -191,30 +192,6 @@ class Result:
         }
 
 
-def poles_text(poles, dt=None) -> str:
-    """Poles as text, s-plane (z-plane poles are mapped back with log(z)/dt)."""
-    p = np.asarray(poles, complex)
-    if dt:
-        p = np.log(p) / dt
-    return ", ".join(f"{z.real:.4g}" if abs(z.imag) < 1e-9 else f"{z.real:.4g}{z.imag:+.4g}j" for z in np.sort_complex(p))
-
-
-def _describe(controller, estimator) -> list[str]:
-    lines = []
-    gain = getattr(controller, "gain", None)
-    if gain is not None:
-        lines.append("K = [" + ", ".join(f"{k:.5g}" for k in np.ravel(gain.K)) + "]  (" + gain.convention + ")")
-        if getattr(gain, "ki", None) is not None:
-            lines.append(f"ki = {np.ravel(gain.ki)[0]:.5g}")
-        lines.append(f"closed-loop poles (s-plane): {poles_text(gain.poles, gain.dt)}")
-    design = getattr(estimator, "design", None)
-    if design is not None:
-        lines.append(f"estimator poles (s-plane): {poles_text(design.poles, design.dt)}")
-    if estimator is not None and hasattr(estimator, "tau"):
-        lines.append(f"velocities by s/({estimator.tau:g}·s + 1)")
-    return lines
-
-
 def simulate(sc: Scenario, plant: Plant, *, design_plant: Plant | None = None, recorder=None, label: str = ""):
     """Run ``sc`` once on ``plant``: ``(trace, controller, estimator, design lines)``.
 
@@ -230,7 +207,7 @@ def simulate(sc: Scenario, plant: Plant, *, design_plant: Plant | None = None, r
     limit = plant.input_limit if sc.input_limit is None else min(sc.input_limit, plant.input_limit)
     controller = sc.controller(design_for, dt, limit)
     estimator = None if sc.estimator is None else sc.estimator(design_for, dt)
-    design = _describe(controller, estimator)
+    design = controller.describe() + ([] if estimator is None else estimator.describe())
     if recorder is not None:
         recorder.begin(plant, title=f"{sc.name} {label}".strip(), input_limit=limit, estimated=estimator is not None,
                        about=_about_markdown(sc, plant, limit, design, label))

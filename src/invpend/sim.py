@@ -24,7 +24,7 @@ import functools
 import math
 import os
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -33,11 +33,13 @@ from invpend.errors import Interrupted, InvpendError
 from invpend.mjcf import build_model
 from invpend.model import wrap
 from invpend.params import Plant
-from invpend.sensors import Sensors
+from invpend.interfaces import Controller, Estimator, Sink
+from invpend.sensors import Readout, Sensors
 from invpend.state import StateMap
+from invpend.trace import INTERRUPTED, Trace, assemble
 
-__all__ = ["Disturbance", "RunInterrupted", "StopRules", "Trace", "check_length", "control_callback", "rollout", "run",
-           "steps_in"]
+__all__ = ["ClosedLoop", "Disturbance", "LoopSettings", "RunInterrupted", "StopRules", "check_length",
+           "control_callback", "rollout", "run", "steps_in"]
 
 
 def _finite(name: str, value, unit: str, *, positive: bool = True) -> float:
@@ -136,52 +138,6 @@ class StopRules:
     end_stop_margin: float | None = 0.0
 
 
-@dataclass
-class Trace:
-    """A closed-loop run, one row per control sample (t = k·Ts).
-
-    Attributes:
-        plant: the rig simulated.
-        t: sample times (N,) [s].
-        state: true state (N, n) [m, rad, m/s, rad/s(, A)].
-        measured: sensor readings (N, 2) [m, rad].
-        estimate: the controller's state estimate (N, n_est).
-        reference: cart position reference (N,) [m].
-        u_commanded: controller output before the clamp (N,) [V].
-        u_applied: input acting on the plant at the sample (N,) [V].
-        current: motor current (N,) [A]; NaN for a force drive.
-        saturated: True where |u_commanded| exceeded the limit (N,).
-        control_period, timestep: Ts and the physics step [s].
-        input_limit: the clamp [V].
-        stop_reason: why the run ended early, or None if it ran to the end.
-        events: ``(t, kind, text)`` in time order.
-    """
-
-    plant: Plant
-    t: np.ndarray
-    state: np.ndarray
-    measured: np.ndarray
-    estimate: np.ndarray
-    reference: np.ndarray
-    u_commanded: np.ndarray
-    u_applied: np.ndarray
-    current: np.ndarray
-    saturated: np.ndarray
-    control_period: float
-    timestep: float
-    input_limit: float
-    stop_reason: str | None = None
-    events: list[tuple[float, str, str]] = field(default_factory=list)
-
-    @property
-    def completed(self) -> bool:
-        """True when the run reached its full duration."""
-        return self.stop_reason is None
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-
 @functools.lru_cache(maxsize=16)
 def _compiled(plant: Plant, timestep: float) -> mujoco.MjModel:
     """The plant's model, compiled once per (plant, timestep): runs only read it."""
@@ -190,10 +146,6 @@ def _compiled(plant: Plant, timestep: float) -> mujoco.MjModel:
 
 class _Stop(Exception):
     """Raised inside the callback to end a run early."""
-
-
-INTERRUPTED = "the run was stopped by Ctrl-C"
-"""The stop reason of an interrupted run (its event's kind is "interrupted")."""
 
 
 class RunInterrupted(Interrupted, KeyboardInterrupt):
@@ -236,13 +188,262 @@ def check_length(duration: float, control_period: float, states: int = 5) -> int
     return samples
 
 
+@dataclass(frozen=True)
+class LoopSettings:
+    """The numbers of one closed-loop run, checked (see :func:`run` for their meaning).
+
+    Attributes:
+        control_period: Ts [s].
+        timestep: the physics step h [s], a divisor of Ts.
+        sub: physics steps per control period.
+        samples: control samples, one at t = 0 and one per period.
+        limit: the clamp on |u| [V].
+        delay_steps: pure input delay in physics steps.
+        disturbances: pushes and taps.
+        stop: early-stop rules.
+    """
+
+    control_period: float
+    timestep: float
+    sub: int
+    samples: int
+    limit: float
+    delay_steps: int
+    disturbances: tuple[Disturbance, ...]
+    stop: StopRules
+
+    @classmethod
+    def checked(cls, plant: Plant, *, duration, control_period, timestep, input_limit, delay, disturbances,
+                stop: StopRules) -> LoopSettings:
+        """The settings, or an InvpendError naming the first number that is not usable."""
+        control_period = _finite("control period", control_period, "s")
+        h = control_period if timestep is None else _finite("physics timestep", timestep, "s")
+        sub = round(control_period / h)
+        if sub < 1 or not math.isclose(sub * h, control_period, rel_tol=1e-9):
+            raise InvpendError(f"physics timestep {h:g} s does not divide the control period {control_period:g} s")
+        samples = check_length(duration, control_period, len(plant.state_names))
+        limit = plant.input_limit if input_limit is None else _finite("input limit", input_limit, "V")
+        if not limit <= plant.input_limit:
+            raise InvpendError(f"input limit {limit:g} must be in (0, {plant.input_limit:g}] (the plant's limit)")
+        delay = _finite("delay", delay, "s", positive=False)
+        delay_steps = round(delay / h)
+        if not math.isclose(delay_steps * h, delay, abs_tol=1e-12):
+            raise InvpendError(f"delay {delay:g} s is not a whole number of {h:g} s physics steps")
+        for dist in disturbances:
+            _finite("disturbance time", dist.time, "s", positive=False)
+            _finite("disturbance duration", dist.duration, "s", positive=False)
+            if not (math.isfinite(dist.force) and math.isfinite(dist.torque)):
+                raise InvpendError(f"disturbance at t = {dist.time:g} s: force and torque must be finite, "
+                                   f"got {dist.force:g} N, {dist.torque:g} N·m")
+        if stop.fall_angle is not None and not stop.fall_angle > 0:  # inf: never; NaN refused too
+            raise InvpendError(f"stop.fall_angle must be > 0 [rad] or None, got {stop.fall_angle!r}")
+        if stop.end_stop_margin is not None and not 0 <= stop.end_stop_margin < plant.cart.travel / 2:
+            raise InvpendError(f"stop.end_stop_margin must be in [0, {plant.cart.travel / 2:g}) [m] (half the travel) "
+                               f"or None, got {stop.end_stop_margin!r}")
+        return cls(control_period, h, sub, samples, limit, delay_steps, tuple(disturbances), stop)
+
+    @property
+    def physics_steps(self) -> int:
+        """Physics steps from the first sample to the last."""
+        return (self.samples - 1) * self.sub
+
+
+def _checked_x0(x0, n: int) -> np.ndarray:
+    x0 = np.asarray(x0, float)
+    if x0.ndim != 1 or not 4 <= len(x0) <= n or not np.all(np.isfinite(x0)):
+        count, units = ("4 or 5", ", A") if n > 4 else ("4", "")
+        raise InvpendError(f"x0 must be {count} finite numbers [m, rad, m/s, rad/s{units}], got {x0.tolist()}")
+    return x0
+
+
+def _pushes(disturbances, h: float) -> dict[int, list[tuple[float, float]]]:
+    """Physics step -> (force [N], torque [N·m]) changes: each disturbance on at its start, off after its duration."""
+    pushes: dict[int, list[tuple[float, float]]] = {}
+    for dist in disturbances:
+        start = round(dist.time / h)
+        pushes.setdefault(start, []).append((dist.force, dist.torque))
+        pushes.setdefault(start + max(1, round(dist.duration / h)), []).append((-dist.force, -dist.torque))
+    return pushes
+
+
+class ClosedLoop:
+    """One closed-loop run: the MuJoCo model and data, the sample buffers, and the callback that fills them.
+
+    :meth:`sample` is one control sample (read, estimate, control, log, hold
+    the clamped input); :meth:`physics_step` runs at every physics step
+    (disturbances, a sample every ``sub`` steps, the delay line);
+    :meth:`snapshot` is the trace so far; :meth:`execute` steps MuJoCo with
+    the callback installed and feeds the sink. Built by :func:`run`.
+    """
+
+    def __init__(self, plant: Plant, controller: Controller, estimator: Estimator | None, sensors: Sensors,
+                 reference: Callable[[float], float] | None, settings: LoopSettings, *, x0, seed: int):
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise InvpendError(f"seed must be a whole number >= 0, got {seed!r}")
+        self.plant, self.controller, self.estimator, self.settings = plant, controller, estimator, settings
+        self.model = _compiled(plant, settings.timestep)
+        self.data = mujoco.MjData(self.model)
+        self.smap = StateMap.of(self.model)
+        self.smap.write(self.data, _checked_x0(x0, self.smap.size))
+        self.readout: Readout = sensors.start(np.random.default_rng(seed), settings.samples)
+        controller.reset()  # a fresh start: integrators, filters and estimates from the beginning
+        if estimator is not None:
+            estimator.reset()
+        samples, n = settings.samples, self.smap.size
+        self.times = np.arange(samples) * settings.control_period
+        self.ref = np.zeros(samples) if reference is None else np.array([reference(t) for t in self.times], float)
+        self.log = np.full((samples, n + 3), np.nan)  # per sample: [true state (n) | measured x, θ | u commanded]
+        self.estimate: np.ndarray | None = None  # allocated at the first sample, from the estimate's length
+        self.u_app = np.full(samples, np.nan)  # filled here only with a delay; else clip(u commanded)
+        # A linear estimator followed by linear state feedback: one fused product per sample.
+        self.fused = None if estimator is None else estimator.fuse(controller)
+        self.pushes = _pushes(settings.disturbances, settings.timestep)
+        self.ring = [0.0] * settings.delay_steps  # commands of the last delay_steps physics steps
+        self.u_prev, self.reason, self.k_next, self.step_index = 0.0, None, 0, 0
+        self._y, self._s = [0.0, 0.0], np.empty(n)
+        self._ref = self.ref.tolist()
+        half, stop = plant.cart.travel / 2, settings.stop
+        self._half = half
+        self._x_stop = math.inf if stop.end_stop_margin is None else half - stop.end_stop_margin
+        self._fall = math.inf if stop.fall_angle is None else stop.fall_angle
+
+    def sample(self, m=None, d=None) -> None:
+        """One control sample; also the control callback itself when there is nothing else to do per step."""
+        k = self.k_next
+        self.k_next = k + 1
+        smap, y = self.smap, self._y
+        q, v = self.data.qpos.tolist(), self.data.qvel.tolist()
+        x, th, xdot, thdot = q[smap.x_qpos], q[smap.theta_qpos], v[smap.x_dof], v[smap.theta_dof]
+        if x + th + xdot + thdot != x + th + xdot + thdot:  # NaN
+            self._stop("diverged: the state is not finite")
+        if self.readout.ideal:
+            y[0], y[1] = x, th
+        else:
+            self.readout.measure(k, x, th, y)
+        act = smap.current_act
+        if self.fused is not None:
+            xh, u = self.fused(y, self.u_prev, self._ref[k])
+        else:
+            if self.estimator is None:
+                xh = self._s
+                xh[0], xh[1], xh[2], xh[3] = x, th, xdot, thdot
+                if act is not None:
+                    xh[4] = self.data.act[act]
+            else:
+                xh = self.estimator.step(y, self.u_prev)
+            u = self.controller.step(k * self.settings.control_period, xh, self._ref[k])
+        if self.estimate is None:
+            self.estimate = np.full((self.settings.samples, len(xh)), np.nan)
+        self.estimate[k] = xh
+        self.log[k] = (x, th, xdot, thdot, y[0], y[1], u) if act is None else \
+            (x, th, xdot, thdot, self.data.act[act], y[0], y[1], u)
+        if u != u:
+            self._stop(f"diverged: the controller returned a non-finite command ({u})")
+        limit = self.settings.limit
+        self.u_prev = limit if u > limit else (-limit if u < -limit else u)
+        if not self.settings.delay_steps:
+            self.data.ctrl[smap.drive] = self.u_prev
+        if x >= self._x_stop or x <= -self._x_stop:
+            self._stop(f"hit the end stop at x = {x:+.3f} m (track ±{self._half:.3f} m)")
+        fall = self._fall
+        if (th > fall or th < -fall) and abs(wrap(th)) > fall:
+            self._stop(f"pendulum fell: |θ| = {abs(wrap(th)):.2f} rad > {fall:.2f} rad")
+
+    def _stop(self, reason: str) -> None:
+        self.reason = reason
+        raise _Stop
+
+    def physics_step(self, m=None, d=None) -> None:
+        """Every physics step: disturbances, a sample every ``sub`` steps, the delay line."""
+        step, settings = self.step_index, self.settings
+        if step in self.pushes:
+            applied, smap = self.data.qfrc_applied, self.smap
+            for force, torque in self.pushes[step]:
+                applied[smap.x_dof] += force
+                applied[smap.theta_dof] += torque
+        if step % settings.sub == 0:
+            self.sample()
+        delay = settings.delay_steps
+        if delay:  # applied input = the held command of delay physics steps ago
+            slot = step % delay
+            self.data.ctrl[self.smap.drive] = self.ring[slot]
+            if step % settings.sub == 0:
+                self.u_app[step // settings.sub] = self.ring[slot]
+            self.ring[slot] = self.u_prev
+        self.step_index = step + 1
+
+    @property
+    def callback(self) -> Callable[[mujoco.MjModel, mujoco.MjData], None]:
+        """What MuJoCo calls every physics step: a sample alone when that is all a step does."""
+        s = self.settings
+        return self.sample if s.sub == 1 and not s.delay_steps and not self.pushes else self.physics_step
+
+    def snapshot(self, reason: str | None = None) -> Trace:
+        """The samples taken so far as a Trace (every array the same length)."""
+        taken = self.k_next
+        if taken and np.isnan(self.log[taken - 1, 0]):  # the last sample never reached the log
+            taken -= 1
+        s, n = self.settings, self.smap.size
+        u_cmd = self.log[:, n + 2]
+        applied = self.u_app if s.delay_steps else np.clip(u_cmd, -s.limit, s.limit)
+        return assemble(self.plant, self.times, self.log[:, :n], self.log[:, n:n + 2], self.estimate, self.ref,
+                        u_cmd, applied, taken, reason, s.control_period, s.timestep, s.limit, s.disturbances,
+                        self.controller.mode_switches())
+
+    def execute(self, sink: Sink | None = None) -> Trace:
+        """Step MuJoCo through the run with the callback installed; the trace, also sent to ``sink``.
+
+        Ctrl-C raises KeyboardInterrupt inside the callback (or between chunks):
+        the samples taken so far go to the sink, ending with an "interrupted"
+        event, and :class:`RunInterrupted` carries them to the caller. Any
+        other exception is recorded as an event and propagates.
+        """
+        total = self.settings.physics_steps
+        chunk = total if sink is None else max(1, round(sink.chunk_seconds / self.settings.timestep))
+        with control_callback(self.callback):
+            try:
+                done = 0
+                while done < total:
+                    todo = min(chunk, total - done)
+                    mujoco.mj_step(self.model, self.data, todo)
+                    done += todo
+                    if sink is not None and done < total:
+                        sink.send(self.snapshot(), final=False)
+                mujoco.mj_forward(self.model, self.data)  # runs the callback once more: the final sample
+            except _Stop:
+                pass
+            except KeyboardInterrupt:
+                self.reason = INTERRUPTED
+            except BaseException as exc:
+                if sink is not None:
+                    partial = self.snapshot()
+                    sink.send(partial)
+                    sink.event(float(partial.t[-1]) if len(partial) else 0.0, "error",
+                               f"run aborted: {type(exc).__name__}: {exc}")
+                raise
+        return self._finish(sink)
+
+    def _finish(self, sink: Sink | None) -> Trace:
+        trace = self.snapshot(self.reason)
+        if sink is not None:
+            try:
+                sink.send(trace)
+            except KeyboardInterrupt:  # during the final flush: it completed; the interruption is recorded after it
+                if self.reason != INTERRUPTED:
+                    trace = self.snapshot(INTERRUPTED)
+                    sink.send(trace)
+        if trace.stop_reason == INTERRUPTED:
+            raise RunInterrupted(trace)
+        return trace
+
+
 def run(
     plant: Plant,
-    controller,
+    controller: Controller,
     *,
     x0: Sequence[float],
     duration: float,
-    estimator=None,
+    estimator: Estimator | None = None,
     sensors: Sensors = Sensors(),
     reference: Callable[[float], float] | None = None,
     control_period: float = 1e-3,
@@ -252,18 +453,18 @@ def run(
     disturbances: Sequence[Disturbance] = (),
     stop: StopRules = StopRules(),
     seed: int = 0,
-    recorder=None,
+    recorder: Sink | None = None,
 ) -> Trace:
     """Run a controller (and estimator) against the plant in MuJoCo.
 
     Args:
         plant: the rig.
-        controller: ``step(t, x̂, r) -> u`` (see :mod:`invpend.controllers`);
-            its ``reset()``, if any, is called first.
+        controller: a :class:`~invpend.interfaces.Controller`, ``step(t, x̂, r) -> u``
+            (see :mod:`invpend.controllers`); reset first.
         x0: initial true state [m, rad, m/s, rad/s(, A)].
         duration: simulated time [s], a whole number of control periods.
-        estimator: ``step(y, u_prev) -> x̂`` fed by the sensors only; None
-            gives the controller the true state ("full state"). Reset first too.
+        estimator: an :class:`~invpend.interfaces.Estimator`, ``step(y, u_prev) -> x̂``,
+            fed by the sensors only; None gives the controller the true state ("full state"). Reset first too.
         sensors: how x and θ are measured.
         reference: cart position reference r(t) [m]; None is 0.
         control_period: Ts [s], default 1 ms (1 kHz).
@@ -273,10 +474,10 @@ def run(
         disturbances: pushes and taps.
         stop: early-stop rules.
         seed: seeds the sensor noise (``numpy.random.default_rng(seed)``).
-        recorder: an :class:`invpend.record.Recorder` (begun) fed with the
-            samples every ``recorder.chunk_seconds`` of simulated time and at
-            the end; also when the run stops early or the controller raises,
-            in which case the error is recorded as an event before it
+        recorder: a :class:`~invpend.interfaces.Sink` (an :class:`invpend.record.Recorder`,
+            begun) fed with the samples every ``recorder.chunk_seconds`` of simulated
+            time and at the end; also when the run stops early or the controller
+            raises, in which case the error is recorded as an event before it
             propagates. None records nothing and costs nothing.
 
     Raises:
@@ -284,248 +485,7 @@ def run(
         RunInterrupted: Ctrl-C (a KeyboardInterrupt) during the run; it carries
             the partial trace and the simulated time reached.
     """
-    control_period = _finite("control period", control_period, "s")
-    h = control_period if timestep is None else _finite("physics timestep", timestep, "s")
-    sub = round(control_period / h)
-    if sub < 1 or not math.isclose(sub * h, control_period, rel_tol=1e-9):
-        raise InvpendError(f"physics timestep {h:g} s does not divide the control period {control_period:g} s")
-    samples = check_length(duration, control_period, len(plant.state_names))
-    limit = plant.input_limit if input_limit is None else _finite("input limit", input_limit, "V")
-    if not limit <= plant.input_limit:
-        raise InvpendError(f"input limit {limit:g} must be in (0, {plant.input_limit:g}] (the plant's limit)")
-    delay = _finite("delay", delay, "s", positive=False)
-    delay_steps = round(delay / h)
-    if delay < 0 or not math.isclose(delay_steps * h, delay, abs_tol=1e-12):
-        raise InvpendError(f"delay {delay:g} s is not a whole number of {h:g} s physics steps")
-
-    for dist in disturbances:
-        _finite("disturbance time", dist.time, "s", positive=False)
-        _finite("disturbance duration", dist.duration, "s", positive=False)
-        if not (math.isfinite(dist.force) and math.isfinite(dist.torque)):
-            raise InvpendError(f"disturbance at t = {dist.time:g} s: force and torque must be finite, "
-                               f"got {dist.force:g} N, {dist.torque:g} N·m")
-    if stop.fall_angle is not None and not stop.fall_angle > 0:  # inf: never; NaN refused too
-        raise InvpendError(f"stop.fall_angle must be > 0 [rad] or None, got {stop.fall_angle!r}")
-    if stop.end_stop_margin is not None and not 0 <= stop.end_stop_margin < plant.cart.travel / 2:
-        raise InvpendError(f"stop.end_stop_margin must be in [0, {plant.cart.travel / 2:g}) [m] (half the travel) "
-                           f"or None, got {stop.end_stop_margin!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InvpendError(f"seed must be a whole number >= 0, got {seed!r}")
-
-    model = _compiled(plant, h)
-    data = mujoco.MjData(model)
-    smap = StateMap.of(model)
-    n = smap.size
-    x0 = np.asarray(x0, float)
-    if x0.ndim != 1 or not 4 <= len(x0) <= n or not np.all(np.isfinite(x0)):
-        count, units = ("4 or 5", ", A") if n > 4 else ("4", "")
-        raise InvpendError(f"x0 must be {count} finite numbers [m, rad, m/s, rad/s{units}], got {x0.tolist()}")
-    smap.write(data, x0)
-    readout = sensors.start(np.random.default_rng(seed), samples)
-    for part in (controller, estimator):
-        if part is not None and hasattr(part, "reset"):
-            part.reset()  # a fresh start: integrators, filters and estimates from the beginning
-    times = np.arange(samples) * control_period
-    ref = np.zeros(samples) if reference is None else np.array([reference(t) for t in times], float)
-
-    estimate = None  # allocated at the first sample, from the estimate's length
-    u_app = np.full(samples, np.nan)  # filled here only with a delay; else clip(u_cmd)
-
-    xq, tq, xd, td = smap.x_qpos, smap.theta_qpos, smap.x_dof, smap.theta_dof
-    act = smap.current_act
-    drive = smap.drive
-    half = plant.cart.travel / 2
-    x_stop = math.inf if stop.end_stop_margin is None else half - stop.end_stop_margin
-    fall = math.inf if stop.fall_angle is None else stop.fall_angle
-    qpos, qvel, ctrl, act_arr = data.qpos, data.qvel, data.ctrl, data.act
-    # One row per sample: [true state (n) | measured x, θ | u commanded].
-    log = np.full((samples, n + 3), np.nan)
-    ref_list = ref.tolist()
-    y = [0.0, 0.0]
-    ideal = readout.ideal
-    s = np.empty(n)  # the true state, handed to a full-state controller
-    # A linear estimator followed by linear state feedback: one fused product per sample.
-    fused = None
-    if hasattr(estimator, "fuse") and getattr(controller, "affine", None) is not None:
-        fused = estimator.fuse(controller.affine)
-    u_prev = 0.0
-    reason = None
-    k_next = 0  # index of the next sample
-    no_delay = not delay_steps
-
-    def sample(m, d) -> None:
-        """One sample: read, estimate, control, log, and hold the clamped input.
-
-        Also the control callback itself when a sample falls on every
-        physics step and there is no delay or disturbance.
-        """
-        nonlocal u_prev, estimate, reason, k_next
-        k = k_next
-        k_next = k + 1
-        q, v = qpos.tolist(), qvel.tolist()
-        x, th, xdot, thdot = q[xq], q[tq], v[xd], v[td]
-        total = x + th + xdot + thdot
-        if total != total:
-            reason = "diverged: the state is not finite"
-            raise _Stop
-        if ideal:
-            y[0], y[1] = x, th
-        else:
-            readout.measure(k, x, th, y)
-        if fused is not None:
-            xh, u = fused(y, u_prev, ref_list[k])
-        else:
-            if estimator is None:
-                s[0], s[1], s[2], s[3] = x, th, xdot, thdot
-                if act is not None:
-                    s[4] = act_arr[act]
-                xh = s
-            else:
-                xh = estimator.step(y, u_prev)
-            u = controller.step(k * control_period, xh, ref_list[k])
-        if estimate is None:
-            estimate = np.full((samples, len(xh)), np.nan)
-        estimate[k] = xh
-        if act is None:
-            log[k] = (x, th, xdot, thdot, y[0], y[1], u)
-        else:
-            log[k] = (x, th, xdot, thdot, act_arr[act], y[0], y[1], u)
-        if u != u:
-            reason = f"diverged: the controller returned a non-finite command ({u})"
-            raise _Stop
-        u_prev = limit if u > limit else (-limit if u < -limit else u)
-        if no_delay:
-            ctrl[drive] = u_prev
-        if x >= x_stop or x <= -x_stop:
-            reason = f"hit the end stop at x = {x:+.3f} m (track ±{half:.3f} m)"
-            raise _Stop
-        if (th > fall or th < -fall) and abs(wrap(th)) > fall:
-            reason = f"pendulum fell: |θ| = {abs(wrap(th)):.2f} rad > {fall:.2f} rad"
-            raise _Stop
-
-    pushes: dict[int, list[tuple[float, float]]] = {}
-    for dist in disturbances:
-        start = round(dist.time / h)
-        pushes.setdefault(start, []).append((dist.force, dist.torque))
-        pushes.setdefault(start + max(1, round(dist.duration / h)), []).append((-dist.force, -dist.torque))
-    applied = data.qfrc_applied
-    ring = [0.0] * delay_steps  # commands of the last delay_steps physics steps
-    step = 0
-
-    def callback(m, d):
-        """Every physics step: disturbances, a sample every `sub` steps, the delay line."""
-        nonlocal step
-        if step in pushes:
-            for f, tau in pushes[step]:
-                applied[xd] += f
-                applied[td] += tau
-        if step % sub == 0:
-            sample(m, d)
-        if delay_steps:  # applied input = the held command of delay_steps physics steps ago
-            slot = step % delay_steps
-            ctrl[drive] = ring[slot]
-            if step % sub == 0:
-                u_app[step // sub] = ring[slot]
-            ring[slot] = u_prev
-        step += 1
-
-    simple = sub == 1 and not delay_steps and not pushes
-    total_steps = (samples - 1) * sub
-    chunk = total_steps if recorder is None else max(1, round(recorder.chunk_seconds / h))
-
-    def trace_so_far(reason=None) -> Trace:
-        taken = k_next
-        if taken and np.isnan(log[taken - 1, 0]):  # the last sample never reached the log
-            taken -= 1
-        u_cmd = log[:, n + 2]
-        applied = u_app if delay_steps else np.clip(u_cmd, -limit, limit)
-        return _assemble(plant, times, log[:, :n], log[:, n:n + 2], estimate, ref, u_cmd, applied, taken,
-                         reason, control_period, h, limit, disturbances, controller)
-
-    # Ctrl-C raises KeyboardInterrupt inside the callback (or between chunks): the samples
-    # taken so far are sent to the recorder, ending with an "interrupted" event, and
-    # RunInterrupted carries them to the caller. The recorder's own calls hold SIGINT
-    # until they are done, so what it has been sent stays consistent.
-    with control_callback(sample if simple else callback):
-        try:
-            done = 0
-            while done < total_steps:
-                todo = min(chunk, total_steps - done)
-                mujoco.mj_step(model, data, todo)
-                done += todo
-                if recorder is not None and done < total_steps:
-                    recorder.send(trace_so_far(), final=False)
-            mujoco.mj_forward(model, data)  # runs the callback once more: the final sample
-        except _Stop:
-            pass
-        except KeyboardInterrupt:
-            reason = INTERRUPTED
-        except BaseException as exc:
-            if recorder is not None:
-                partial = trace_so_far()
-                recorder.send(partial)
-                end = partial.t[-1] if len(partial) else 0.0
-                recorder.event(float(end), "error", f"run aborted: {type(exc).__name__}: {exc}")
-            raise
-    trace = trace_so_far(reason)
-    if recorder is not None:
-        try:
-            recorder.send(trace)
-        except KeyboardInterrupt:  # during the final flush: it completed, the interruption is recorded after it
-            if reason != INTERRUPTED:
-                trace = trace_so_far(INTERRUPTED)
-                recorder.send(trace)
-    if trace.stop_reason == INTERRUPTED:
-        raise RunInterrupted(trace)
-    return trace
-
-
-SATURATION_MERGE = 0.02
-"""Saturation spans closer than this [s] are reported as one event."""
-
-
-def _spans(flags: np.ndarray, merge: int) -> list[tuple[int, int]]:
-    """[start, stop) index spans where ``flags`` is set, gaps shorter than ``merge`` samples bridged."""
-    padded = np.concatenate([[0], flags.astype(np.int8), [0]])
-    edges = np.flatnonzero(np.diff(padded))
-    spans: list[list[int]] = []
-    for a, b in zip(edges[::2], edges[1::2]):
-        if spans and a - spans[-1][1] < merge:
-            spans[-1][1] = b
-        else:
-            spans.append([a, b])
-    return [(a, b) for a, b in spans]
-
-
-def _assemble(plant, times, state, measured, estimate, ref, u_cmd, u_app, count, reason,
-              control_period, h, limit, disturbances, controller) -> Trace:
-    """Cut the arrays to the samples taken, add the current and the events."""
-    cut = slice(0, count)
-    state, u_app = state[cut], u_app[cut]
-    if plant.motor is None:
-        current = np.full(count, np.nan)
-    elif plant.has_current_state:
-        current = state[:, 4].copy()
-    else:
-        mot = plant.motor
-        current = (u_app - mot.back_emf_constant * mot.transmission * state[:, 2]) / mot.resistance
-    u_cmd = u_cmd[cut]
-    saturated = np.abs(u_cmd) > limit
-    events = [(float(times[a]), "saturation", f"input held at its ±{limit:g} limit for {(b - a) * control_period:.3f} s")
-              for a, b in _spans(saturated, merge=round(SATURATION_MERGE / control_period))]
-    end = times[count - 1] if count else 0.0
-    for dist in disturbances:
-        if dist.time <= end:
-            events.append((dist.time, "disturbance",
-                           f"push {dist.force:+g} N on the cart, {dist.torque:+g} N·m on the pendulum for {dist.duration:g} s"))
-    for t, old, new in getattr(controller, "switches", ()):
-        events.append((t, "mode", f"{old} -> {new}"))
-    if reason:
-        events.append((float(end), "interrupted" if reason == INTERRUPTED else "stop", reason))
-    events.sort(key=lambda e: e[0])
-    est = np.empty((count, 0)) if estimate is None else estimate[cut]
-    return Trace(
-        plant=plant, t=times[cut], state=state, measured=measured[cut], estimate=est, reference=ref[cut],
-        u_commanded=u_cmd, u_applied=u_app, current=current, saturated=saturated,
-        control_period=control_period, timestep=h, input_limit=limit, stop_reason=reason, events=events,
-    )
+    settings = LoopSettings.checked(plant, duration=duration, control_period=control_period, timestep=timestep,
+                                    input_limit=input_limit, delay=delay, disturbances=disturbances, stop=stop)
+    loop = ClosedLoop(plant, controller, estimator, sensors, reference, settings, x0=x0, seed=seed)
+    return loop.execute(recorder)

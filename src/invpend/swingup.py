@@ -38,19 +38,13 @@ import math
 
 import numpy as np
 
-from invpend.controllers import StateFeedbackControl
-from invpend.design import StateFeedback
-from invpend.model import wrap
+from invpend.controllers import StateFeedbackControl, describe_gain
+from invpend.gains import StateFeedback
+from invpend.interfaces import Controller
+from invpend.model import pendulum_energy, wrap
 from invpend.params import Plant
 
-__all__ = ["EnergySwingUp", "LyapunovCatch", "WrappedFeedback", "pendulum_energy", "wrap"]
-
-
-def pendulum_energy(plant: Plant, theta, theta_dot):
-    """Pendulum energy relative to upright at rest [J]: 0 upright, −2·m·g·l hanging at rest."""
-    p = plant.pendulum
-    jp = p.inertia + p.mass * p.com_distance**2
-    return 0.5 * jp * np.square(theta_dot) + p.mass * plant.gravity * p.com_distance * (np.cos(theta) - 1.0)
+__all__ = ["EnergySwingUp", "LyapunovCatch", "WrappedFeedback", "drive_coefficients"]
 
 
 def drive_coefficients(plant: Plant) -> tuple[float, float]:
@@ -62,7 +56,7 @@ def drive_coefficients(plant: Plant) -> tuple[float, float]:
     return mot.torque_constant * G / mot.resistance, mot.torque_constant * mot.back_emf_constant * G * G / mot.resistance
 
 
-class EnergySwingUp:
+class EnergySwingUp(Controller):
     """Energy shaping for the voltage- (or force-) driven cart (see module docstring).
 
     Args:
@@ -113,7 +107,7 @@ class EnergySwingUp:
         return (self.mass * a + (self.friction + self.gamma) * vel) / self.beta
 
 
-class WrappedFeedback:
+class WrappedFeedback(Controller):
     """State feedback on the state with θ wrapped to [−π, π) (balancing after any number of turns).
 
     Args:
@@ -127,6 +121,9 @@ class WrappedFeedback:
 
     def reset(self) -> None:
         self._inner.reset()
+
+    def describe(self) -> list[str]:
+        return describe_gain(self.gain)
 
     def step(self, t: float, x, r: float) -> float:
         if self._buffer is None or len(self._buffer) != len(x):
