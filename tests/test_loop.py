@@ -16,6 +16,7 @@ from invpend.recipes import LQR, DirtyDerivativeRecipe, Observer, PolePlacement,
 from invpend.sensors import Sensors, adc
 from invpend.sim import Disturbance, StopRules, rollout, run
 from invpend.interfaces import Controller
+from invpend.seeds import seed000_spec
 
 FINAL = (-2.5 + 1.65j, -2.5 - 1.65j, -10, -9)
 SLOW = (-0.8 + 0.6j, -0.8 - 0.6j, -10, -20)
@@ -73,7 +74,7 @@ def test_seed000_final_poles_meet_the_time_specs_at_3_5_volts(quanser, estimator
     est = None if estimator is None else estimator(quanser, 1e-3)
     trace = run(quanser, ctrl, x0=[0, 0, 0, 0], duration=10.0, estimator=est, reference=Step(0.30), input_limit=3.5)
     values = figures(trace)
-    rows = {r.name: r for r in Spec.seed000().check(values)}
+    rows = {r.name: r for r in seed000_spec().check(values)}
     for name in ("cart_settling_time", "pendulum_settling_time", "cart_rise_time", "pendulum_peak", "steady_state_error"):
         assert rows[name].passed, (name, rows[name].value)
     assert np.abs(trace.u_applied).max() <= 3.5
@@ -85,7 +86,7 @@ def test_seed000_final_poles_meet_the_time_specs_at_3_5_volts(quanser, estimator
 def test_first_pole_set_is_too_slow(quanser):
     trace = run(quanser, PolePlacement(SLOW)(quanser, 1e-3, 3.5), x0=[0, 0, 0, 0], duration=10.0,
                 reference=Step(0.30), input_limit=3.5)
-    rows = {r.name: r for r in Spec.seed000().check(figures(trace))}
+    rows = {r.name: r for r in seed000_spec().check(figures(trace))}
     assert not rows["cart_rise_time"].passed and rows["cart_rise_time"].value > 2.0
     assert rows["pendulum_peak"].passed
 

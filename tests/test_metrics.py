@@ -8,6 +8,7 @@ import pytest
 from invpend import load_plant
 from invpend.metrics import Spec, figures, pendulum_settling_time, ratio, recovery, rms
 from invpend.trace import Trace
+from invpend.seeds import seed000_spec
 
 
 def _trace(t, x, theta, u, limit=3.5, reference=0.3):
@@ -53,7 +54,7 @@ def test_pendulum_settling_band_is_two_percent_of_its_peak():
 def test_spec_rows_pass_and_fail():
     t = np.arange(0, 10.0001, 1e-3)
     slow = 0.3 * (1 - np.exp(-t / 1.0))  # rise time 2.2 s
-    rows = {r.name: r for r in Spec.seed000().check(figures(_trace(t, slow, np.zeros_like(t), np.zeros_like(t))))}
+    rows = {r.name: r for r in seed000_spec().check(figures(_trace(t, slow, np.zeros_like(t), np.zeros_like(t))))}
     assert not rows["cart_rise_time"].passed and rows["cart_settling_time"].passed
     assert rows["u_peak_commanded"].limit is None and rows["u_peak_commanded"].passed
     assert rows["completed"].passed
@@ -68,7 +69,7 @@ def test_a_run_too_short_for_the_step_figures_reports_them_not_measurable():
     for name in ("cart_rise_time", "cart_settling_time", "cart_overshoot", "steady_state_error"):
         assert math.isnan(v[name]), name
     assert v["x_peak"] == pytest.approx(x.max()) and v["completed"] == 1.0  # what can be measured is
-    rows = {r.name: r for r in Spec.seed000().check(v)}
+    rows = {r.name: r for r in seed000_spec().check(v)}
     assert not rows["cart_rise_time"].passed and not rows["steady_state_error"].passed
 
 

@@ -11,7 +11,7 @@ import rerun as rr
 
 from invpend import InvpendError, load_plant
 from invpend.cli import main
-from invpend.record import Recorder, read_series
+from invpend.record import Recorder, read_named_series, read_series, recorded_series
 from invpend.recipes import LQR, Observer
 from invpend.sensors import Sensors, adc
 from invpend.sim import run
@@ -79,6 +79,12 @@ def test_ten_seconds_at_1khz_every_sample_equal_to_the_trace(plant, tmp_path):
     assert np.array_equal(u[:, 0], trace.u_commanded) and np.all(u[:, 3] == plant.input_limit)
     _, err = data["/estimation_error"]
     assert np.allclose(err[:, 1], trace.estimate[:, 1] - trace.state[:, 1])
+    # By name, as the one table of series names them (what fit_plant reads).
+    named = read_named_series(path)
+    assert np.array_equal(named[("cart/position", "x measured")][1], trace.measured[:, 0])
+    assert np.array_equal(named[("input/voltage", "u applied")][1], trace.u_applied)
+    assert np.array_equal(named[("rates", "dθ/dt estimated")][1], trace.estimate[:, 3])
+    assert {entity for entity, _ in named} == {s.entity for s in recorded_series(plant, estimated=True)}
 
 
 def test_thinning_keeps_every_nth_sample(plant, tmp_path):

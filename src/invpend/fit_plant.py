@@ -87,28 +87,28 @@ def _read_csv(path: Path) -> Recording:
 
 
 def _read_rrd(path: Path) -> Recording:
-    from invpend.record import read_series  # rerun is imported only for .rrd input
+    from invpend.record import read_named_series  # rerun is imported only for .rrd input
 
     try:
         with warnings.catch_warnings():  # rerun's own notes on a damaged file ("no footer"): the error says it
             warnings.simplefilter("ignore")
-            series = read_series(path)
+            series = read_named_series(path)
     except Exception as exc:  # rerun raises RuntimeError for a damaged file; any failure here is the file's
         why = " ".join(str(exc).split()).removeprefix(f"Failed to read RRD file at {path}: ")
         kind = "not a Rerun recording" if "Not an RRD file" in why or "too small" in why \
             else "a damaged or truncated Rerun recording"
         raise RecordingError(f"{path}: {kind} ({why})") from None
-    for entity in ("/cart/position", "/pendulum/angle", "/input/voltage"):
-        if entity not in series:
-            raise RecordingError(f"{path}: no {entity[1:]} series; is this a recording written by invpend?")
-    measured = 2 if "/estimation_error" in series else 1  # [true, (estimated), measured, ...]
-    t, position = series["/cart/position"]
-    columns = {"x": position[:, measured], "theta": series["/pendulum/angle"][1][:, measured],
-               "voltage": series["/input/voltage"][1][:, 1]}  # voltage: [commanded, applied, ...]
-    for name, entity in (("theta", "/pendulum/angle"), ("voltage", "/input/voltage")):
-        if not np.array_equal(series[entity][0], t):
-            raise RecordingError(f"{path}: the series do not line up (x has {len(t)} samples, {name} "
-                                 f"{len(series[entity][0])}): a truncated recording?")
+    wanted = {"x": ("cart/position", "x measured"), "theta": ("pendulum/angle", "θ measured"),
+              "voltage": ("input/voltage", "u applied")}
+    for entity, name in wanted.values():
+        if (entity, name) not in series:
+            raise RecordingError(f"{path}: no {entity} series '{name}'; is this a recording written by invpend?")
+    t = series[wanted["x"]][0]
+    columns = {key: series[which][1] for key, which in wanted.items()}
+    for key in ("theta", "voltage"):
+        if not np.array_equal(series[wanted[key]][0], t):
+            raise RecordingError(f"{path}: the series do not line up (x has {len(t)} samples, {key} "
+                                 f"{len(series[wanted[key]][0])}): a truncated recording?")
     for name, values in columns.items():
         if not np.all(np.isfinite(values)):
             k = int(np.argmax(~np.isfinite(values)))

@@ -178,9 +178,8 @@ def _json_number(v: float):
 class Spec:
     """Upper bounds on figures (None: not checked, shown as information).
 
-    Seed 000's specification for a 0.30 m cart step (:meth:`seed000`):
-    settling < 5 s for cart and pendulum, cart rise time < 1 s, pendulum
-    peak ≤ 0.35 rad, steady-state error ≤ 2 %, |u| ≤ 3.5 V, |x| ≤ 0.45 m.
+    The seed documents' specifications are in :mod:`invpend.seeds` (seed
+    000's: :func:`invpend.seeds.seed000_spec`).
     """
 
     completed: bool = True
@@ -195,12 +194,6 @@ class Spec:
     final_theta: float | None = None
     final_x: float | None = None
     info: tuple[str, ...] = ("u_peak_commanded", "saturation_time")
-
-    @classmethod
-    def seed000(cls) -> Spec:
-        """Seed 000's specification for the 0.30 m cart step."""
-        return cls(cart_settling_time=5.0, pendulum_settling_time=5.0, cart_rise_time=1.0,
-                   pendulum_peak=0.35, steady_state_error=0.02, u_peak_applied=3.5, x_peak=0.45)
 
     def check(self, values: dict[str, float]) -> list[Row]:
         """One row per bounded figure, then the informative ones."""

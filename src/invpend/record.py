@@ -44,6 +44,8 @@ from __future__ import annotations
 import os
 import signal
 import threading
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -52,10 +54,10 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from invpend.errors import Interrupted, InvpendError
-from invpend.params import Plant
 from invpend.model import pendulum_energy
+from invpend.params import Plant
 
-__all__ = ["Recorder", "TIMELINE", "read_series"]
+__all__ = ["Recorder", "SERIES", "Series", "TIMELINE", "read_named_series", "read_series", "recorded_series"]
 
 TIMELINE = "sim_time"
 """The timeline every sample is on: simulated time [s]."""
@@ -95,26 +97,87 @@ class _HeldSigint:
             signal.raise_signal(signal.SIGINT)
 
 
-def _series_styles(estimated: bool, unit: str) -> dict[str, tuple[list[str], list[list[int]]]]:
-    """entity -> (series names with units, colours), in the order the values are sent."""
-    e = estimated
-    est = [_EST] if e else []
-    styles = {
-        "cart/position": (["x true [m]", *(["x estimated [m]"] if e else []), "x measured [m]", "x reference [m]",
-                           "track end − [m]", "track end + [m]"], [_TRUE, *est, _MEAS, _REF, _LIMIT, _LIMIT]),
-        "pendulum/angle": (["θ true [rad]", *(["θ estimated [rad]"] if e else []), "θ measured [rad]"],
-                           [_TRUE, *est, _MEAS]),
-        "rates": (["dx/dt true [m/s]", *(["dx/dt estimated [m/s]"] if e else []),
-                   "dθ/dt true [rad/s]", *(["dθ/dt estimated [rad/s]"] if e else [])], [_TRUE, *est, _MEAS, *([_REF] if e else [])]),
-        "input/voltage": ([f"u commanded [{unit}]", f"u applied [{unit}]", f"−limit [{unit}]", f"+limit [{unit}]"],
-                          [_EST, _TRUE, _LIMIT, _LIMIT]),
-        "motor/current": (["i [A]"], [_TRUE]),
-        "pendulum/energy": (["E true [J]", *(["E estimated [J]"] if e else [])], [_TRUE, *est]),
-    }
-    if e:
-        styles["estimation_error"] = (["x error [m]", "θ error [rad]", "dx/dt error [m/s]", "dθ/dt error [rad/s]"],
-                                      [_TRUE, _EST, _MEAS, _REF])
-    return styles
+@dataclass(frozen=True)
+class Series:
+    """One recorded scalar series: where it goes, its name and unit, its colour, and how it is computed.
+
+    Attributes:
+        entity: the entity path it is a series of (several series share one plot).
+        name: its name, e.g. "x measured"; the viewer shows ``name [unit]``.
+        unit: its unit, e.g. "m" ("u" is replaced by the drive's input unit).
+        colour: RGB.
+        value: ``value(rows)`` the column for the :class:`_Rows` being sent.
+        needs: "estimate" (only when an estimator ran), "motor" (motor plants) or "".
+    """
+
+    entity: str
+    name: str
+    unit: str
+    colour: list[int]
+    value: Callable[[_Rows], np.ndarray]
+    needs: str = ""
+
+    @property
+    def label(self) -> str:
+        return f"{self.name} [{self.unit}]"
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """The slice of a trace being sent, with the constants drawn as series."""
+
+    trace: object
+    rows: slice
+    half: np.ndarray  # half the travel [m], one per row
+    limit: np.ndarray  # the input limit [V], one per row
+
+    def state(self, j: int) -> np.ndarray:
+        return self.trace.state[self.rows, j]
+
+    def estimate(self, j: int) -> np.ndarray:
+        return self.trace.estimate[self.rows, j]
+
+
+def _energy(r: _Rows, source: str) -> np.ndarray:
+    column = r.state if source == "true" else r.estimate
+    return pendulum_energy(r.trace.plant, column(1), column(3))
+
+
+SERIES: tuple[Series, ...] = (
+    Series("cart/position", "x true", "m", _TRUE, lambda r: r.state(0)),
+    Series("cart/position", "x estimated", "m", _EST, lambda r: r.estimate(0), "estimate"),
+    Series("cart/position", "x measured", "m", _MEAS, lambda r: r.trace.measured[r.rows, 0]),
+    Series("cart/position", "x reference", "m", _REF, lambda r: r.trace.reference[r.rows]),
+    Series("cart/position", "track end −", "m", _LIMIT, lambda r: -r.half),
+    Series("cart/position", "track end +", "m", _LIMIT, lambda r: r.half),
+    Series("pendulum/angle", "θ true", "rad", _TRUE, lambda r: r.state(1)),
+    Series("pendulum/angle", "θ estimated", "rad", _EST, lambda r: r.estimate(1), "estimate"),
+    Series("pendulum/angle", "θ measured", "rad", _MEAS, lambda r: r.trace.measured[r.rows, 1]),
+    Series("rates", "dx/dt true", "m/s", _TRUE, lambda r: r.state(2)),
+    Series("rates", "dx/dt estimated", "m/s", _EST, lambda r: r.estimate(2), "estimate"),
+    Series("rates", "dθ/dt true", "rad/s", _MEAS, lambda r: r.state(3)),
+    Series("rates", "dθ/dt estimated", "rad/s", _REF, lambda r: r.estimate(3), "estimate"),
+    Series("input/voltage", "u commanded", "u", _EST, lambda r: r.trace.u_commanded[r.rows]),
+    Series("input/voltage", "u applied", "u", _TRUE, lambda r: r.trace.u_applied[r.rows]),
+    Series("input/voltage", "−limit", "u", _LIMIT, lambda r: -r.limit),
+    Series("input/voltage", "+limit", "u", _LIMIT, lambda r: r.limit),
+    Series("motor/current", "i", "A", _TRUE, lambda r: r.trace.current[r.rows], "motor"),
+    Series("pendulum/energy", "E true", "J", _TRUE, lambda r: _energy(r, "true")),
+    Series("pendulum/energy", "E estimated", "J", _EST, lambda r: _energy(r, "estimated"), "estimate"),
+    Series("estimation_error", "x error", "m", _TRUE, lambda r: r.estimate(0) - r.state(0), "estimate"),
+    Series("estimation_error", "θ error", "rad", _EST, lambda r: r.estimate(1) - r.state(1), "estimate"),
+    Series("estimation_error", "dx/dt error", "m/s", _MEAS, lambda r: r.estimate(2) - r.state(2), "estimate"),
+    Series("estimation_error", "dθ/dt error", "rad/s", _REF, lambda r: r.estimate(3) - r.state(3), "estimate"),
+)
+"""Every scalar series a recording holds, in the order sent: the one table the recorder
+writes and readers (:func:`read_named_series`, :mod:`invpend.fit_plant`) read by name."""
+
+
+def recorded_series(plant: Plant, estimated: bool) -> list[Series]:
+    """The series a run of ``plant`` records (with or without an estimator), units filled in."""
+    unit = "V" if plant.motor is not None else "unit"
+    chosen = [s for s in SERIES if (s.needs != "estimate" or estimated) and (s.needs != "motor" or plant.motor)]
+    return [replace(s, unit=unit) if s.unit == "u" else s for s in chosen]
 
 
 def _blueprint(estimated: bool) -> rrb.Blueprint:
@@ -285,9 +348,10 @@ class Recorder:
         self._plant, self._estimated = plant, estimated
         self._half, self._limit = plant.cart.travel / 2, input_limit
         self._about, self._verdict = about, ""
-        unit = "V" if plant.motor is not None else "unit"
-        styles = {entity: rr.SeriesLines(names=names, colors=colors)
-                  for entity, (names, colors) in _series_styles(estimated, unit).items()}
+        self._series = recorded_series(plant, estimated)
+        entities = dict.fromkeys(s.entity for s in self._series)
+        styles = {e: rr.SeriesLines(names=[s.label for s in self._series if s.entity == e],
+                                    colors=[s.colour for s in self._series if s.entity == e]) for e in entities}
         with _HeldSigint() as held:
             rec = rr.RecordingStream("invpend")
             try:
@@ -320,8 +384,6 @@ class Recorder:
         held.release()
 
     def _send_rows(self, trace, rows: slice) -> None:
-        state, meas = trace.state[rows], trace.measured[rows]
-        est = trace.estimate[rows] if self._estimated else None
         descriptor = rr.Scalars.descriptor_scalars()
 
         def scalars(*columns):
@@ -332,25 +394,12 @@ class Recorder:
             return [rr.ComponentColumn(descriptor, rr.components.ScalarBatch(values.ravel()),
                                        offsets=np.arange(0, n * k + 1, k, dtype=np.int32))]
 
-        def estimate(j):
-            return [est[:, j]] if est is not None else []
-
         count = len(trace.t[rows])
-        half, limit = np.full(count, self._half), np.full(count, self._limit)
-        series = {
-            "cart/position": scalars(state[:, 0], *estimate(0), meas[:, 0], trace.reference[rows], -half, half),
-            "pendulum/angle": scalars(state[:, 1], *estimate(1), meas[:, 1]),
-            "rates": scalars(state[:, 2], *estimate(2), state[:, 3], *estimate(3)),
-            "input/voltage": scalars(trace.u_commanded[rows], trace.u_applied[rows], -limit, limit),
-        }
-        if trace.plant.motor is not None:
-            series["motor/current"] = scalars(trace.current[rows])
-        energy = [pendulum_energy(trace.plant, state[:, 1], state[:, 3])]
-        if est is not None:
-            energy.append(pendulum_energy(trace.plant, est[:, 1], est[:, 3]))
-        series["pendulum/energy"] = scalars(*energy)
-        if est is not None:
-            series["estimation_error"] = scalars(*(est[:, j] - state[:, j] for j in range(4)))
+        view = _Rows(trace, rows, np.full(count, self._half), np.full(count, self._limit))
+        columns: dict[str, list[np.ndarray]] = {}
+        for one in self._series:
+            columns.setdefault(one.entity, []).append(one.value(view))
+        series = {entity: scalars(*values) for entity, values in columns.items()}
         _send_batch(self._rec, series, trace.t[rows])
         self._send_scene(trace, rows)
 
@@ -414,4 +463,23 @@ def read_series(path: str | os.PathLike) -> dict[str, tuple[np.ndarray, np.ndarr
         values = np.array([row for c in chunks for row in c[1]], dtype=float)
         order = np.argsort(t, kind="stable")
         out[entity] = (t[order], values[order])
+    return out
+
+
+def read_named_series(path: str | os.PathLike) -> dict[tuple[str, str], tuple[np.ndarray, np.ndarray]]:
+    """The scalar series of an ``.rrd`` file by name: ``(entity, name) -> (times [s], values)``.
+
+    Names are those of :data:`SERIES` (e.g. ``("cart/position", "x measured")``), read from the
+    recording's own series styles, so a reader never decodes a column by its position.
+    """
+    names: dict[str, list[str]] = {}
+    for chunk in rr.chunk.RrdReader(str(path)).stream():
+        batch = chunk.to_record_batch()
+        if chunk.is_static and "SeriesLines:names" in batch.schema.names:
+            labels = batch.column("SeriesLines:names").to_pylist()[-1]
+            names[chunk.entity_path.lstrip("/")] = [label.rsplit(" [", 1)[0] for label in labels]
+    out = {}
+    for entity, (t, values) in read_series(path).items():
+        for k, name in enumerate(names.get(entity.lstrip("/"), [])[: values.shape[1]]):
+            out[(entity.lstrip("/"), name)] = (t, values[:, k])
     return out

@@ -64,8 +64,13 @@ SEED001_R = 0.1
 
 
 def seed000_spec() -> Spec:
-    """Seed 000's specification for the 0.30 m cart step (see :meth:`Spec.seed000`)."""
-    return Spec.seed000()
+    """Seed 000's specification for the 0.30 m cart step.
+
+    Settling < 5 s for cart and pendulum, cart rise time < 1 s, pendulum
+    peak ≤ 0.35 rad, steady-state error ≤ 2 %, |u| ≤ 3.5 V, |x| ≤ 0.45 m.
+    """
+    return Spec(cart_settling_time=5.0, pendulum_settling_time=5.0, cart_rise_time=1.0,
+                pendulum_peak=0.35, steady_state_error=0.02, u_peak_applied=SEED000_VOLTAGE, x_peak=0.45)
 
 
 @dataclass(frozen=True)
