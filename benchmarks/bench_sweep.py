@@ -12,7 +12,8 @@ import argparse
 import time
 
 from invpend import load_plant  # first: it makes BLAS single-threaded, here and in the workers
-from invpend.sweep import evaluate, local_executor, parse_vary, run_sweep, samples_for
+from invpend.sampling import parse_vary, samples_for
+from invpend.sweep import evaluate, local_executor, run_sweep
 
 
 def main() -> None:

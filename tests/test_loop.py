@@ -11,7 +11,7 @@ import pytest
 
 from invpend import InvpendError, load_plant
 from invpend.controllers import Switching
-from invpend.metrics import Spec, figures
+from invpend.metrics import figures
 from invpend.recipes import LQR, DirtyDerivativeRecipe, Observer, PolePlacement, Step
 from invpend.sensors import Sensors, adc
 from invpend.sim import Disturbance, StopRules, rollout, run

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from invpend import load_plant
-from invpend.metrics import Spec, figures, pendulum_settling_time, ratio, recovery, rms
+from invpend.metrics import figures, pendulum_settling_time, ratio, recovery, rms
 from invpend.trace import Trace
 from invpend.seeds import seed000_spec
 

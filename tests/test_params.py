@@ -1,6 +1,5 @@
 """Plant files: the shipped ones load, and bad ones are refused in one line."""
 
-import math
 
 import pytest
 

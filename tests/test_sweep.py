@@ -17,7 +17,9 @@ import pytest
 from invpend import InvpendError, load_plant, sweep
 from invpend.cli import main
 from invpend.params import PlantError
-from invpend.sweep import grid_samples, local_executor, parse_grid, parse_vary, run_sweep, samples_for, summarise, wilson
+from invpend.sampling import grid_samples, parse_grid, parse_vary, samples_for
+from invpend.sweep import local_executor, run_sweep
+from invpend.sweep_stats import summarise, wilson
 
 Q = load_plant("quanser_ip01")
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 
 __all__ = ["Parser", "finite_float", "nonneg_float", "nonneg_int", "positive_float", "positive_int", "output_path"]
 

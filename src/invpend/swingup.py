@@ -41,7 +41,7 @@ import numpy as np
 from invpend.controllers import StateFeedbackControl, describe_gain
 from invpend.gains import StateFeedback
 from invpend.interfaces import Controller
-from invpend.model import pendulum_energy, wrap
+from invpend.model import wrap
 from invpend.params import Plant
 
 __all__ = ["EnergySwingUp", "LyapunovCatch", "WrappedFeedback", "drive_coefficients"]

@@ -1,0 +1,57 @@
+"""A sweep's statistics: the success rate with its interval, the worst sample, the spread, the influence."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["is_valid", "summarise", "wilson"]
+
+
+def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson interval of a success rate."""
+    if n == 0:
+        return math.nan, math.nan
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def is_valid(row: dict) -> bool:
+    return row.get("valid", True) not in (False, "False")
+
+
+def summarise(rows: list[dict], fields: list[str], worst_by: str = "final_theta") -> dict:
+    """Success rate and its interval, the worst sample, the metrics' spread, and the parameters
+    failures correlate with (|correlation| between pass and each parameter), strongest first.
+
+    Invalid samples (outside the physical range) are counted in ``invalid`` and left out of
+    everything else: the rate is over the valid samples.
+    """
+    invalid = sum(not is_valid(r) for r in rows)
+    rows = [r for r in rows if is_valid(r)]
+    n = len(rows)
+    ok = sum(bool(r["passed"]) for r in rows)
+    lo, hi = wilson(ok, n)
+    passed = np.array([float(bool(r["passed"])) for r in rows])
+    influence = []
+    for f in fields:
+        x = np.array([r[f] for r in rows], float)
+        c = float(np.corrcoef(x, passed)[0, 1]) if n > 2 and np.ptp(x) > 0 and np.ptp(passed) > 0 else 0.0
+        influence.append((f, c))
+    influence.sort(key=lambda fc: -abs(fc[1]))
+
+    def badness(r):
+        v = r.get(worst_by, math.nan)
+        return (not r["passed"], v if isinstance(v, float) and math.isfinite(v) else math.inf)
+
+    worst = max(rows, key=badness) if rows else None
+    spread = {}
+    for key in ("final_theta", "x_peak", "u_peak_commanded", "pendulum_peak", "cart_settling_time"):
+        vals = np.array([r[key] for r in rows if isinstance(r.get(key), float) and math.isfinite(r[key])])
+        if vals.size:
+            spread[key] = (float(vals.min()), float(np.median(vals)), float(vals.max()))
+    return {"samples": n, "passed": ok, "rate": ok / n if n else math.nan, "rate_ci95": (lo, hi),
+            "worst": worst, "spread": spread, "influence": influence, "invalid": invalid}
