@@ -19,6 +19,43 @@ def test_list_names_every_scenario_with_a_line(capsys):
         assert any(line.startswith(name + " ") for line in out.splitlines())
 
 
+def test_list_prints_each_scripts_summary_without_running_it(capsys, monkeypatch):
+    from invpend import catalogue
+
+    monkeypatch.setattr(catalogue, "load_scenario", lambda name: pytest.fail(f"{name}'s script was run"))
+    assert main(["list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    names = catalogue.scenario_names()
+    assert lines == [f"{name:<24} {catalogue.read_summary(scenarios_dir() / f'{name}.py')}" for name in names]
+
+
+STATIC_SCRIPT = '''
+from invpend.recipes import Hold
+from invpend.scenario import Scenario
+
+SCENARIO = Scenario(name="static", summary="read from " "the text", plant="quanser_ip01", duration=1.0,
+                    controller=Hold())
+'''
+
+
+def test_list_loads_only_a_script_whose_summary_is_not_a_literal(tmp_path, monkeypatch, capsys):
+    from invpend import catalogue
+
+    (tmp_path / "static.py").write_text(STATIC_SCRIPT)
+    (tmp_path / "computed.py").write_text(STATIC_SCRIPT.replace('name="static"', 'name="computed"').replace(
+        'summary="read from " "the text"', 'summary="made " + "at run time"'))
+    monkeypatch.setattr(catalogue, "scenarios_dir", lambda: tmp_path)
+    assert catalogue.read_summary(tmp_path / "static.py") == "read from the text"
+    with pytest.raises(catalogue.SummaryError, match=r"computed.py, line 5: summary= must be a string literal"):
+        catalogue.read_summary(tmp_path / "computed.py")
+    loaded, load = [], catalogue.load_scenario
+    monkeypatch.setattr(catalogue, "load_scenario", lambda name: loaded.append(name) or load(name))
+    assert main(["list"]) == 0
+    assert capsys.readouterr().out.splitlines() == [f"{'computed':<24} made at run time",
+                                                     f"{'static':<24} read from the text"]
+    assert loaded == ["computed"]
+
+
 def test_run_prints_the_table_and_exits_0_on_pass(capsys, tmp_path):
     path = tmp_path / "pp.json"
     assert main(["run", "pole_placement", "--json", str(path)]) == 0

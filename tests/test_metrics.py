@@ -86,3 +86,20 @@ def test_empty_windows_are_not_measurable_without_numpy_warnings():
     assert math.isnan(rms([]))
     assert math.isnan(ratio(1.0, 0.0)) and math.isnan(ratio(math.nan, 2.0)) and ratio(1.0, 4.0) == 0.25
     assert recovery(np.arange(3.0), np.zeros(3), 5.0, 6.0, 0.1) == (pytest.approx(math.nan, nan_ok=True),) * 2
+
+
+def test_step_info_gives_python_controls_numbers():
+    """metrics.step_info (numpy, so judging a run never imports python-control) against control.step_info."""
+    import control
+
+    from invpend.metrics import step_info
+
+    rng = np.random.default_rng(3)
+    t = np.linspace(0.0, 10.0, 2001)
+    for _ in range(200):
+        zeta, wn, final = rng.uniform(0.1, 1.5), rng.uniform(0.5, 5.0), rng.choice([-1.0, 1.0]) * rng.uniform(0.1, 2)
+        sys = control.tf([final * wn**2], [1, 2 * zeta * wn, wn**2])
+        y = control.step_response(sys, t).outputs
+        ours, theirs = step_info(y, t, final), control.step_info(y, t, yfinal=final)
+        for key in ("RiseTime", "SettlingTime", "Overshoot"):
+            assert ours[key] == pytest.approx(theirs[key], rel=1e-12, abs=1e-12, nan_ok=True), key

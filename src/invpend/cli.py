@@ -282,22 +282,97 @@ def _cmd_identify_plant(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from invpend.sweep import command
+    """``invpend sweep``: run, write ``results.csv``, ``summary.txt``, ``scatter.png``, ``worst.rrd``.
 
-    return command(args)
+    Returns 0 when every sample is valid and passes, 1 otherwise. Every input and the output folder are
+    checked before any sample runs; the samples finished are written also when a later one fails
+    (one line, exit 2) or Ctrl-C stops the sweep (exit 130).
+    """
+    import functools
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from invpend.catalogue import load_scenario
+    from invpend.plots import scatter_png
+    from invpend.reports import sweep_summary_lines
+    from invpend.sampling import grid_samples, parse_grid, parse_vary, refuse_repeated_fields, samples_for
+    from invpend.sweep import (OUTPUTS, SampleFailed, check_out_folder, dask_executor, local_executor, make_out_folder,
+                               record_worst, run_sweep, scenario_for_samples, write_rows)
+    from invpend.sweep_stats import is_valid, summarise
+
+    scenario = load_scenario(args.scenario)
+    plant_ref = args.plant or scenario.plant
+    nominal = load_plant(plant_ref)
+    plant_ref = str(nominal.path) if nominal.path else plant_ref
+    refuse_repeated_fields(args.vary, args.grid)
+    if bool(args.vary) == bool(args.grid):
+        raise InvpendError("sweep: give --vary FIELD=SPEC ... (random samples) or --grid FIELD=a..b:n (a grid)")
+    if args.grid:
+        axes = [parse_grid(g, nominal) for g in args.grid]
+        samples, fields = grid_samples(axes, args.seed), [f for f, _ in axes]
+    else:
+        dims = [parse_vary(v, nominal) for v in args.vary]
+        samples, fields = samples_for(dims, args.samples, args.seed), [d.field for d in dims]
+    out = Path(args.out or f"sweep-{args.scenario}")
+    check_out_folder(out, args.force)
+    scenario_for_samples(args.scenario, args.duration)  # bad scenario input fails here, before any worker starts
+
+    if args.dask:
+        executor, close = dask_executor(args.dask, args.dask_timeout)
+    else:
+        executor = local_executor(args.workers)
+        close = functools.partial(executor.shutdown, cancel_futures=True)
+    rows, interrupted, failure = [], False, None
+    try:
+        make_out_folder(out)
+        with tqdm(total=len(samples), desc=f"sweep {args.scenario}", unit="sample") as bar:
+            rows, interrupted = run_sweep(args.scenario, plant_ref, samples, executor, duration=args.duration,
+                                          progress=bar)
+    except SampleFailed as exc:
+        rows, failure = exc.rows, exc
+    finally:
+        try:
+            close()
+        except KeyboardInterrupt:  # a second Ctrl-C while the running samples finish: keep what we have
+            interrupted = True
+    write_rows(rows, out / "results.csv")
+    summary = summarise(rows, fields)
+    lines = sweep_summary_lines(args.scenario, nominal, summary, interrupted or failure is not None, len(samples))
+    valid = [r for r in rows if is_valid(r)]
+    record = valid and not interrupted and failure is None
+    written = [out / "results.csv", out / "summary.txt"] + ([out / "scatter.png"] if rows else []) \
+        + ([out / "worst.rrd"] if record else [])
+    lines.append("files: " + ", ".join(str(f) for f in written))
+    (out / "summary.txt").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    for stale in set(out / f for f in OUTPUTS) - set(written):  # left by an earlier sweep (--force)
+        stale.unlink(missing_ok=True)
+    print("\n".join(lines))
+    if rows:
+        top = [f for f, _ in summary["influence"][:2]] or fields[:2]
+        scatter_png(rows, top[0], top[1] if len(top) > 1 else None, out / "scatter.png")
+    if failure is not None:
+        raise InvpendError(f"{failure}; the sweep stopped, {len(rows)} finished sample{'s' if len(rows) != 1 else ''} "
+                           f"written to {out / 'results.csv'}")
+    if interrupted:
+        raise Interrupted(f"interrupted: {len(rows)} of {len(samples)} samples finished, written to {out / 'results.csv'}")
+    if record:
+        record_worst(args.scenario, args.duration, plant_ref, summary["worst"], out / "worst.rrd")
+    return 0 if rows and summary["passed"] == len(rows) else 1
 
 
 def _cmd_run(args) -> int:
-    from invpend.scenario import load_scenario, run_from_args
+    from invpend.catalogue import load_scenario
+    from invpend.scenario import run_from_args
 
     return run_from_args(load_scenario(args.name), args)
 
 
 def _cmd_list(args) -> int:
-    from invpend.scenario import load_scenario, scenario_names
+    from invpend.catalogue import summaries  # read from the scripts' text: none of them runs
 
-    for name in scenario_names():
-        print(f"{name:<24} {load_scenario(name).summary}")
+    for name, summary in summaries().items():
+        print(f"{name:<24} {summary}")
     return 0
 
 
@@ -350,10 +425,46 @@ def _cmd_show(args) -> int:
     return 0
 
 
+class _Subcommand(Parser):
+    """A sub-command's parser that may add its options on first use (``options(parser)``).
+
+    Building the whole command line then imports only what the chosen
+    sub-command needs: ``invpend --help`` and ``invpend list`` do not import
+    the scenario runner (and the loop behind it) for ``run``'s options.
+    """
+
+    def __init__(self, *args, options=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._options = options
+
+    def _add_options(self) -> None:
+        if self._options is not None:
+            options, self._options = self._options, None
+            options(self)
+
+    def parse_known_args(self, args=None, namespace=None):
+        self._add_options()
+        return super().parse_known_args(args, namespace)
+
+    def format_usage(self) -> str:
+        self._add_options()
+        return super().format_usage()
+
+    def format_help(self) -> str:
+        self._add_options()
+        return super().format_help()
+
+
+def _run_options(parser: argparse.ArgumentParser) -> None:
+    from invpend.scenario import add_run_options
+
+    add_run_options(parser)
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = Parser(prog="invpend", description="invpend: a MuJoCo laboratory for the inverted pendulum on a DC-motor-driven cart.",
                     epilog="Exit codes: 0 success, 1 a negative verdict, 2 bad input, 130 interrupted (Ctrl-C).")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Subcommand)
 
     from invpend.argtypes import positive_float
 
@@ -381,17 +492,14 @@ def _parser() -> argparse.ArgumentParser:
                    help="compare matrices someone published (A, B, eigenvalues, K) with the tool's, entry by entry")
     p.set_defaults(func=_cmd_validate)
 
-    p = sub.add_parser("run", help="run a scenario and print its verdict")
+    p = sub.add_parser("run", help="run a scenario and print its verdict", options=_run_options)
     p.add_argument("name", help="scenario name (see `invpend list`)")
-    from invpend.scenario import add_run_options
-
-    add_run_options(p)
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("list", help="list the scenarios")
     p.set_defaults(func=_cmd_list)
 
-    from invpend.argtypes import nonneg_float, nonneg_int, output_path, positive_float, positive_int
+    from invpend.argtypes import nonneg_float, nonneg_int, output_path, positive_int
 
     p = sub.add_parser("sweep", help="a scenario's controller on perturbed physics: how often its spec holds",
                        epilog="A sample outside the plant's physical range (a normal spread can reach any value) is "

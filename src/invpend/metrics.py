@@ -1,8 +1,9 @@
 """Step-response figures and limit checks of a closed-loop :class:`~invpend.trace.Trace`.
 
 Figures are computed on the *true* state (what the rig did), not on the
-measurements. The cart figures use ``control.step_info`` on the cart
-position relative to its start: rise time 10-90 % of the final value,
+measurements. The cart figures use :func:`step_info` (python-control's
+``step_info`` definitions, in numpy: judging a run does not import
+python-control) on the cart position relative to its start: rise time 10-90 % of the final value,
 settling time into a 2 % band around the final value, overshoot in %.
 The final value is the mean of the last ``tail`` seconds, so the step
 figures need at least ``2·tail`` of run after the step; a shorter run (or
@@ -60,6 +61,31 @@ def pendulum_settling_time(t: np.ndarray, theta: np.ndarray, band_floor: float =
     return float(t[outside[-1] + 1])
 
 
+def step_info(y: np.ndarray, t: np.ndarray, final: float) -> dict[str, float]:
+    """Rise time (10-90 %), 2 % settling time and overshoot [%] of a step response ``y(t)`` towards ``final``.
+
+    The definitions of python-control's ``step_info`` (time-series form), in numpy: the same
+    numbers without importing python-control (about a second) to judge a run.
+    """
+    y, t = np.asarray(y, float), np.asarray(t, float)
+    out = {"RiseTime": math.nan, "SettlingTime": math.nan, "Overshoot": math.nan}
+    final = float(final) if final else float(y[-1])  # as step_info: a final value of 0 means "the last sample"
+    if not math.isfinite(final):
+        return out
+    sign = np.sign(final)
+    lower = np.nonzero(sign * (y - 0.1 * final) >= 0)[0]
+    upper = np.nonzero(sign * (y - 0.9 * final) >= 0)[0]
+    if lower.size and upper.size:
+        out["RiseTime"] = float(t[upper[0]] - t[lower[0]])
+    outside = np.nonzero(np.abs(y / final - 1) >= 0.02)[0]
+    settled = 0 if outside.size == 0 else outside[-1] + 1
+    if settled < len(t):
+        out["SettlingTime"] = float(t[settled])
+    excess = np.abs((sign * y).max()) - abs(final)
+    out["Overshoot"] = float(abs(100.0 * excess / final)) if excess > 0 else 0.0
+    return out
+
+
 def figures(trace: Trace, *, step_time: float = 0.0, tail: float = 0.5, pendulum_band_floor: float = 0.0) -> dict[str, float]:
     """Every figure of :data:`FIGURES` for a trace (NaN where it does not apply).
 
@@ -69,8 +95,6 @@ def figures(trace: Trace, *, step_time: float = 0.0, tail: float = 0.5, pendulum
         tail: length of the end window that defines the final value [s].
         pendulum_band_floor: smallest pendulum settling band [rad].
     """
-    import control  # about a second to import; only needed here
-
     t, x, th = trace.t, trace.state[:, 0], trace.state[:, 1]
     out = dict.fromkeys(FIGURES, math.nan)
     out["completed"] = float(trace.completed)
@@ -97,7 +121,7 @@ def figures(trace: Trace, *, step_time: float = 0.0, tail: float = 0.5, pendulum
     if trace.completed and abs(step) > 0 and ts[-1] >= 2 * tail:
         y = x[after] - start
         final = out["final_x"] - start
-        info = control.step_info(y, ts, final_output=final)
+        info = step_info(y, ts, final)
         out["cart_rise_time"] = info["RiseTime"]
         out["cart_settling_time"] = info["SettlingTime"]
         out["cart_overshoot"] = info["Overshoot"]

@@ -11,16 +11,21 @@ seeds design on the four-state model too. The estimate they produce has
 the four mechanical states. Every design recipe takes an optional
 ``model``: a function of the real plant giving the plant the design
 believes in (to study a controller designed on a wrong model).
+
+python-control is imported only when a design is computed: every design
+goes through :mod:`invpend.design_cache`, keyed by the recipe and its
+parameters, the design plant's content and the control period, so a run
+whose designs are stored loads neither :mod:`invpend.design` nor control.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
-from invpend import design
+from invpend import design_cache
 from invpend.controllers import IntegralTracking, OpenLoop, StateFeedbackControl, Switching
 from invpend.estimators import DirtyDerivative, LinearObserver, NonlinearObserver
 from invpend.model import linearize
@@ -41,12 +46,13 @@ __all__ = [
     "SwingUp",
     "SwingUpObserver",
     "design_model",
+    "design_plant",
     "measured_outputs",
 ]
 
 
-def design_model(plant: Plant, model: Callable[[Plant], Plant] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The four-state ``(A, B)`` about upright, winding inductance neglected.
+def design_plant(plant: Plant, model: Callable[[Plant], Plant] | None = None) -> Plant:
+    """The plant a design believes in: ``model(plant)`` (or the plant), winding inductance neglected.
 
     Args:
         plant: the real plant.
@@ -57,7 +63,34 @@ def design_model(plant: Plant, model: Callable[[Plant], Plant] | None = None) ->
         plant = model(plant)
     if plant.has_current_state:
         plant = plant.with_values({"motor.inductance": 0.0})
-    return linearize(plant, "upright")
+    return plant
+
+
+def design_model(plant: Plant, model: Callable[[Plant], Plant] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The four-state ``(A, B)`` about upright of :func:`design_plant`."""
+    return linearize(design_plant(plant, model), "upright")
+
+
+def _designed(recipe, plant: Plant, dt: float, compute: Callable, **resolved):
+    """``compute(design, A, B)`` for the recipe's design plant, through the design cache.
+
+    The key is the recipe's class and parameters, the design plant's content
+    and ``dt`` [s]; a parameter that is a function enters by its result:
+    ``model`` by the design plant (so it is left out), others by the value
+    given for it in ``resolved``.
+    """
+    believed = design_plant(plant, getattr(recipe, "model", None))
+    parameters = {f.name: resolved.get(f.name, getattr(recipe, f.name)) for f in fields(recipe) if f.name != "model"}
+    key = {"recipe": f"{type(recipe).__module__}.{type(recipe).__qualname__}", "parameters": parameters,
+           "plant": design_cache.plant_content(believed), "control_period": dt}
+
+    def compute_now():
+        from invpend import design  # python-control: only when the design is not stored
+
+        A, B = linearize(believed, "upright")
+        return compute(design, A, B)
+
+    return design_cache.cached(key, compute_now)
 
 
 def measured_outputs() -> np.ndarray:
@@ -77,8 +110,9 @@ class PolePlacement:
     model: Callable[[Plant], Plant] | None = None
 
     def __call__(self, plant: Plant, dt: float, limit: float) -> StateFeedbackControl:
-        A, B = design_model(plant, self.model)
-        return StateFeedbackControl(design.place(A, B, self.poles, dt=dt if self.digital else None))
+        gain = _designed(self, plant, dt,
+                         lambda design, A, B: design.place(A, B, self.poles, dt=dt if self.digital else None))
+        return StateFeedbackControl(gain)
 
 
 @dataclass(frozen=True)
@@ -91,8 +125,9 @@ class LQR:
     model: Callable[[Plant], Plant] | None = None
 
     def __call__(self, plant: Plant, dt: float, limit: float) -> StateFeedbackControl:
-        A, B = design_model(plant, self.model)
-        return StateFeedbackControl(design.lqr(A, B, np.diag(self.q), self.r, dt=dt if self.digital else None))
+        digital = dt if self.digital else None
+        gain = _designed(self, plant, dt, lambda design, A, B: design.lqr(A, B, np.diag(self.q), self.r, dt=digital))
+        return StateFeedbackControl(gain)
 
 
 @dataclass(frozen=True)
@@ -106,13 +141,14 @@ class Integral:
     model: Callable[[Plant], Plant] | None = None
 
     def __call__(self, plant: Plant, dt: float, limit: float) -> IntegralTracking:
-        A, B = design_model(plant, self.model)
         C = measured_outputs()[:1]
-        if self.poles:
-            gain = design.integral_place(A, B, C, self.poles, dt=dt)
-        else:
-            gain = design.integral_lqr(A, B, C, np.diag(self.q), self.r, dt=dt)
-        return IntegralTracking(gain, dt, limit)
+
+        def compute(design, A, B):
+            if self.poles:
+                return design.integral_place(A, B, C, self.poles, dt=dt)
+            return design.integral_lqr(A, B, C, np.diag(self.q), self.r, dt=dt)
+
+        return IntegralTracking(_designed(self, plant, dt, compute), dt, limit)
 
 
 @dataclass(frozen=True)
@@ -143,8 +179,9 @@ class Observer:
     model: Callable[[Plant], Plant] | None = None
 
     def __call__(self, plant: Plant, dt: float) -> LinearObserver:
-        A, B = design_model(plant, self.model)
-        return LinearObserver(design.observer(A, measured_outputs(), self.poles, B=B, dt=dt))
+        gain = _designed(self, plant, dt,
+                         lambda design, A, B: design.observer(A, measured_outputs(), self.poles, B=B, dt=dt))
+        return LinearObserver(gain)
 
 
 @dataclass(frozen=True)
@@ -163,11 +200,14 @@ class Kalman:
     model: Callable[[Plant], Plant] | None = None
 
     def __call__(self, plant: Plant, dt: float) -> LinearObserver:
-        A, B = design_model(plant, self.model)
         noise = self.measurement_noise(plant) if callable(self.measurement_noise) else self.measurement_noise
         G = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
         Qn = np.diag((np.asarray(self.acceleration_noise) * dt) ** 2)
-        return LinearObserver(design.kalman(A, G, measured_outputs(), Qn, np.diag(noise), B=B, dt=dt))
+
+        def compute(design, A, B):
+            return design.kalman(A, G, measured_outputs(), Qn, np.diag(noise), B=B, dt=dt)
+
+        return LinearObserver(_designed(self, plant, dt, compute, measurement_noise=tuple(noise)))
 
 
 @dataclass(frozen=True)
@@ -186,8 +226,7 @@ class SwingUp:
     accel_fraction: float = 0.5
 
     def __call__(self, plant: Plant, dt: float, limit: float) -> Switching:
-        A, B = design_model(plant)
-        gain = design.lqr(A, B, np.diag(self.q), self.r)
+        gain = _designed(self, plant, dt, lambda design, A, B: design.lqr(A, B, np.diag(self.q), self.r))
         swing = EnergySwingUp(plant, limit, energy_margin=self.energy_margin, accel_fraction=self.accel_fraction)
         rule = LyapunovCatch(gain, limit, level=self.catch_level)
         return Switching({"swing": swing, "balance": WrappedFeedback(gain)}, rule, "swing")
@@ -204,10 +243,9 @@ class SwingUpObserver:
     poles: tuple[complex, ...] = (-40.0, -41.0, -42.0, -43.0)
 
     def __call__(self, plant: Plant, dt: float) -> NonlinearObserver:
-        A, B = design_model(plant)
-        gain = design.observer(A, measured_outputs(), self.poles, B=B, dt=dt)
-        model = plant.with_values({"motor.inductance": 0.0}) if plant.has_current_state else plant
-        return NonlinearObserver(model, gain.L, dt)
+        gain = _designed(self, plant, dt,
+                         lambda design, A, B: design.observer(A, measured_outputs(), self.poles, B=B, dt=dt))
+        return NonlinearObserver(design_plant(plant), gain.L, dt)
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import importlib.util
 import json
 import math
 import os
@@ -30,10 +29,10 @@ from pathlib import Path
 import numpy as np
 
 from invpend.argtypes import Parser, nonneg_int, output_path, positive_float, positive_int
+from invpend.catalogue import load_scenario, scenario_names
 from invpend.errors import Interrupted, InvpendError
 from invpend.metrics import Row, Spec, figures
 from invpend.params import Plant, load_plant
-from invpend.paths import scenarios_dir
 from invpend.sensors import Sensors
 from invpend.sim import Disturbance, RunInterrupted, StopRules, check_length, run as run_loop
 from invpend.trace import Trace
@@ -351,25 +350,6 @@ def print_result(result: Result, out=None) -> None:
     for sentence in result.findings:
         print(f"finding: {sentence}", file=out)
     print(f"verdict: {'PASS' if result.passed else 'FAIL'}", file=out)
-
-
-def scenario_names() -> list[str]:
-    """Names of the scenario scripts in ``scenarios/``."""
-    return sorted(p.stem for p in scenarios_dir().glob("*.py") if not p.stem.startswith("_"))
-
-
-def load_scenario(name: str) -> Scenario:
-    """The ``SCENARIO`` of ``scenarios/<name>.py``."""
-    path = scenarios_dir() / f"{name}.py"
-    if not path.exists():
-        raise InvpendError(f"no scenario named {name!r}; see `invpend list` ({', '.join(scenario_names())})")
-    spec = importlib.util.spec_from_file_location(f"invpend_scenario_{name}", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    scenario = getattr(module, "SCENARIO", None)
-    if not isinstance(scenario, Scenario):
-        raise InvpendError(f"{path}: defines no SCENARIO")
-    return scenario
 
 
 def add_run_options(parser: argparse.ArgumentParser) -> None:
