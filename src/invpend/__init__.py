@@ -20,25 +20,42 @@ import os as _os
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     _os.environ.setdefault(_var, "1")
 
-from invpend.errors import InvpendError
-from invpend.linearize import linearize_mujoco, transition_mujoco
-from invpend.mjcf import build_model, build_spec
-from invpend.model import dynamics, energy, linearize, linearize_discrete, operating_point
-from invpend.params import Plant, PlantError, load_plant, plant_names
+import importlib as _importlib
 
-__all__ = [
-    "InvpendError",
-    "Plant",
-    "PlantError",
-    "build_model",
-    "build_spec",
-    "dynamics",
-    "energy",
-    "linearize",
-    "linearize_discrete",
-    "linearize_mujoco",
-    "load_plant",
-    "operating_point",
-    "plant_names",
-    "transition_mujoco",
-]
+# The public API, imported on first use (PEP 562): `import invpend` — and so the
+# command line's start — does not pay for MuJoCo, SciPy or the solvers it may not need.
+_API = {
+    "InvpendError": "invpend.errors",
+    "Plant": "invpend.params",
+    "PlantError": "invpend.params",
+    "build_model": "invpend.mjcf",
+    "build_spec": "invpend.mjcf",
+    "dynamics": "invpend.model",
+    "energy": "invpend.model",
+    "linearize": "invpend.model",
+    "linearize_discrete": "invpend.model",
+    "linearize_mujoco": "invpend.linearize",
+    "load_plant": "invpend.params",
+    "operating_point": "invpend.model",
+    "plant_names": "invpend.params",
+    "transition_mujoco": "invpend.linearize",
+}
+
+__all__ = sorted(_API) + ["__version__"]
+
+
+def __getattr__(name: str):
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            return version("invpend")
+        except PackageNotFoundError:  # run from a source tree that is not installed
+            return "0+unknown"
+    if name in _API:
+        return getattr(_importlib.import_module(_API[name]), name)
+    raise AttributeError(f"module 'invpend' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return __all__

@@ -79,4 +79,5 @@ class Parser(argparse.ArgumentParser):
     """An ``ArgumentParser`` whose errors are one line on stderr, exit 2 (sub-parsers inherit it)."""
 
     def error(self, message: str):  # noqa: D401 - argparse's hook
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        hint = f" (see {self.prog} --help)" if "the following arguments are required" in message else ""
+        self.exit(2, f"{self.prog}: error: {message}{hint}\n")
