@@ -1,25 +1,50 @@
 """Cost of the 1 kHz closed loop against bare MuJoCo stepping, measured in one process.
 
-Runs a 10 s LQR + observer balance of quanser_ip01 at 1 kHz (10 000 physics
-steps with the controller in the control callback) and the same number of
-bare ``mj_step`` calls, interleaved, and reports the ratio of the best
-times. Two baselines: ``mj_step(m, d)`` called once per step from a Python
-loop (how Python code steps MuJoCo), and one ``mj_step(m, d, nstep)`` call
-(MuJoCo alone, no Python per step).
+A 10 s LQR + observer balance of quanser_ip01 at 1 kHz on quantised, noisy
+sensors (12-bit potentiometer-like ADCs over the track and ±π, one count of
+noise), run through ``invpend.sim.run`` on the compiled path and on the
+Python path, against ONE bare ``mj_step(m, d, 10000)`` call (MuJoCo alone),
+interleaved, best of ``--repeats``. Also: the compiled stepping alone
+(``ClosedLoop.execute``: the loop, its 0.5 s chunks and the trace, without
+building the run), the same with the whole run in one ``mj_step`` call (what
+the chunks cost), and, each in a fresh subprocess, the first compiled run's
+compile time with an empty numba cache and its load time with a warm one.
 
     .venv/bin/python benchmarks/bench_loop.py [--repeats N]
 """
 
 import argparse  # noqa: I001  (invpend before mujoco: it makes BLAS single-threaded before numpy loads, as the CLI does)
+import math
+import os
+import subprocess
+import sys
+import tempfile
 import time
 
-from invpend import build_model, load_plant
+from invpend import build_model, load_plant, sim
 from invpend.recipes import LQR, Observer
-from invpend.sim import run
+from invpend.sensors import Sensors, adc
+from invpend.sim import ClosedLoop, LoopSettings, StopRules, run
 
 import mujoco
 
 STEPS = 10_000
+
+FIRST_RUN = """
+import time
+t0 = time.perf_counter()
+from invpend import compiled
+t1 = time.perf_counter()
+compiled.callback()
+print(time.perf_counter() - t1, t1 - t0)
+"""
+
+
+def first_run(cache_dir: str) -> float:
+    """Seconds to get the compiled callback in a fresh process (numba's import included) with this cache."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
+    out = subprocess.run([sys.executable, "-c", FIRST_RUN], env=env, capture_output=True, text=True, check=True)
+    return float(out.stdout.split()[0])
 
 
 def main() -> None:
@@ -30,37 +55,57 @@ def main() -> None:
     plant = load_plant("quanser_ip01")
     controller = LQR(r=0.1)(plant, 1e-3, plant.input_limit)
     observer = Observer((-20, -21, -22, -23))(plant, 1e-3)  # designed once; run() resets it
+    half = plant.cart.travel / 2
+    sensors = Sensors(position=adc(12, -half, half, noise_std=2 * half / 4096),
+                      angle=adc(12, -math.pi, math.pi, noise_std=2 * math.pi / 4096))
     model = build_model(plant)
     data = mujoco.MjData(model)
+    settings = LoopSettings.checked(plant, duration=STEPS * 1e-3, control_period=1e-3, timestep=None,
+                                    input_limit=None, delay=0.0, disturbances=(), stop=StopRules())
+    x0 = [0, 0.05, 0, 0]
 
-    def closed_loop():
-        trace = run(plant, controller, x0=[0, 0.05, 0, 0], duration=STEPS * 1e-3, estimator=observer)
+    def closed_loop(compiled):
+        trace = run(plant, controller, x0=x0, duration=STEPS * 1e-3, estimator=observer, sensors=sensors,
+                    compiled=compiled)
         assert trace.completed and len(trace) == STEPS + 1
 
-    def bare_loop():
-        mujoco.mj_resetData(model, data)
-        data.qpos[model.joint("hinge").qposadr[0]] = 0.05
-        for _ in range(STEPS):
-            mujoco.mj_step(model, data)
+    def stepping(poll):
+        loop = ClosedLoop(plant, controller, observer, sensors, None, settings, x0=x0, seed=0)
+        sim.POLL_SECONDS = poll
+        start = time.perf_counter()
+        loop.execute()
+        elapsed = time.perf_counter() - start
+        sim.POLL_SECONDS = 0.5
+        assert loop.path == "compiled"
+        return elapsed
 
     def bare_nstep():
         mujoco.mj_resetData(model, data)
         data.qpos[model.joint("hinge").qposadr[0]] = 0.05
         mujoco.mj_step(model, data, STEPS)
 
-    cases = {"closed loop (LQR + observer)": closed_loop, "bare mj_step loop": bare_loop, "bare mj_step(nstep)": bare_nstep}
+    closed_loop(True)  # compile (or load) the callback first: its cost is measured apart, below
+    cases = {"compiled run()": lambda: closed_loop(True), "Python run()": lambda: closed_loop(False),
+             "compiled stepping (execute)": lambda: stepping(0.5), "  the same, one mj_step call": lambda: stepping(1e9),
+             "bare mj_step(m, d, 10000)": bare_nstep}
     best = dict.fromkeys(cases, float("inf"))
     for _ in range(args.repeats):  # interleaved, so load on the machine hits all alike
         for name, fn in cases.items():
             start = time.perf_counter()
-            fn()
-            best[name] = min(best[name], time.perf_counter() - start)
+            inner = fn()
+            best[name] = min(best[name], inner if inner is not None else time.perf_counter() - start)
 
+    bare = best["bare mj_step(m, d, 10000)"]
     for name, seconds in best.items():
-        print(f"{name:<30} {seconds * 1e3:8.2f} ms   {seconds / STEPS * 1e6:6.2f} µs/step")
-    closed = best["closed loop (LQR + observer)"]
-    print(f"ratio to the bare mj_step loop:    {closed / best['bare mj_step loop']:.2f}x  (target <= 3x)")
-    print(f"ratio to one mj_step(nstep) call:  {closed / best['bare mj_step(nstep)']:.2f}x")
+        print(f"{name:<32} {seconds * 1e3:8.2f} ms   {seconds / STEPS * 1e6:6.2f} µs/step   {seconds / bare:5.2f}x bare")
+    print(f"compiled run() against one mj_step(nstep) call: {best['compiled run()'] / bare:.2f}x (target <= 1.1x); "
+          f"Python run(): {best['Python run()'] / bare:.2f}x")
+    print(f"0.5 s chunks against one call: {best['compiled stepping (execute)'] / best['  the same, one mj_step call']:.3f}x")
+    with tempfile.TemporaryDirectory() as empty:
+        cold = first_run(empty)
+        warm = first_run(empty)
+    print(f"first compiled run of a process: compile {cold:.2f} s with an empty cache, load {warm:.2f} s with a warm one "
+          "(numba's import and target set-up included)")
 
 
 if __name__ == "__main__":

@@ -17,7 +17,8 @@ from pathlib import Path
 from invpend.metrics import Spec
 from invpend.record import Recorder
 from invpend.recipes import LQR, Observer
-from invpend.scenario import Scenario, run
+from invpend.runner import run_scenario
+from invpend.scenario import Scenario
 from invpend.sensors import Sensors, adc
 
 SCENARIO = Scenario(
@@ -41,13 +42,13 @@ def main() -> None:
     paths = []
 
     def plain():
-        assert run(scenario=SCENARIO).passed
+        assert run_scenario(scenario=SCENARIO).passed
 
     def recorded():
         path = folder / f"run{len(paths)}.rrd"
         paths.append(path)
         with Recorder(path) as recorder:
-            assert run(scenario=SCENARIO, recorders=lambda label: recorder).passed
+            assert run_scenario(scenario=SCENARIO, recorders=lambda label: recorder).passed
 
     best = {"without recording": float("inf"), "with --rrd": float("inf")}
     for _ in range(args.repeats):

@@ -14,7 +14,8 @@ from dataclasses import replace
 
 from invpend.params import Plant
 from invpend.recipes import SwingUpObserver
-from invpend.scenario import load_scenario, main
+from invpend.catalogue import load_scenario
+from invpend.scenario import main
 from invpend.sensors import Sensors, adc, encoder
 
 

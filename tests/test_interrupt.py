@@ -133,7 +133,8 @@ def test_interrupting_one_variant_keeps_every_recording_begun(tmp_path, capsys, 
 
 
 def test_a_scenario_script_reports_an_interruption_the_same_way(tmp_path, capsys, monkeypatch):
-    from invpend.scenario import load_scenario, main as script_main
+    from invpend.catalogue import load_scenario
+    from invpend.scenario import main as script_main
 
     monkeypatch.setattr(record, "_send_batch", sigint_at(record._send_batch, 2))
     path = tmp_path / "pp.rrd"

@@ -193,7 +193,8 @@ def test_swingup_recording_shows_modes_and_energy(tmp_path):
     """The mode switches are events; the pendulum energy is a series (−2·m·g·l hanging, 0 upright)."""
     from dataclasses import replace
 
-    from invpend.scenario import load_scenario, run as run_scenario
+    from invpend.catalogue import load_scenario
+    from invpend.runner import run_scenario
 
     scenario = load_scenario("swingup")
     scenario = replace(scenario, duration=5.0, checks=replace(scenario.checks, campaign=0))

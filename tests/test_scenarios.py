@@ -9,7 +9,8 @@ import pytest
 
 from conftest import GOOD_PLANT
 from invpend.cli import main
-from invpend.scenario import load_scenario, run, scenario_names
+from invpend.catalogue import load_scenario, scenario_names
+from invpend.runner import run_scenario
 
 CATALOGUE = {
     "open_loop_step", "open_loop_tilt", "pole_placement_slow", "pole_placement", "pole_placement_rig", "observer",
@@ -25,7 +26,7 @@ def test_the_catalogue_is_complete():
 @pytest.fixture(scope="module")
 def results():
     """Each scenario run once, at full length (the whole catalogue takes a few seconds)."""
-    return {name: run(scenario=load_scenario(name)) for name in sorted(CATALOGUE)}
+    return {name: run_scenario(scenario=load_scenario(name)) for name in sorted(CATALOGUE)}
 
 
 def rows(result):
@@ -144,9 +145,9 @@ def test_swingup_on_the_other_shipped_plants():
     from invpend import load_plant
 
     scenario = replace(load_scenario("swingup"), checks=replace(load_scenario("swingup").checks, campaign=5, required=5))
-    lasi = run(scenario=scenario, plant=load_plant("usp_lasi"))
+    lasi = run_scenario(scenario=scenario, plant=load_plant("usp_lasi"))
     assert lasi.passed
-    ifam = run(scenario=scenario, plant=load_plant("ifam_lqr"))
+    ifam = run_scenario(scenario=scenario, plant=load_plant("ifam_lqr"))
     assert not ifam.passed
     assert "track budget" in ifam.findings[0] and "of the 0.88 J it needs" in ifam.findings[0]
 
@@ -188,7 +189,7 @@ def test_variants_record_one_file_each(tmp_path, capsys):
 
 def test_shortened_runs_still_judge(tmp_path):
     """--duration applies to every variant."""
-    result = run(scenario=replace(load_scenario("lqr_balance"), duration=1.0))
+    result = run_scenario(scenario=replace(load_scenario("lqr_balance"), duration=1.0))
     assert [len(r.trace) for r in result.runs[:3]] == [1001] * 3
 
 

@@ -34,11 +34,11 @@ _API = {
     "energy": "invpend.model",
     "linearize": "invpend.model",
     "linearize_discrete": "invpend.model",
-    "linearize_mujoco": "invpend.linearize",
+    "linearize_mujoco": "invpend.mujoco_linearize",
     "load_plant": "invpend.params",
     "operating_point": "invpend.model",
     "plant_names": "invpend.params",
-    "transition_mujoco": "invpend.linearize",
+    "transition_mujoco": "invpend.mujoco_linearize",
 }
 
 __all__ = sorted(_API) + ["__version__"]

@@ -18,7 +18,7 @@ from invpend.controllers import Switching
 from invpend.metrics import Row, ratio, recovery, rms
 from invpend.model import dynamics, linearize, operating_point, wrap
 from invpend.params import Plant
-from invpend.scenario import simulate
+from invpend.runner import simulate
 from invpend.model import pendulum_energy
 
 __all__ = ["EstimatorComparison", "EstimationError", "OpenLoopChecks", "Recovery", "TrackingSteps", "run_named"]

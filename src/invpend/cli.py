@@ -363,9 +363,173 @@ def _cmd_sweep(args) -> int:
 
 def _cmd_run(args) -> int:
     from invpend.catalogue import load_scenario
-    from invpend.scenario import run_from_args
 
     return run_from_args(load_scenario(args.name), args)
+
+
+def add_run_options(parser: argparse.ArgumentParser) -> None:
+    """The options every scenario takes, from the command line or its script."""
+    from invpend.argtypes import nonneg_int, output_path, positive_float, positive_int
+
+    parser.add_argument("--plant", help="run on this plant (shipped name or path to a .toml)")
+    parser.add_argument("--duration", type=positive_float,
+                        help="simulated time [s], a whole number of control periods (for every variant)")
+    parser.add_argument("--seed", type=nonneg_int, help="seed of the sensor noise (a whole number >= 0)")
+    parser.add_argument("--json", metavar="PATH", type=output_path,
+                        help="also write the verdict as JSON ('-' for stdout)")
+    parser.add_argument("--rrd", metavar="PATH", type=output_path,
+                        help="record the run to a Rerun .rrd file (one file per variant: PATH-LABEL.rrd)")
+    parser.add_argument("--force", action="store_true", help="overwrite an existing --rrd or --json file")
+    parser.add_argument("--rrd-every", type=positive_int, default=1, metavar="N",
+                        help="record every N-th sample (thinning)")
+
+
+def _rrd_path(path: str, label: str, single: bool):
+    from pathlib import Path
+
+    p = Path(path)
+    if single or not label:
+        return p
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
+    return p.with_name(f"{p.stem}-{safe}{p.suffix or '.rrd'}")
+
+
+def check_output(option: str, path, *, overwrite: bool = True):
+    """Refuse an output file that cannot be written, before anything runs (one line naming option and path).
+
+    A file that does not exist yet is created and removed again, the only
+    test that holds whoever runs it (root writes into a 0o500 folder); an
+    existing one is opened for appending, which changes nothing.
+    """
+    from pathlib import Path
+
+    p = Path(path)
+    where = f"{option} {path}"
+    try:
+        if p.is_dir():
+            raise InvpendError(f"{where}: is a folder, not a file")
+        if p.exists() and not overwrite:
+            raise InvpendError(f"{where}: exists; refusing to overwrite it (use --force)")
+        above = next((a for a in (p.parent, *p.parent.parents) if a.exists()), None)
+        if above is not None and not above.is_dir():
+            raise InvpendError(f"{where}: {above} is a file, not a folder")
+        if not p.parent.is_dir():
+            raise InvpendError(f"{where}: folder {p.parent} does not exist")
+        existed = p.exists()
+        with open(p, "ab"):
+            pass
+        if not existed:
+            p.unlink()
+    except OSError as exc:
+        raise InvpendError(f"{where}: cannot be written ({exc.strerror or exc})") from None
+    return p
+
+
+def _interrupted(exc: BaseException, recorders: dict) -> Interrupted:
+    """One line for a Ctrl-C: the simulated time reached and the recordings kept.
+
+    The time is the run's (RunInterrupted) or, stopped outside the loop, the
+    last one recorded; without either the line says only "interrupted".
+    """
+    from invpend.sim import RunInterrupted
+
+    created = [(label, r) for label, r in recorders.items() if r.created]
+    where = "interrupted"
+    if isinstance(exc, RunInterrupted) or created:
+        label, t = (exc.label, exc.t) if isinstance(exc, RunInterrupted) else (created[-1][0], created[-1][1].t_end)
+        where += f" at t = {t:.3f} s" + (f" of variant {label!r}" if label else "")
+    for what, paths in (("kept", [str(r.path) for _, r in created if r.interrupted]),
+                        ("complete", [str(r.path) for _, r in created if not r.interrupted])):
+        if paths:  # kept: cut short, ending with an "interrupted" event; complete: closed before the Ctrl-C
+            where += f"; recording{'s' if len(paths) > 1 else ''} {what}: {', '.join(paths)}"
+    return Interrupted(where)
+
+
+def run_from_args(scenario, args) -> int:
+    """Run with command-line overrides, print the verdict; 0 pass, 1 fail.
+
+    Every option is checked before anything runs (a refusal loses nothing);
+    Ctrl-C raises :class:`~invpend.errors.Interrupted` once the recordings
+    are closed, naming them.
+    """
+    from contextlib import ExitStack
+    from dataclasses import replace
+    from pathlib import Path
+
+    from invpend.reports import print_result
+    from invpend.runner import run_scenario
+    from invpend.scenario import Variant
+    from invpend.sim import check_length
+
+    changes = {}
+    if args.duration is not None:
+        changes["duration"] = args.duration
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    scenario = replace(scenario, **changes)
+    labels = [v.label for v in scenario.variants] or [""]
+    if args.duration is not None:
+        for v in scenario.variants or (Variant(""),):
+            sc = replace(scenario, **dict(v.changes))
+            try:
+                check_length(sc.duration, sc.control_period)
+            except InvpendError as exc:  # its messages begin with "duration"
+                raise InvpendError(f"--{exc}" + (f" (variant {v.label!r})" if v.label else "")) from None
+    if args.json and args.json != "-":
+        check_output("--json", args.json, overwrite=args.force)
+    rrd_paths = {}
+    if args.rrd:
+        rrd_paths = {label: check_output("--rrd", _rrd_path(args.rrd, label, len(labels) == 1), overwrite=args.force)
+                     for label in labels}
+    plant = load_plant(args.plant) if args.plant else None
+    made = {}
+    try:
+        with ExitStack() as stack:
+            recorders = None
+            if args.rrd:
+                from invpend.record import Recorder  # rerun is imported only when recording
+
+                made = {label: Recorder(path, overwrite=args.force, every=args.rrd_every)
+                        for label, path in rrd_paths.items()}
+
+                def recorders(label):
+                    return stack.enter_context(made[label])
+
+            result = run_scenario(scenario=scenario, plant=plant, recorders=recorders)
+        if args.json == "-":
+            print(json.dumps(result.to_json(), indent=2))
+        else:
+            print_result(result)
+            if args.json:
+                try:
+                    Path(args.json).write_text(json.dumps(result.to_json(), indent=2) + "\n", encoding="utf-8")
+                except OSError as exc:  # checked before the run; the disk may still be full
+                    raise InvpendError(f"--json {args.json}: cannot be written ({exc.strerror or exc})") from None
+    except (KeyboardInterrupt, Interrupted) as exc:
+        raise _interrupted(exc, made) from None
+    return 0 if result.passed else 1
+
+
+def scenario_script(scenario, argv: list[str] | None = None) -> int:
+    """A scenario script's command line (``python scenarios/NAME.py [options]``): the options of ``invpend run``.
+
+    Returns the exit code: 0 pass, 1 fail, 2 bad input (one line), 130 interrupted (one line).
+    """
+    parser = Parser(prog=f"{scenario.name}.py", description=scenario.summary,
+                    epilog="Exit codes: 0 pass, 1 fail, 2 bad input, 130 interrupted (Ctrl-C).")
+    add_run_options(parser)
+    args = parser.parse_args(argv)
+    try:
+        return run_from_args(scenario, args)
+    except InvpendError as exc:
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 2
+    except Interrupted as exc:
+        print(f"{parser.prog}: {exc}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print(f"{parser.prog}: interrupted", file=sys.stderr)
+        return 130
 
 
 def _cmd_list(args) -> int:
@@ -456,8 +620,6 @@ class _Subcommand(Parser):
 
 
 def _run_options(parser: argparse.ArgumentParser) -> None:
-    from invpend.scenario import add_run_options
-
     add_run_options(parser)
 
 

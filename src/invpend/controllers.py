@@ -11,6 +11,7 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
+from invpend.compiled import LinearProgram
 from invpend.gains import IntegralFeedback, StateFeedback, poles_text
 from invpend.interfaces import Affine, Controller
 
@@ -38,6 +39,10 @@ class OpenLoop(Controller):
 
     def reset(self) -> None:
         """No internal state."""
+
+    def program(self) -> LinearProgram:
+        """``kind="constant"``: ``u = c`` [V]."""
+        return LinearProgram("constant", c=self.u)
 
     def step(self, t: float, x, r: float) -> float:
         return self.u
@@ -85,6 +90,10 @@ class StateFeedbackControl(Controller):
     def describe(self) -> list[str]:
         return describe_gain(self.gain)
 
+    def program(self) -> LinearProgram:
+        """``kind="feedback"``: ``u = c + k0·r − K·x`` (see :meth:`affine`)."""
+        return LinearProgram("feedback", c=self._c, k0=self._k0, K=self._K)
+
     def reset(self) -> None:
         """No internal state; rebuilds the step function."""
         self.step = self._stepper()
@@ -131,6 +140,11 @@ class IntegralTracking(Controller):
 
     def describe(self) -> list[str]:
         return describe_gain(self.gain)
+
+    def program(self) -> LinearProgram:
+        """``kind="integral"``: u0 (as ``c``), K, ki, the output row C, x0, dt [s] and the anti-windup limit [V]."""
+        return LinearProgram("integral", c=self._u0, K=self._K, ki=self._ki, C=self._c, x0=self._x0, dt=self._dt,
+                             limit=self._limit)
 
     def step(self, t: float, x, r: float) -> float:
         x = np.asarray(x[: self._K.size])

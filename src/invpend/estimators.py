@@ -11,11 +11,27 @@ import math
 
 import numpy as np
 
+from invpend.compiled import LinearProgram
 from invpend.gains import EstimatorGain, poles_text
-from invpend.interfaces import Controller, Estimator, FusedStep
+from invpend.interfaces import Affine, Controller, Estimator, FusedStep
 from invpend.model import dynamics, wrap
 
-__all__ = ["DirtyDerivative", "LinearObserver", "NonlinearObserver"]
+__all__ = ["DirtyDerivative", "LinearObserver", "NonlinearObserver", "fold_feedback"]
+
+
+def fold_feedback(M: np.ndarray, x0: np.ndarray, affine: Affine) -> tuple[float, float, np.ndarray, np.ndarray]:
+    """A state feedback ``u = c + k0·r − K·x̂`` folded into an observer's product ``x̂ − x0 = M·z``.
+
+    Returns ``(c_dev, k0, K, M_ext)``: K padded with zeros (or cut) to the
+    observer's n states, ``c_dev = c − K·x0`` [V] so that ``u = c_dev + k0·r −
+    K·(x̂ − x0)``, and ``M_ext = [M; K·M]``, whose last row gives K·(x̂ − x0)
+    in the same product. Used by :meth:`LinearObserver.fuse` and by the
+    compiled loop (:mod:`invpend.compiled`), so both fold the same numbers.
+    """
+    c, k0, K = affine
+    n = M.shape[0]
+    K = np.concatenate([np.ravel(K), np.zeros(max(0, n - np.size(K)))])[:n]
+    return c - float(K @ x0), k0, K, np.vstack([M, K @ M])
 
 
 class DirtyDerivative(Estimator):
@@ -43,6 +59,10 @@ class DirtyDerivative(Estimator):
 
     def describe(self) -> list[str]:
         return [f"velocities by s/({self.tau:g}·s + 1)"]
+
+    def program(self) -> LinearProgram:
+        """``kind="derivative"``: tau, dt [s], ``decay = e^(−dt/τ)`` and the estimate's length n."""
+        return LinearProgram("derivative", tau=self.tau, dt=self.dt, decay=self._a, n=self._out.size)
 
     def step(self, y, u_prev: float) -> np.ndarray:
         y0, y1 = y[0], y[1]
@@ -97,6 +117,12 @@ class LinearObserver(Estimator):
     def describe(self) -> list[str]:
         return [f"estimator poles (s-plane): {poles_text(self.design.poles, self.design.dt)}"]
 
+    def program(self) -> LinearProgram:
+        """``kind="observer"``: the folded ``M``, ``L``, ``C``, the operating point ``x0``, ``u0``,
+        ``y0 = C·x0`` and the first prediction ``initial`` (see :class:`~invpend.compiled.LinearProgram`)."""
+        return LinearProgram("observer", M=self._M, L=self.design.L, C=self.design.C, x0=self._x0, u0=self._u0,
+                             y0=self._y0, initial=self._initial)
+
     def fuse(self, controller: Controller) -> FusedStep | None:
         """One step function for this estimator followed by ``controller``, when it is a linear state feedback.
 
@@ -110,10 +136,7 @@ class LinearObserver(Estimator):
         affine = controller.affine()
         if affine is None:
             return None
-        c, k0, K = affine
-        K = np.concatenate([np.ravel(K), np.zeros(max(0, self._n - np.size(K)))])[: self._n]
-        c_dev = c - float(K @ self._x0)  # u in terms of the deviation x̂ − x0
-        return self._stepper(feedback=(c_dev, k0, K))
+        return self._stepper(feedback=fold_feedback(self._M, self._x0, affine))
 
     def _stepper(self, feedback=None):
         # A closure over locals: this runs at 1 kHz, and attribute look-ups on
@@ -121,8 +144,7 @@ class LinearObserver(Estimator):
         n, M, L, C = self._n, self._M, self.design.L, self.design.C
         rows = n if feedback is None else n + 1
         if feedback is not None:
-            c_dev, k0, K = feedback
-            M = np.vstack([M, K @ M])
+            c_dev, k0, K, M = feedback
         x0, u0, y00, y01 = self._x0, self._u0, *self._y0
         offset = self._offset
         # Two buffers [x̂ − x0; u − u0; y − y0], swapped each sample: the product

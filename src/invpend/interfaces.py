@@ -52,7 +52,21 @@ class LinearPiece(Protocol):
     """A runtime piece that can hand its per-sample arithmetic to the compiled loop as matrices."""
 
     def program(self) -> Any | None:
-        """Its matrices for the compiled loop (:mod:`invpend.compiled`), or None if it has none."""
+        """Its per-sample arithmetic for the compiled loop, or None (the default) when it has none.
+
+        Returns a frozen :class:`invpend.compiled.LinearProgram`: a ``kind``
+        (``"constant"``, ``"feedback"`` or ``"integral"`` for a controller,
+        ``"derivative"`` or ``"observer"`` for an estimator) and the small
+        read-only arrays and numbers that kind's arithmetic uses (gains,
+        operating point, period, anti-windup limit, observer matrices, first
+        prediction; see that class), in the units of the piece. It holds no
+        state: the compiled loop starts integrators, filters and estimates
+        afresh, as ``reset()`` does. A piece returning None (the default:
+        swing-up, the nonlinear observer, mode switching, user-written
+        controllers) runs on the Python path, as does every piece of a loop
+        that has one such piece. The same piece must compute the same thing
+        on both paths: ``step`` and the program are two spellings of it.
+        """
         return None
 
 

@@ -164,7 +164,7 @@ def linearize_discrete(plant: Plant, timestep: float, about: str = "upright") ->
     This is not a zero-order-hold discretisation (``c2d``): it is the
     one-step map of MuJoCo's integrator applied to the analytic model, so
     it can be held against ``mjd_transitionFD`` (see
-    :func:`invpend.linearize.transition_mujoco`). With step :math:`h`, mass
+    :func:`invpend.mujoco_linearize.transition_mujoco`). With step :math:`h`, mass
     matrix :math:`M_0`, stiffness :math:`K`, velocity damping :math:`D`:
 
     1. current (inductance only), integrated exactly over the step with

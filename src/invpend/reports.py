@@ -6,7 +6,19 @@ a report shows — the numbers come from the module that owns them.
 
 from __future__ import annotations
 
-__all__ = ["sweep_summary_lines"]
+import math
+import sys
+from typing import TYPE_CHECKING
+
+from invpend.metrics import Row
+from invpend.trace import Trace
+
+if TYPE_CHECKING:
+    from invpend.params import Plant
+    from invpend.runner import ScenarioResult
+    from invpend.scenario import Scenario
+
+__all__ = ["about_markdown", "format_limit", "format_value", "print_result", "sweep_summary_lines", "verdict_markdown"]
 
 
 def sweep_summary_lines(name: str, nominal, s: dict, stopped: bool, planned: int) -> list[str]:
@@ -34,3 +46,77 @@ def sweep_summary_lines(name: str, nominal, s: dict, stopped: bool, planned: int
         lines.append(f"worst sample #{w['index']}: {params}; "
                      f"{'passed' if w['passed'] else 'failed'}{': ' + w['stop_reason'] if w['stop_reason'] else ''}")
     return lines
+
+
+def format_value(row: Row) -> str:
+    if row.name.endswith("completed"):
+        return "yes" if row.value == 1.0 else "no"
+    if math.isnan(row.value):
+        return "n/a"  # not measurable (a run too short for the figure)
+    if math.isinf(row.value):
+        return "never" if row.unit == "s" else f"{row.value}"
+    return f"{row.value:.4g} {row.unit}".strip()
+
+
+def format_limit(row: Row) -> str:
+    if row.limit is None:
+        return ""
+    if row.name.endswith("completed"):
+        return "yes"
+    return f"{'≥' if row.at_least else '≤'} {row.limit:g} {row.unit}".strip()
+
+
+def about_markdown(sc: Scenario, plant: Plant, limit: float, design: list[str], label: str = "") -> str:
+    """What ran: the scenario, the plant file, the loop and the design."""
+    title = f"{sc.name} — {label}" if label else sc.name
+    lines = [f"# {title}", "", sc.summary, "",
+             f"- plant: {plant.name}" + (f" (`{plant.path}`)" if plant.path else ""),
+             f"- run: {sc.duration:g} s at {1 / sc.control_period:g} Hz, |u| ≤ {limit:g}, seed {sc.seed}"]
+    if design:
+        lines += ["", "## design", ""] + [f"- {line}" for line in design]
+    return "\n".join(lines)
+
+
+def verdict_markdown(rows: list[Row], trace: Trace) -> str:
+    """A run's rows as a markdown table, for its recording's summary."""
+    lines = []
+    if trace.stop_reason:
+        lines += [f"**stopped early** at t = {trace.t[-1]:.3f} s: {trace.stop_reason}", ""]
+    lines += ["## metrics", "", "| metric | value | limit | result |", "|---|---|---|---|"]
+    for row in rows:
+        verdict = "info" if row.limit is None else ("pass" if row.passed else "FAIL")
+        lines.append(f"| {row.name} | {format_value(row)} | {format_limit(row)} | {verdict} |")
+    return "\n".join(lines)
+
+
+def print_result(result: ScenarioResult, out=None) -> None:
+    """The design, the verdict table and the findings, as the command line prints them."""
+    out = sys.stdout if out is None else out
+    sc = result.scenario
+    first = result.runs[0]
+    print(f"{sc.name}: {sc.summary}", file=out)
+    where = f" [{result.plant.path}]" if result.plant.path else ""
+    print(f"plant: {result.plant.name}{where}; {sc.duration:g} s at {1 / first.scenario.control_period:g} Hz, "
+          f"|u| ≤ {first.trace.input_limit:g} {'V' if result.plant.motor else ''}".rstrip(), file=out)
+    same_design = all(r.design == first.design for r in result.runs)
+    for i, r in enumerate(result.runs):
+        prefix = f"  [{r.label}] " if r.label and not same_design else "  "
+        for line in r.design if (i == 0 or not same_design) else ():
+            print(f"{prefix}{line}", file=out)
+        prefix = f"  [{r.label}] " if r.label else "  "
+        if r.trace.stop_reason:
+            print(f"{prefix}stopped early at t = {r.trace.t[-1]:.3f} s: {r.trace.stop_reason}", file=out)
+    for line in result.report:
+        print(line, file=out)
+    width = max(24, *(len(r.name) + 2 for r in result.rows))
+    print(f"{'metric':<{width}}{'value':>12}  {'limit':>12}  result", file=out)
+    for row in result.rows:
+        verdict = "info" if row.limit is None else ("pass" if row.passed else "FAIL")
+        if row.name in sc.expect_fail:
+            verdict += " (expected)" if not row.passed else " (was expected to fail)"
+        print(f"{row.name:<{width}}{format_value(row):>12}  {format_limit(row):>12}  {verdict}", file=out)
+    if sc.expect_fail:
+        print(f"this scenario reproduces a failure: {', '.join(sc.expect_fail)} must fail", file=out)
+    for sentence in result.findings:
+        print(f"finding: {sentence}", file=out)
+    print(f"verdict: {'PASS' if result.passed else 'FAIL'}", file=out)

@@ -73,23 +73,36 @@ class Sensors:
     def start(self, rng: np.random.Generator, samples: int) -> Readout:
         """A readout for one run of ``samples`` samples, its noise drawn from ``rng``."""
         std = (self.position.noise_std, self.angle.noise_std)
-        if any(std):
-            noise = rng.standard_normal((samples, 2)) * std
-            return Readout(self, noise[:, 0].tolist(), noise[:, 1].tolist())
-        return Readout(self, [0.0] * samples, [0.0] * samples)
+        noise = rng.standard_normal((samples, 2)) * std if any(std) else np.zeros((samples, 2))
+        return Readout(self, noise)
 
 
 class Readout:
-    """The sensors during one run: the noise of every sample is drawn up front."""
+    """The sensors during one run: the noise of every sample is drawn up front.
 
-    def __init__(self, sensors: Sensors, noise_x: list[float], noise_theta: list[float]):
+    Attributes:
+        channels: the position and angle channels.
+        noise: the noise of every sample, (samples, 2) [m, rad], read-only
+            (the compiled loop reads it from here).
+        ideal: True when the readings are the true values (the loop then skips :meth:`measure`).
+    """
+
+    def __init__(self, sensors: Sensors, noise: np.ndarray):
         self._position, self._angle = sensors.position, sensors.angle
-        self._noise_x, self._noise_theta = noise_x, noise_theta
+        self.channels = (sensors.position, sensors.angle)
+        self.noise = np.ascontiguousarray(noise, dtype=float)
+        self.noise.flags.writeable = False
         self.ideal = sensors.position == Channel() and sensors.angle == Channel()
-        """True when the readings are the true values (the loop then skips :meth:`measure`)."""
 
     def measure(self, k: int, x: float, theta: float, out: list) -> list:
         """Sample ``k``'s reading of the true cart position and angle, into ``out``."""
+        # The first call makes the noise Python floats (fast to index at 1 kHz) and puts the
+        # plain reader in its place; a run on the compiled loop never needs them.
+        self._noise_x, self._noise_theta = self.noise[:, 0].tolist(), self.noise[:, 1].tolist()
+        self.measure = self._measure
+        return self._measure(k, x, theta, out)
+
+    def _measure(self, k: int, x: float, theta: float, out: list) -> list:
         out[0] = self._position.read(x, self._noise_x[k])
         out[1] = self._angle.read(theta, self._noise_theta[k])
         return out

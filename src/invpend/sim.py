@@ -15,6 +15,18 @@ raises (the exception then reaches the caller). A run stops early, with a
 reason, on a non-finite state, a fallen pendulum or an end stop. Ctrl-C
 ends it too: :class:`RunInterrupted` carries the samples taken so far (and
 the recorder, if any, has them, with an "interrupted" event last).
+
+Two paths, one trace. When the controller and the estimator are linear
+pieces (their ``program()`` gives a :class:`~invpend.compiled.LinearProgram`),
+the per-step work runs in one compiled C callback (:mod:`invpend.compiled`,
+numba), which stops through memory read between ``mj_step`` chunks;
+otherwise, or with ``run(..., compiled=False)`` or ``INVPEND_PYTHON_LOOP=1``
+in the environment, it runs in Python (:meth:`ClosedLoop.sample`,
+:meth:`ClosedLoop.physics_step`). Both give the same trace. By default
+(``compiled=None``) the compiled path is taken when it pays: when numba is
+loaded already (a sweep, a second run) or the run is long
+(:data:`COMPILE_PAYS_STEPS`); loading numba costs about 0.3–0.5 s, which a
+short single run would not win back.
 """
 
 from __future__ import annotations
@@ -23,6 +35,8 @@ import contextlib
 import functools
 import math
 import os
+import sys
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -30,16 +44,37 @@ import mujoco
 import numpy as np
 
 from invpend.errors import Interrupted, InvpendError
-from invpend.mjcf import build_model
+from invpend.interfaces import Controller, Estimator, Sink
+from invpend.mjcf import build_model, build_spec
 from invpend.model import wrap
 from invpend.params import Plant
-from invpend.interfaces import Controller, Estimator, Sink
 from invpend.sensors import Readout, Sensors
 from invpend.state import StateMap
 from invpend.trace import INTERRUPTED, Trace, assemble
 
-__all__ = ["ClosedLoop", "Disturbance", "LoopSettings", "RunInterrupted", "StopRules", "check_length",
-           "control_callback", "rollout", "run", "steps_in"]
+POLL_SECONDS = 0.5
+"""Longest ``mj_step`` call on the compiled path [s of simulated time]: how soon a stop or Ctrl-C is seen."""
+
+__all__ = [
+    "PYTHON_LOOP",
+    "ClosedLoop",
+    "Disturbance",
+    "LoopSettings",
+    "RunInterrupted",
+    "StopRules",
+    "check_length",
+    "control_callback",
+    "rollout",
+    "run",
+    "steps_in",
+]
+
+PYTHON_LOOP = "INVPEND_PYTHON_LOOP"
+
+COMPILE_PAYS_STEPS = 150_000
+"""Physics steps from which a run takes the compiled path by default even when numba is not loaded yet:
+the Python path costs about 3 µs per step more, numba's import and cached code about 0.4 s once."""
+"""Environment variable: set to 1 to run every closed loop on the Python path (to debug a controller)."""
 
 
 def _finite(name: str, value, unit: str, *, positive: bool = True) -> float:
@@ -140,8 +175,37 @@ class StopRules:
 
 @functools.lru_cache(maxsize=16)
 def _compiled(plant: Plant, timestep: float) -> mujoco.MjModel:
-    """The plant's model, compiled once per (plant, timestep): runs only read it."""
-    return build_model(plant, timestep=timestep)
+    """The plant's model, compiled once per (plant, timestep): runs only read it.
+
+    One ``userdata`` slot per mjData: the compiled callback finds its run there (:mod:`invpend.compiled`).
+    """
+    spec = build_spec(plant, timestep)
+    spec.nuserdata = 1
+    return spec.compile()
+
+
+NAN_STATE = "diverged: the state is not finite"
+
+
+def _nan_command(u: float) -> str:
+    return f"diverged: the controller returned a non-finite command ({u})"
+
+
+def _end_stop(x: float, half: float) -> str:
+    return f"hit the end stop at x = {x:+.3f} m (track ±{half:.3f} m)"
+
+
+def _fell(theta: float, fall: float) -> str:
+    return f"pendulum fell: |θ| = {abs(wrap(theta)):.2f} rad > {fall:.2f} rad"
+
+
+def _chunks(total: int, send_every: int, poll_every: int):
+    """``(steps, send)`` for each ``mj_step`` call: at most ``poll_every`` steps, the sink fed every ``send_every``."""
+    done = 0
+    while done < total:
+        end = min(total, (done // poll_every + 1) * poll_every, (done // send_every + 1) * send_every)
+        yield end - done, end % send_every == 0 and end < total
+        done = end
 
 
 class _Stop(Exception):
@@ -274,10 +338,17 @@ class ClosedLoop:
     (disturbances, a sample every ``sub`` steps, the delay line);
     :meth:`snapshot` is the trace so far; :meth:`execute` steps MuJoCo with
     the callback installed and feeds the sink. Built by :func:`run`.
+
+    With ``compiled`` (and neither ``INVPEND_PYTHON_LOOP=1`` nor a piece
+    without a program), :meth:`execute` installs the compiled callback of
+    :mod:`invpend.compiled` instead, which does the work of :meth:`sample` and
+    :meth:`physics_step` into the same buffers. Afterwards ``path`` says
+    which ran ("compiled" or "python") and ``path_note`` why not compiled.
     """
 
     def __init__(self, plant: Plant, controller: Controller, estimator: Estimator | None, sensors: Sensors,
-                 reference: Callable[[float], float] | None, settings: LoopSettings, *, x0, seed: int):
+                 reference: Callable[[float], float] | None, settings: LoopSettings, *, x0, seed: int,
+                 compiled: bool | None = None):
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise InvpendError(f"seed must be a whole number >= 0, got {seed!r}")
         self.plant, self.controller, self.estimator, self.settings = plant, controller, estimator, settings
@@ -301,11 +372,13 @@ class ClosedLoop:
         self.ring = [0.0] * settings.delay_steps  # commands of the last delay_steps physics steps
         self.u_prev, self.reason, self.k_next, self.step_index = 0.0, None, 0, 0
         self._y, self._s = [0.0, 0.0], np.empty(n)
-        self._ref = self.ref.tolist()
+        self._ref: list[float] = []  # the reference as Python floats, made for the Python path (execute)
         half, stop = plant.cart.travel / 2, settings.stop
         self._half = half
         self._x_stop = math.inf if stop.end_stop_margin is None else half - stop.end_stop_margin
         self._fall = math.inf if stop.fall_angle is None else stop.fall_angle
+        self.compiled, self.path, self.path_note = compiled, "python", ""
+        self._engine = None  # the compiled run (invpend.compiled.Run) while execute uses it
 
     def sample(self, m=None, d=None) -> None:
         """One control sample; also the control callback itself when there is nothing else to do per step."""
@@ -315,7 +388,7 @@ class ClosedLoop:
         q, v = self.data.qpos.tolist(), self.data.qvel.tolist()
         x, th, xdot, thdot = q[smap.x_qpos], q[smap.theta_qpos], v[smap.x_dof], v[smap.theta_dof]
         if x + th + xdot + thdot != x + th + xdot + thdot:  # NaN
-            self._stop("diverged: the state is not finite")
+            self._stop(NAN_STATE)
         if self.readout.ideal:
             y[0], y[1] = x, th
         else:
@@ -338,16 +411,16 @@ class ClosedLoop:
         self.log[k] = (x, th, xdot, thdot, y[0], y[1], u) if act is None else \
             (x, th, xdot, thdot, self.data.act[act], y[0], y[1], u)
         if u != u:
-            self._stop(f"diverged: the controller returned a non-finite command ({u})")
+            self._stop(_nan_command(u))
         limit = self.settings.limit
         self.u_prev = limit if u > limit else (-limit if u < -limit else u)
         if not self.settings.delay_steps:
             self.data.ctrl[smap.drive] = self.u_prev
         if x >= self._x_stop or x <= -self._x_stop:
-            self._stop(f"hit the end stop at x = {x:+.3f} m (track ±{self._half:.3f} m)")
+            self._stop(_end_stop(x, self._half))
         fall = self._fall
         if (th > fall or th < -fall) and abs(wrap(th)) > fall:
-            self._stop(f"pendulum fell: |θ| = {abs(wrap(th)):.2f} rad > {fall:.2f} rad")
+            self._stop(_fell(th, fall))
 
     def _stop(self, reason: str) -> None:
         self.reason = reason
@@ -380,6 +453,7 @@ class ClosedLoop:
 
     def snapshot(self, reason: str | None = None) -> Trace:
         """The samples taken so far as a Trace (every array the same length)."""
+        self._pull()
         taken = self.k_next
         if taken and np.isnan(self.log[taken - 1, 0]):  # the last sample never reached the log
             taken -= 1
@@ -393,35 +467,83 @@ class ClosedLoop:
     def execute(self, sink: Sink | None = None) -> Trace:
         """Step MuJoCo through the run with the callback installed; the trace, also sent to ``sink``.
 
-        Ctrl-C raises KeyboardInterrupt inside the callback (or between chunks):
-        the samples taken so far go to the sink, ending with an "interrupted"
-        event, and :class:`RunInterrupted` carries them to the caller. Any
-        other exception is recorded as an event and propagates.
+        Ctrl-C raises KeyboardInterrupt inside the Python callback, or between
+        ``mj_step`` chunks (at most 0.5 s of simulated time each on the
+        compiled path): the samples taken so far go to the sink, ending with
+        an "interrupted" event, and :class:`RunInterrupted` carries them to
+        the caller. Any other exception is recorded as an event and propagates.
         """
-        total = self.settings.physics_steps
-        chunk = total if sink is None else max(1, round(sink.chunk_seconds / self.settings.timestep))
-        with control_callback(self.callback):
-            try:
-                done = 0
-                while done < total:
-                    todo = min(chunk, total - done)
-                    mujoco.mj_step(self.model, self.data, todo)
-                    done += todo
-                    if sink is not None and done < total:
-                        sink.send(self.snapshot(), final=False)
-                mujoco.mj_forward(self.model, self.data)  # runs the callback once more: the final sample
-            except _Stop:
-                pass
-            except KeyboardInterrupt:
-                self.reason = INTERRUPTED
-            except BaseException as exc:
-                if sink is not None:
-                    partial = self.snapshot()
-                    sink.send(partial)
-                    sink.event(float(partial.t[-1]) if len(partial) else 0.0, "error",
-                               f"run aborted: {type(exc).__name__}: {exc}")
-                raise
+        try:
+            self._engine = self._compiled_run()  # None: the Python path
+            if self._engine is None:
+                self._ref = self.ref.tolist()
+            with control_callback(self.callback if self._engine is None else self._engine.callback):
+                self._step_through(sink)
+        except _Stop:
+            pass
+        except KeyboardInterrupt:
+            self.reason = INTERRUPTED
+        except BaseException as exc:
+            if sink is not None:
+                partial = self.snapshot()
+                sink.send(partial)
+                sink.event(float(partial.t[-1]) if len(partial) else 0.0, "error",
+                           f"run aborted: {type(exc).__name__}: {exc}")
+            raise
+        finally:
+            if self._engine is not None:
+                self._engine.detach()
         return self._finish(sink)
+
+    def _step_through(self, sink: Sink | None) -> None:
+        """Every physics step and the final sample, in ``mj_step`` chunks; the sink fed between them."""
+        s = self.settings
+        poll = s.physics_steps if self._engine is None else max(1, round(POLL_SECONDS / s.timestep))
+        send = s.physics_steps if sink is None else max(1, round(sink.chunk_seconds / s.timestep))
+        for todo, feed in _chunks(s.physics_steps, send, poll):
+            mujoco.mj_step(self.model, self.data, todo)
+            self._pull(raise_stop=True)
+            if feed and sink is not None:
+                sink.send(self.snapshot(), final=False)
+        mujoco.mj_forward(self.model, self.data)  # runs the callback once more: the final sample
+        self._pull(raise_stop=True)
+
+    def _compiled_run(self):
+        """The compiled run of this loop (attached to its mjData), or None with ``path_note`` saying why."""
+        if self.compiled is False or os.environ.get(PYTHON_LOOP, "") not in ("", "0"):
+            self.path_note = "the Python loop was asked for" + (f" ({PYTHON_LOOP}=1)" if self.compiled else "")
+            return None
+        if self.compiled is None and "numba" not in sys.modules and self.settings.physics_steps < COMPILE_PAYS_STEPS:
+            self.path_note = "a short run in a process without numba loaded: the Python loop is quicker"
+            return None
+        from invpend import compiled
+
+        try:
+            engine = compiled.prepare(self)
+        except compiled.Unavailable as why:
+            self.path_note = str(why)
+            if why.surprising:
+                warnings.warn(f"the compiled loop is not available ({why}); running the Python loop",
+                              RuntimeWarning, stacklevel=3)
+            return None
+        self.estimate = engine.estimate
+        engine.attach()
+        self.path, self.path_note = "compiled", ""
+        return engine
+
+    def _pull(self, raise_stop: bool = False) -> None:
+        """Counters and stop from the compiled run, if one is running (with ``raise_stop``: _Stop on a stop)."""
+        if self._engine is None:
+            return
+        self.k_next, self.step_index, self.u_prev, code, k = self._engine.pull()
+        if code and self.reason is None:
+            n = self.smap.size
+            x, th, u = self.log[k, 0], self.log[k, 1], self.log[k, n + 2]
+            self.reason = (NAN_STATE, _nan_command(u), _end_stop(x, self._half), _fell(th, self._fall))[code - 1]
+            if k == 0 and code == 1:
+                self.estimate = None  # as on the Python path: no estimate was ever made
+        if code and raise_stop:
+            raise _Stop
 
     def _finish(self, sink: Sink | None) -> Trace:
         trace = self.snapshot(self.reason)
@@ -454,6 +576,7 @@ def run(
     stop: StopRules = StopRules(),
     seed: int = 0,
     recorder: Sink | None = None,
+    compiled: bool | None = None,
 ) -> Trace:
     """Run a controller (and estimator) against the plant in MuJoCo.
 
@@ -479,6 +602,11 @@ def run(
             time and at the end; also when the run stops early or the controller
             raises, in which case the error is recorded as an event before it
             propagates. None records nothing and costs nothing.
+        compiled: True runs the per-step work in the compiled callback when every piece has a
+            ``program()`` (:mod:`invpend.compiled`): the same trace, faster. None (the default) does so
+            when it pays (numba loaded already, or at least :data:`COMPILE_PAYS_STEPS` physics steps).
+            False, or ``INVPEND_PYTHON_LOOP=1`` in the environment, forces the Python path, to debug a
+            controller (breakpoints and prints in ``step``).
 
     Raises:
         InvpendError: an argument that is not usable (non-finite or out of range).
@@ -487,5 +615,6 @@ def run(
     """
     settings = LoopSettings.checked(plant, duration=duration, control_period=control_period, timestep=timestep,
                                     input_limit=input_limit, delay=delay, disturbances=disturbances, stop=stop)
-    loop = ClosedLoop(plant, controller, estimator, sensors, reference, settings, x0=x0, seed=seed)
+    loop = ClosedLoop(plant, controller, estimator, sensors, reference, settings, x0=x0, seed=seed,
+                      compiled=compiled)
     return loop.execute(recorder)

@@ -22,7 +22,7 @@ from invpend.errors import InvpendError
 from invpend.params import Plant, PlantError, load_plant
 from invpend.sampling import Sample, plant_reason
 from invpend.catalogue import load_scenario
-from invpend.scenario import judge, simulate
+from invpend.runner import judge, simulate
 
 __all__ = ["OUTPUTS", "SampleFailed", "check_out_folder", "dask_executor", "evaluate", "local_executor", "make_out_folder",
            "record_worst", "run_sweep", "write_rows"]

@@ -5,7 +5,7 @@
 Whether **the models agree**:
 
 - the continuous ``A, B`` of :func:`invpend.model.linearize` and of
-  :func:`invpend.linearize.linearize_mujoco`, their entry-by-entry
+  :func:`invpend.mujoco_linearize.linearize_mujoco`, their entry-by-entry
   relative error and open-loop poles from both;
 - the discrete pair of one physics step (``mjd_transitionFD``) against the
   analytic model stepped the way MuJoCo's implicitfast integrator steps;
@@ -24,7 +24,7 @@ rest of its row. Below it (structural zeros, h² terms of the discrete map)
 the difference counts against the floor: central differences leave about
 1e-11 of the row there, and with inductance MuJoCo's continuous derivative
 carries about 2.5e-8 of the row (its dcmotor uses the current predicted at
-the end of the 1e-12 s step; see :mod:`invpend.linearize`), 1/L times
+the end of the 1e-12 s step; see :mod:`invpend.mujoco_linearize`), 1/L times
 more for a smaller inductance L. With a 1 % floor and the 1e-4 tolerance the
 smallest difference that counts is 1e-6 of the row, as with the row-scaled
 error this replaces, while every larger entry is held to 1e-4 of itself.
@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from invpend.linearize import linearize_mujoco, transition_mujoco
+from invpend.mujoco_linearize import linearize_mujoco, transition_mujoco
 from invpend.model import dynamics, linearize, linearize_discrete, operating_point
 from invpend.params import Plant
 from invpend.pbh import CONTROLLABILITY_TOLERANCE, Controllability, controllability

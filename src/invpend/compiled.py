@@ -1,0 +1,782 @@
+"""The closed loop of a linear controller as one compiled MuJoCo control callback.
+
+:class:`invpend.sim.ClosedLoop` runs its per-step work in Python (a
+callback that MuJoCo calls every physics step, taking the GIL each time).
+When the controller and the estimator are linear pieces — they return a
+:class:`LinearProgram` from ``program()`` — the same work runs here instead,
+in one C function compiled by numba (``@cfunc``) and handed to
+``mujoco.set_mjcb_control`` as a ctypes pointer, which the bindings install
+as the raw C callback without taking the GIL (MuJoCo's Python docs,
+``doc/python.rst``, "Callbacks"). Per physics step it does what
+``ClosedLoop.physics_step`` and ``ClosedLoop.sample`` do, in the same order
+and with the same arithmetic: disturbances into ``qfrc_applied``; every
+``sub`` steps a sample — the NaN check, the sensors (offset, the noise
+drawn before the run from the run's seeded generator, clip, quantisation
+rounding half to even like Python's ``round``), the estimator (full state,
+filtered derivative, linear observer / Kalman filter in the current form,
+or the observer with the state feedback folded in), the feedback (state
+feedback, integral tracking with conditional-integration anti-windup), the
+trace row and the estimate, the clamp and the hold, the end-stop and fall
+checks; then the delay line.
+
+How a run's numbers reach the callback. A C callback is process-global and
+gets only ``(const mjModel* m, mjData* d)``. Each run owns a small int64
+header array (:class:`Run`): the addresses of its other arrays (the loop's
+own trace buffers, the noise, the reference, the parameters and the work
+state), its sizes and indices, and the counters the stepping loop reads.
+The header's address sits in ``d->userdata[0]`` (the loop's model is
+compiled with ``nuserdata = 1``; the int64 is stored in the double's bits),
+so every mjData carries its own run and several can step at once (e.g. on
+``mujoco.rollout``'s threads). The callback reaches ``d->qpos``, ``qvel``,
+``act``, ``ctrl``, ``qfrc_applied`` and ``userdata`` through their byte
+offsets in ``struct mjData_`` (``include/mujoco/mjdata.h`` of MuJoCo 4.0),
+written below as constants and checked against the live arrays of every
+run's mjData before the callback is used: a MuJoCo whose layout differs is
+refused (:class:`Unavailable`), and the run falls back to the Python path.
+
+How a stop is signalled. The callback cannot raise: on a stop it writes a
+code and the sample index into the header and ignores the rest of the
+``mj_step`` call. The stepping loop reads them between chunks of
+``mj_step(m, d, nstep)`` (at most :data:`invpend.sim.POLL_SECONDS` of simulated time,
+which is also what keeps Ctrl-C prompt) and turns the code into the Python
+path's stop text.
+
+Compilation and its cache. numba is imported, and the callback compiled,
+only when the first compiled run of a process starts (``import invpend``
+does not import numba). The machine code is cached on disk (numba's
+``cache=True``): in ``$NUMBA_CACHE_DIR`` if set, else in
+``~/.cache/invpend/numba`` (``$XDG_CACHE_HOME`` respected), which works for
+an installed, read-only package too. A cache that cannot be written or
+read costs a compile (about a second), never the run: the callback is then
+compiled without it.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import sys
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["KINDS", "LinearProgram", "Run", "Unavailable", "callback", "prepare", "programs"]
+
+KINDS = ("constant", "feedback", "integral", "derivative", "observer")
+"""What a :class:`LinearProgram` can describe: three controllers, two estimators."""
+
+_EMPTY = np.zeros(0)
+
+
+def _frozen(a) -> np.ndarray:
+    out = np.array(a, dtype=float)  # a copy, C-contiguous
+    out.flags.writeable = False
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class LinearProgram:
+    """A runtime piece's per-sample arithmetic as small, read-only numbers (from its ``program()``).
+
+    ``kind`` says which fields matter:
+
+    - ``"constant"`` (open loop): ``u = c`` [V].
+    - ``"feedback"`` (state feedback): ``u = c + k0·r − K·x̂`` [V]; K [V per
+      state unit] acts on the first ``len(K)`` entries of x̂, r [m].
+    - ``"integral"`` (integral tracking): ``u = c − K·(x̂ − x0) + ki·ξ`` with
+      ``ξ ← ξ + dt·(r − C·x̂)`` unless, with ``limit`` set, ``|u| > limit``
+      and ``ki·(r − C·x̂)·u ≥ 0`` (conditional integration); ``c`` is u0 [V],
+      ``ki`` [V/(m·s)], ``dt`` [s], ``limit`` [V] (None: no anti-windup).
+    - ``"derivative"`` (filtered derivative): ``n`` estimate entries, velocities
+      ``(y − w)/tau`` [s], ``w ← decay·w + (1 − decay)·y`` with ``decay = e^(−dt/tau)``.
+    - ``"observer"`` (current-form observer / Kalman filter, in deviations from
+      ``x0``, ``u0``): first ``x̂ = x̄ + L·(y − y0 − C·x̄)`` with
+      ``x̄ = initial − x0``, then ``x̂ = M·[x̂; u_prev − u0; y − y0]``, ``M``
+      ``n × (n + 3)``, ``y0 = C·x0``; the estimate returned is ``x̂ + x0``.
+
+    ``ξ``, ``w`` and ``x̂`` are state, not program: a run starts them afresh.
+    """
+
+    kind: str
+    c: float = 0.0
+    k0: float = 0.0
+    K: np.ndarray = field(default_factory=lambda: _EMPTY)
+    ki: float = 0.0
+    C: np.ndarray = field(default_factory=lambda: _EMPTY)
+    x0: np.ndarray = field(default_factory=lambda: _EMPTY)
+    dt: float = 0.0
+    limit: float | None = None
+    tau: float = 0.0
+    decay: float = 0.0
+    n: int = 0
+    M: np.ndarray = field(default_factory=lambda: _EMPTY)
+    L: np.ndarray = field(default_factory=lambda: _EMPTY)
+    u0: float = 0.0
+    y0: np.ndarray = field(default_factory=lambda: _EMPTY)
+    initial: np.ndarray = field(default_factory=lambda: _EMPTY)
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"LinearProgram kind must be one of {KINDS}, got {self.kind!r}")
+        for name in ("K", "C", "x0", "M", "L", "y0", "initial"):
+            object.__setattr__(self, name, _frozen(getattr(self, name)))
+
+
+class Unavailable(Exception):
+    """The compiled path cannot run this loop; the message says why (the loop then runs in Python).
+
+    ``surprising`` is True when it should have been available (numba missing,
+    a compile failure, an unknown mjData layout), so that the loop warns.
+    """
+
+    def __init__(self, reason: str, *, surprising: bool = False):
+        super().__init__(reason)
+        self.surprising = surprising
+
+
+# ---------------------------------------------------------------------------------------------------
+# The layout of struct mjData_ in include/mujoco/mjdata.h (MuJoCo 4.0): byte offsets of the pointers
+# the callback follows. They come after the info header (sizes, stack/arena pointers, solver
+# statistics of mjNISLAND·mjNSOLVER = 4000 mjSolverStat, warnings, timers, variable sizes, flags,
+# time, energy) and the buffer and arena pointers. Checked against the live arrays by _check_layout.
+OFF_QPOS, OFF_QVEL, OFF_ACT = 160688, 160696, 160704
+OFF_CTRL, OFF_QFRC_APPLIED = 160744, 160752
+OFF_USERDATA = 160808
+_FIELDS = {"qpos": OFF_QPOS, "qvel": OFF_QVEL, "act": OFF_ACT, "ctrl": OFF_CTRL,
+           "qfrc_applied": OFF_QFRC_APPLIED, "userdata": OFF_USERDATA}
+
+# Header slots (int64). Addresses of the run's arrays:
+A_LOG, A_EST, A_NOISE, A_REF, A_UAPP, A_RING, A_PUSH, A_PAR, A_WORK = range(9)
+# Written by the callback, read between chunks:
+H_STEP, H_K, H_STOP, H_STOP_K, H_PUSH_I, H_FIRST = range(9, 15)
+# Fixed for the run:
+(H_SUB, H_DELAY, H_SAMPLES, H_NPUSH, H_NLOG, H_NE, H_XQ, H_TQ, H_XD, H_TD, H_ACT, H_DRIVE, H_IDEAL,
+ H_CTRL, H_EST, H_FUSED, H_OFFSET, H_AW, H_MK, H_PC, H_PE, H_NQ, H_NV, H_NA, H_NU, H_NPAR, H_NWORK,
+ H_WX, H_WD, H_WZ, H_WT, H_DDOT, H_GEMV, H_BLAS64) = range(15, 49)
+H_SIZE = 49
+
+# Codes: controller and estimator kinds, stops.
+C_CONSTANT, C_FEEDBACK, C_FUSED, C_INTEGRAL = range(4)
+E_FULL, E_DERIVATIVE, E_OBSERVER = range(3)
+STOP_NONE, STOP_NAN_STATE, STOP_NAN_COMMAND, STOP_END, STOP_FALL = range(5)
+
+# Parameter slots (float64): the sensors (offset, low, high, quantum per channel), then the loop's.
+P_LIMIT, P_XSTOP, P_FALL = 8, 9, 10
+P_FIXED = 11
+# Work slots (float64): u_prev, ξ, the derivative filter's w, the observer's first innovation and C·x̄,
+# then x̂, the observer's x̂ − x0 (and K·(x̂ − x0)), z and a scratch vector.
+W_UPREV, W_XI, W_W0, W_W1, W_E = 0, 1, 2, 3, 4
+W_CX = 6
+W_FIXED = 8
+
+
+# ---------------------------------------------------------------------------------------------------
+# The kernel: plain Python functions, compiled by numba on the first compiled run (_compile). Names
+# starting with _nb_ are numba intrinsics bound by _compile.
+
+_nb_field = _nb_peek = _nb_f64 = _nb_i64 = _nb_fma = None  # set by _compile
+_nb_ddot64 = _nb_gemv64 = _nb_ddot32 = _nb_gemv32 = None
+_nb_carray = None
+
+
+def _read(value, noise, P, base):
+    """One sensor channel: offset and noise, clip, quantise (round half to even, as Python's round)."""
+    v = value + P[base] + noise
+    if v < P[base + 1]:
+        v = P[base + 1]
+    elif v > P[base + 2]:
+        v = P[base + 2]
+    q = P[base + 3]
+    if q != 0.0:
+        v = np.rint(v / q) * q
+    return v
+
+
+def _dot(H, P, start, x, count):
+    """``P[start:start+count]·x[:count]``: numpy's own BLAS ddot when found, else in order with fused multiply-adds."""
+    if H[H_DDOT] != 0:
+        if H[H_BLAS64]:
+            return _nb_ddot64(H[H_DDOT], count, P.ctypes.data + 8 * start, x.ctypes.data)
+        return _nb_ddot32(H[H_DDOT], count, P.ctypes.data + 8 * start, x.ctypes.data)
+    s = 0.0
+    for i in range(count):
+        s = _nb_fma(P[start + i], x[i], s)
+    return s
+
+
+def _gemv(H, P, start, rows, cols, x, y):
+    """``y[:rows] = A·x[:cols]``, A row-major at ``P[start:]``: numpy's own BLAS dgemv (as ``A.dot(x)``) when found."""
+    if H[H_GEMV] != 0:
+        if H[H_BLAS64]:
+            _nb_gemv64(H[H_GEMV], rows, cols, P.ctypes.data + 8 * start, x.ctypes.data, y.ctypes.data)
+        else:
+            _nb_gemv32(H[H_GEMV], rows, cols, P.ctypes.data + 8 * start, x.ctypes.data, y.ctypes.data)
+        return
+    for i in range(rows):
+        s = 0.0
+        for j in range(cols):
+            s = _nb_fma(P[start + i * cols + j], x[j], s)
+        y[i] = s
+
+
+def _observe(H, P, W, y0, y1, u_prev, xh):
+    """The linear observer's estimate into xh (and, fused, K·(x̂ − x0) into W[wd + n])."""
+    n, rows, pe = H[H_NE], H[H_NE] + H[H_FUSED], H[H_PE]
+    u0, y00, y01 = P[pe], P[pe + 1], P[pe + 2]
+    pm = pe + 3
+    pl = pm + rows * (n + 3)
+    pc = pl + 2 * n
+    pb = pc + 2 * n
+    px = pb + n
+    pk = px + n
+    wd, wz, wt = H[H_WD], H[H_WZ], H[H_WT]
+    dev = W[wd:wd + rows]
+    if H[H_FIRST]:  # x̂ − x0 = x̄ + L·(y − y0 − C·x̄)
+        H[H_FIRST] = 0
+        bar = P[pb:pb + n]
+        cx = W[W_CX:W_CX + 2]
+        _gemv(H, P, pc, 2, n, bar, cx)
+        W[W_E] = (y0 - y00) - cx[0]
+        W[W_E + 1] = (y1 - y01) - cx[1]
+        tmp = W[wt:wt + n]
+        _gemv(H, P, pl, n, 2, W[W_E:W_E + 2], tmp)
+        for i in range(n):
+            dev[i] = bar[i] + tmp[i]
+        if H[H_FUSED]:
+            dev[n] = _dot(H, P, pk, dev, n)
+    else:  # x̂ − x0 = M·[x̂ − x0; u_prev − u0; y − y0]
+        for i in range(n):
+            W[wz + i] = dev[i]
+        W[wz + n] = u_prev - u0
+        W[wz + n + 1] = y0 - y00
+        W[wz + n + 2] = y1 - y01
+        _gemv(H, P, pm, rows, n + 3, W[wz:wz + n + 3], dev)
+    for i in range(n):
+        xh[i] = W[wd + i] + P[px + i] if H[H_OFFSET] else W[wd + i]
+
+
+def _estimate(H, P, W, act, x, th, xd, td, y0, y1, xh):
+    """The estimate x̂ into xh: the true state, the filtered derivative or the observer."""
+    kind = H[H_EST]
+    if kind == E_FULL:
+        xh[0], xh[1], xh[2], xh[3] = x, th, xd, td
+        if H[H_ACT] >= 0:
+            xh[4] = act[H[H_ACT]]
+    elif kind == E_DERIVATIVE:
+        pe = H[H_PE]
+        tau, a = P[pe], P[pe + 1]
+        if H[H_FIRST]:
+            H[H_FIRST] = 0
+            W[W_W0], W[W_W1] = y0, y1
+        xh[0], xh[1] = y0, y1
+        xh[2] = (y0 - W[W_W0]) / tau
+        xh[3] = (y1 - W[W_W1]) / tau
+        W[W_W0] = a * W[W_W0] + (1 - a) * y0
+        W[W_W1] = a * W[W_W1] + (1 - a) * y1
+    else:
+        _observe(H, P, W, y0, y1, W[W_UPREV], xh)
+
+
+def _control(H, P, W, xh, r):
+    """The command u [V] before the clamp."""
+    kind, pc = H[H_CTRL], H[H_PC]
+    if kind == C_CONSTANT:
+        return P[pc]
+    if kind == C_FEEDBACK:
+        return P[pc] + P[pc + 1] * r - _dot(H, P, pc + 2, xh, H[H_NE])
+    if kind == C_FUSED:
+        return P[pc] + P[pc + 1] * r - W[H[H_WD] + H[H_NE]]
+    m = H[H_MK]
+    u0, ki, dt, limit = P[pc], P[pc + 1], P[pc + 2], P[pc + 3]
+    pk, px, pcr = pc + 4, pc + 4 + m, pc + 4 + 2 * m
+    dx = W[H[H_WT]:H[H_WT] + m]
+    for i in range(m):
+        dx[i] = xh[i] - P[px + i]
+    u = u0 - _dot(H, P, pk, dx, m) + ki * W[W_XI]
+    error = r - _dot(H, P, pcr, xh, m)
+    if not H[H_AW] or abs(u) <= limit or ki * error * u < 0:
+        W[W_XI] += dt * error
+    return u
+
+
+def _stop(H, code, k):
+    H[H_STOP] = code
+    H[H_STOP_K] = k
+    return False
+
+
+def _sample(H, P, W, qpos, qvel, act, ctrl, log, est, noise, ref):
+    """One control sample (ClosedLoop.sample); False when the run stops here."""
+    k = H[H_K]
+    H[H_K] = k + 1
+    x, th, xd, td = qpos[H[H_XQ]], qpos[H[H_TQ]], qvel[H[H_XD]], qvel[H[H_TD]]
+    if x + th + xd + td != x + th + xd + td:  # NaN
+        return _stop(H, STOP_NAN_STATE, k)
+    if H[H_IDEAL]:
+        y0, y1 = x, th
+    else:
+        y0, y1 = _read(x, noise[k, 0], P, 0), _read(th, noise[k, 1], P, 4)
+    ne, wx = H[H_NE], H[H_WX]
+    xh = W[wx:wx + ne]
+    _estimate(H, P, W, act, x, th, xd, td, y0, y1, xh)
+    u = _control(H, P, W, xh, ref[k])
+    for i in range(ne):
+        est[k, i] = xh[i]
+    log[k, 0], log[k, 1], log[k, 2], log[k, 3] = x, th, xd, td
+    j = 4
+    if H[H_ACT] >= 0:
+        log[k, 4] = act[H[H_ACT]]
+        j = 5
+    log[k, j], log[k, j + 1], log[k, j + 2] = y0, y1, u
+    if math.isnan(u):
+        return _stop(H, STOP_NAN_COMMAND, k)
+    limit = P[P_LIMIT]
+    W[W_UPREV] = limit if u > limit else (-limit if u < -limit else u)  # noqa: FURB136  (as ClosedLoop.sample)
+    if H[H_DELAY] == 0:
+        ctrl[H[H_DRIVE]] = W[W_UPREV]
+    if x >= P[P_XSTOP] or x <= -P[P_XSTOP]:
+        return _stop(H, STOP_END, k)
+    fall = P[P_FALL]
+    if (th > fall or th < -fall) and abs((th + np.pi) % (2 * np.pi) - np.pi) > fall:
+        return _stop(H, STOP_FALL, k)
+    return True
+
+
+def _physics_step(H, P, W, qpos, qvel, act, ctrl, qfrc, log, est, noise, ref, uapp, ring, push):
+    """One physics step (ClosedLoop.physics_step): disturbances, a sample every sub steps, the delay line."""
+    if H[H_STOP] != STOP_NONE:
+        return
+    step = H[H_STEP]
+    i = H[H_PUSH_I]
+    while i < H[H_NPUSH] and push[i, 0] <= step:
+        if push[i, 0] == step:
+            qfrc[H[H_XD]] += push[i, 1]
+            qfrc[H[H_TD]] += push[i, 2]
+        i += 1
+    H[H_PUSH_I] = i
+    sub = H[H_SUB]
+    on = step % sub == 0
+    if on and not _sample(H, P, W, qpos, qvel, act, ctrl, log, est, noise, ref):
+        return
+    delay = H[H_DELAY]
+    if delay > 0:
+        slot = step % delay
+        ctrl[H[H_DRIVE]] = ring[slot]
+        if on:
+            uapp[step // sub] = ring[slot]
+        ring[slot] = W[W_UPREV]
+    H[H_STEP] = step + 1
+
+
+def _callback(m, d):
+    """``mjcb_control``: find the run through ``d->userdata[0]`` and do one physics step of it."""
+    ud = _nb_field(d, OFF_USERDATA)
+    if ud == 0:
+        return
+    hdr = _nb_peek(ud)
+    if hdr == 0:
+        return
+    H = _nb_carray(_nb_i64(hdr), (H_SIZE,))
+    samples = H[H_SAMPLES]
+    _kernel(H, _nb_carray(_nb_f64(H[A_PAR]), (H[H_NPAR],)), _nb_carray(_nb_f64(H[A_WORK]), (H[H_NWORK],)),
+            _nb_carray(_nb_f64(_nb_field(d, OFF_QPOS)), (H[H_NQ],)),
+            _nb_carray(_nb_f64(_nb_field(d, OFF_QVEL)), (H[H_NV],)),
+            _nb_carray(_nb_f64(_nb_field(d, OFF_ACT)), (H[H_NA],)),
+            _nb_carray(_nb_f64(_nb_field(d, OFF_CTRL)), (H[H_NU],)),
+            _nb_carray(_nb_f64(_nb_field(d, OFF_QFRC_APPLIED)), (H[H_NV],)),
+            _nb_carray(_nb_f64(H[A_LOG]), (samples, H[H_NLOG])),
+            _nb_carray(_nb_f64(H[A_EST]), (samples, H[H_NE])),
+            _nb_carray(_nb_f64(H[A_NOISE]), (samples, 2)),
+            _nb_carray(_nb_f64(H[A_REF]), (samples,)),
+            _nb_carray(_nb_f64(H[A_UAPP]), (samples,)),
+            _nb_carray(_nb_f64(H[A_RING]), (max(H[H_DELAY], 1),)),
+            _nb_carray(_nb_f64(H[A_PUSH]), (max(H[H_NPUSH], 1), 3)))
+
+
+_JITTED = ("_read", "_dot", "_gemv", "_observe", "_estimate", "_control", "_stop", "_sample")
+_PY = {name: globals()[name] for name in _JITTED + ("_physics_step", "_callback")}  # as written, before jitting
+_kernel = None  # the jitted _physics_step, bound by _compile
+_COMPILED: dict[str, object] = {}  # "callback": the numba cfunc (kept alive: MuJoCo holds its address)
+
+
+def _own_cache_dir() -> str:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "invpend", "numba")
+
+
+def _cache_dir() -> str | None:
+    """Where numba caches the compiled callback: $NUMBA_CACHE_DIR, else ~/.cache/invpend/numba if writable."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return os.environ["NUMBA_CACHE_DIR"]
+    path = _own_cache_dir()
+    try:
+        os.makedirs(path, exist_ok=True)
+        probe = os.path.join(path, f".probe-{os.getpid()}")
+        with open(probe, "w"):
+            pass
+        os.remove(probe)
+    except OSError:
+        return None  # numba's own default locations (next to the source, or its user-wide cache)
+    return path
+
+
+def _intrinsics():
+    """Pointer arithmetic and fma as numba intrinsics (LLVM inttoptr/load, llvm.fma.f64)."""
+    from llvmlite import ir
+    from numba import types
+    from numba.core import cgutils
+    from numba.extending import intrinsic
+
+    i64 = ir.IntType(64)
+
+    @intrinsic
+    def field_(typingctx, base, offset):
+        """The int64 at byte ``offset`` of the struct at pointer ``base``."""
+        def codegen(context, builder, sig, args):
+            addr = builder.add(builder.ptrtoint(args[0], i64), args[1])
+            return builder.load(builder.inttoptr(addr, i64.as_pointer()))
+        return types.int64(base, offset), codegen
+
+    @intrinsic
+    def peek(typingctx, addr):
+        """The int64 at address ``addr``."""
+        def codegen(context, builder, sig, args):
+            return builder.load(builder.inttoptr(args[0], i64.as_pointer()))
+        return types.int64(addr), codegen
+
+    def pointer(kind):
+        @intrinsic
+        def cast(typingctx, addr):
+            ptr = types.CPointer(kind)
+
+            def codegen(context, builder, sig, args):
+                return builder.inttoptr(args[0], context.get_value_type(ptr))
+            return ptr(addr), codegen
+        return cast
+
+    @intrinsic
+    def fma(typingctx, a, b, c):
+        """a·b + c rounded once."""
+        def codegen(context, builder, sig, args):
+            f64 = ir.DoubleType()
+            fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(f64, [f64] * 3), "llvm.fma.f64")
+            return builder.call(fn, args)
+        return types.float64(types.float64, types.float64, types.float64), codegen
+
+    def blas(width):
+        """cblas_ddot and cblas_dgemv called through a function pointer, with ``width``-bit BLAS integers."""
+        it, f64, i32 = ir.IntType(width), ir.DoubleType(), ir.IntType(32)
+        ptr = f64.as_pointer()
+
+        def call(builder, fn, ret, values):
+            fnty = ir.FunctionType(ret, [v.type for v in values])
+            return builder.call(builder.inttoptr(fn, fnty.as_pointer()), values)
+
+        def blasint(builder, v):
+            return v if width == 64 else builder.trunc(v, it)
+
+        @intrinsic
+        def ddot(typingctx, fn, n, x, y):
+            """``cblas_ddot(n, x, 1, y, 1)``; x, y addresses."""
+            def codegen(context, builder, sig, args):
+                one = ir.Constant(it, 1)
+                return call(builder, args[0], f64, [blasint(builder, args[1]), builder.inttoptr(args[2], ptr), one,
+                                                    builder.inttoptr(args[3], ptr), one])
+            return types.float64(types.int64, types.int64, types.int64, types.int64), codegen
+
+        @intrinsic
+        def gemv(typingctx, fn, rows, cols, a, x, y):
+            """``cblas_dgemv(RowMajor, NoTrans, rows, cols, 1, a, cols, x, 1, 0, y, 1)``: numpy's ``a.dot(x)``."""
+            def codegen(context, builder, sig, args):
+                one, r, c = ir.Constant(it, 1), blasint(builder, args[1]), blasint(builder, args[2])
+                call(builder, args[0], ir.VoidType(),
+                     [ir.Constant(i32, 101), ir.Constant(i32, 111), r, c, ir.Constant(f64, 1.0),
+                      builder.inttoptr(args[3], ptr), c, builder.inttoptr(args[4], ptr), one,
+                      ir.Constant(f64, 0.0), builder.inttoptr(args[5], ptr), one])
+                return context.get_dummy_value()
+            return types.void(*[types.int64] * 6), codegen
+
+        return ddot, gemv
+
+    ddot64, gemv64 = blas(64)
+    ddot32, gemv32 = blas(32)
+    return field_, peek, pointer(types.float64), pointer(types.int64), fma, (ddot64, gemv64, ddot32, gemv32)
+
+
+def _compile(cache: bool):
+    """Bind the intrinsics, jit the kernel and compile the callback (numba is imported here)."""
+    global _nb_field, _nb_peek, _nb_f64, _nb_i64, _nb_fma, _nb_carray, _kernel
+    global _nb_ddot64, _nb_gemv64, _nb_ddot32, _nb_gemv32
+    from numba import carray, cfunc, njit, types
+    _nb_field, _nb_peek, _nb_f64, _nb_i64, _nb_fma, (_nb_ddot64, _nb_gemv64, _nb_ddot32, _nb_gemv32) = _intrinsics()
+    _nb_carray = carray
+    module = sys.modules[__name__]
+    for name in _JITTED:
+        setattr(module, name, njit(cache=cache, inline="always", error_model="numpy")(_PY[name]))
+    _kernel = njit(cache=cache, inline="always", error_model="numpy")(_PY["_physics_step"])
+    return cfunc(types.void(types.voidptr, types.voidptr), cache=cache)(_PY["_callback"])
+
+
+def callback():
+    """The compiled callback (a numba cfunc; ``.ctypes`` is what ``mujoco.set_mjcb_control`` takes).
+
+    Compiled once per process, loaded from the disk cache when it is there.
+    Raises :class:`Unavailable` when numba is missing or the compile fails.
+    """
+    if "callback" not in _COMPILED:
+        where = _cache_dir()
+        if where is not None and "numba" not in sys.modules:
+            os.environ.setdefault("NUMBA_CACHE_DIR", where)
+        try:
+            import numba
+        except ImportError as exc:
+            raise Unavailable(f"numba is not installed ({exc})", surprising=True) from None
+        if not numba.config.CACHE_DIR and where is not None:  # numba was imported before us
+            numba.config.CACHE_DIR = where
+        try:
+            _COMPILED["callback"] = _compile(cache=True)
+        except Exception as first:  # noqa: BLE001  (a damaged or unwritable cache: start it afresh, or do without)
+            own = numba.config.CACHE_DIR == _own_cache_dir()
+            if own:  # our own folder, damaged: start it afresh
+                import shutil
+
+                shutil.rmtree(_own_cache_dir(), ignore_errors=True)
+            for cache in (True, False) if own else (False,):
+                try:
+                    _COMPILED["callback"] = _compile(cache=cache)
+                    break
+                except Exception as exc:
+                    if not cache:
+                        raise Unavailable(f"the callback did not compile: {type(exc).__name__}: {exc}",
+                                          surprising=True) from exc
+            if not own:
+                warnings.warn(f"invpend: numba's cache is not usable ({type(first).__name__}: {first}); "
+                              "compiled without it", RuntimeWarning, stacklevel=2)
+    return _COMPILED["callback"]
+
+
+# ---------------------------------------------------------------------------------------------------
+# One run: its arrays, packed from the programs and the loop's settings.
+
+_BLAS: list = []
+
+
+def numpy_blas() -> tuple[int, int, int]:
+    """``(ddot address, dgemv address, 1 if 64-bit integers)`` of the BLAS numpy itself calls, or zeros.
+
+    Found by name among the libraries numpy's core extension loaded
+    (``scipy_cblas_*64_`` in numpy's wheels, ``cblas_*`` elsewhere) and
+    checked on a few products against ``numpy.dot``: calling the same routine
+    is what makes the compiled observer bit-identical to the Python one. Zeros
+    (the callback then sums in order with fma) when not found or not equal.
+    """
+    if not _BLAS:
+        _BLAS.append(_find_blas())
+    return _BLAS[0]
+
+
+def _find_blas() -> tuple[int, int, int]:
+    from numpy._core import _multiarray_umath
+
+    try:
+        lib = ctypes.CDLL(_multiarray_umath.__file__)
+    except OSError:
+        return 0, 0, 0
+    for prefix, suffix, wide in (("scipy_cblas_", "64_", 1), ("cblas_", "64_", 1), ("cblas_", "", 0)):
+        try:
+            ddot, gemv = (getattr(lib, f"{prefix}{name}{suffix}") for name in ("ddot", "dgemv"))
+        except AttributeError:
+            continue
+        it = ctypes.c_int64 if wide else ctypes.c_int32
+        dp = ctypes.POINTER(ctypes.c_double)
+        ddot.restype, ddot.argtypes = ctypes.c_double, [it, dp, it, dp, it]
+        gemv.restype = None
+        gemv.argtypes = [ctypes.c_int, ctypes.c_int, it, it, ctypes.c_double, dp, it, dp, it, ctypes.c_double, dp, it]
+        rng = np.random.default_rng(0)
+        ok = True
+        for rows, cols in ((5, 7), (4, 7), (2, 4), (4, 2), (1, 5)):
+            A, x = rng.standard_normal((rows, cols)), rng.standard_normal(cols)
+            y = np.empty(rows)
+            p = [a.ctypes.data_as(dp) for a in (A, x, y)]
+            gemv(101, 111, rows, cols, 1.0, p[0], cols, p[1], 1, 0.0, p[2], 1)
+            ok &= np.array_equal(y, A.dot(x)) and ddot(cols, p[0], 1, p[1], 1) == A[0].dot(x)
+        if ok:
+            return ctypes.cast(ddot, ctypes.c_void_p).value, ctypes.cast(gemv, ctypes.c_void_p).value, wide
+    return 0, 0, 0
+
+
+def _check_layout(data) -> None:
+    """Refuse an mjData whose pointers are not at the byte offsets above (mjdata.h of MuJoCo 4.0)."""
+    import mujoco
+
+    if data.qpos.dtype != np.float64:
+        raise Unavailable("MuJoCo's mjtNum is not a double", surprising=True)
+    if data.userdata.size < 1:
+        raise Unavailable("the model has no userdata slot for the run's header (nuserdata = 0)")
+    for name, offset in _FIELDS.items():
+        array = getattr(data, name)
+        if array.size and ctypes.c_int64.from_address(data._address + offset).value != array.ctypes.data:
+            raise Unavailable(f"mjData.{name} is not at byte {offset}, where MuJoCo 4.0's mjdata.h puts it "
+                              f"(this is MuJoCo {mujoco.__version__}): the compiled loop does not know "
+                              "this layout", surprising=True)
+
+
+def _program(piece, what: str, kinds: tuple[str, ...]) -> LinearProgram:
+    """``piece.program()``, unless it has none, or a subclass overrides ``step`` but inherits ``program``."""
+    prog = piece.program()
+    if prog is None or prog.kind not in kinds:
+        raise Unavailable(f"the {what} ({type(piece).__name__}) is not a linear piece with a program")
+    for cls in type(piece).__mro__:
+        if "program" in cls.__dict__:
+            break
+        if "step" in cls.__dict__:  # its own step, someone else's program: the program may not say what it does
+            raise Unavailable(f"the {what} ({type(piece).__name__}) overrides step() but not program()")
+    return prog
+
+
+def programs(controller, estimator) -> tuple[LinearProgram, LinearProgram | None]:
+    """The controller's and the estimator's programs, or :class:`Unavailable` naming the piece without one."""
+    ctrl = _program(controller, "controller", ("constant", "feedback", "integral"))
+    return ctrl, None if estimator is None else _program(estimator, "estimator", ("derivative", "observer"))
+
+
+def _estimator_block(est: LinearProgram | None, feedback: LinearProgram | None, n: int):
+    """(kind code, estimate length, fused, parameters) of the estimator; ``feedback`` is folded into an observer."""
+    if est is None:
+        return E_FULL, n, False, []
+    if est.kind == "derivative":
+        if est.n < 4:
+            raise Unavailable(f"a filtered derivative of {est.n} entries cannot carry the four states")
+        return E_DERIVATIVE, est.n, False, [est.tau, est.decay]
+    from invpend.estimators import (
+        fold_feedback,  # the Python path's own fold, for the same numbers
+    )
+
+    m = est.M.shape[0]
+    K = np.zeros(m)
+    rows = est.M
+    if feedback is not None:
+        _, _, K, rows = fold_feedback(est.M, est.x0, (feedback.c, feedback.k0, feedback.K))
+    block = [est.u0, est.y0[0], est.y0[1], *rows.ravel(), *est.L.ravel(), *est.C.ravel(),
+             *(est.initial - est.x0), *est.x0, *K]
+    return E_OBSERVER, m, feedback is not None, block
+
+
+def _controller_block(ctrl: LinearProgram, est: LinearProgram | None, ne: int):
+    """(kind code, gain length, anti-windup flag, parameters) of the controller."""
+    if ctrl.kind == "constant":
+        return C_CONSTANT, 0, False, [ctrl.c]
+    m = ctrl.K.size
+    if ctrl.kind == "feedback" and est is not None and est.kind == "observer":  # folded into the observer
+        from invpend.estimators import fold_feedback
+
+        c_dev, k0, _, _ = fold_feedback(est.M, est.x0, (ctrl.c, ctrl.k0, ctrl.K))
+        return C_FUSED, m, False, [c_dev, k0]
+    if m > ne:
+        raise Unavailable(f"the controller's gain has {m} entries, the estimate {ne}")
+    if ctrl.kind == "feedback":
+        return C_FEEDBACK, m, False, [ctrl.c, ctrl.k0, *ctrl.K, *np.zeros(ne - m)]
+    if ctrl.C.size != m or ctrl.x0.size != m:
+        raise Unavailable("the integral controller's output row and operating point do not match its gain")
+    aw = ctrl.limit is not None
+    return C_INTEGRAL, m, aw, [ctrl.c, ctrl.ki, ctrl.dt, ctrl.limit if aw else 0.0, *ctrl.K, *ctrl.x0, *ctrl.C]
+
+
+def _sensor_block(readout) -> list[float]:
+    out = []
+    for ch in readout.channels:
+        out += [ch.offset, -math.inf if ch.low is None else ch.low, math.inf if ch.high is None else ch.high,
+                ch.quantum]
+    return out
+
+
+class Run:
+    """One closed-loop run on the compiled callback: the arrays it reads and writes, and its header.
+
+    Built from a :class:`invpend.sim.ClosedLoop` (its settings, state map,
+    readout, reference and trace buffers, which the callback fills in place)
+    and the pieces' programs. :meth:`attach` puts the header's address in
+    ``data.userdata[0]``; :meth:`pull` reads the counters and the stop back.
+
+    Raises:
+        Unavailable: the loop cannot run compiled (the message says why).
+    """
+
+    def __init__(self, loop, ctrl: LinearProgram, est: LinearProgram | None):
+        _check_layout(loop.data)
+        s, smap, model = loop.settings, loop.smap, loop.model
+        e_code, ne, fused, e_block = _estimator_block(est, ctrl if ctrl.kind == "feedback" else None, smap.size)
+        c_code, m, aw, c_block = _controller_block(ctrl, est, ne)
+        fixed = _sensor_block(loop.readout) + [s.limit, loop._x_stop, loop._fall]
+        self.params = np.array(fixed + c_block + e_block, float)
+        self.work = np.zeros(W_FIXED + 4 * ne + 5)
+        self.estimate = np.full((s.samples, ne), np.nan)
+        self.ring = np.zeros(max(s.delay_steps, 1))
+        pushes = [(step, f, t) for step, items in sorted(loop.pushes.items()) for f, t in items]
+        self.push = np.array(pushes, float).reshape(-1, 3) if pushes else np.zeros((1, 3))
+        self.noise = loop.readout.noise
+        self._keep = (loop.log, loop.ref, loop.u_app)  # the loop's own buffers, filled in place
+        for a in self._keep:
+            assert a.flags.c_contiguous and a.dtype == np.float64
+        H = self.header = np.zeros(H_SIZE, np.int64)
+        for slot, a in ((A_LOG, loop.log), (A_EST, self.estimate), (A_NOISE, self.noise), (A_REF, loop.ref),
+                        (A_UAPP, loop.u_app), (A_RING, self.ring), (A_PUSH, self.push), (A_PAR, self.params),
+                        (A_WORK, self.work)):
+            H[slot] = a.ctypes.data
+        act = -1 if smap.current_act is None else smap.current_act
+        values = {H_FIRST: 1, H_SUB: s.sub, H_DELAY: s.delay_steps, H_SAMPLES: s.samples, H_NPUSH: len(pushes),
+                  H_NLOG: loop.log.shape[1], H_NE: ne, H_XQ: smap.x_qpos, H_TQ: smap.theta_qpos, H_XD: smap.x_dof,
+                  H_TD: smap.theta_dof, H_ACT: act, H_DRIVE: smap.drive, H_IDEAL: loop.readout.ideal,
+                  H_CTRL: c_code, H_EST: e_code, H_FUSED: fused, H_OFFSET: est is not None and bool(np.any(est.x0)),
+                  H_AW: aw, H_MK: m, H_PC: len(fixed), H_PE: len(fixed) + len(c_block), H_NQ: model.nq,
+                  H_NV: model.nv, H_NA: model.na, H_NU: model.nu, H_NPAR: self.params.size,
+                  H_NWORK: self.work.size, H_WX: W_FIXED, H_WD: W_FIXED + ne, H_WZ: W_FIXED + 2 * ne + 1,
+                  H_WT: W_FIXED + 3 * ne + 4}
+        values.update(zip((H_DDOT, H_GEMV, H_BLAS64), numpy_blas()))
+        for slot, value in values.items():
+            H[slot] = int(value)
+        self._data = loop.data
+
+    def attach(self) -> None:
+        """Point ``data.userdata[0]`` at this run's header (the callback finds the run there)."""
+        self._data.userdata.view(np.int64)[0] = self.header.ctypes.data
+
+    def detach(self) -> None:
+        """Clear ``data.userdata[0]``: the callback then does nothing for this mjData."""
+        self._data.userdata.view(np.int64)[0] = 0
+
+    def pull(self) -> tuple[int, int, float, int, int]:
+        """``(next sample, physics step, u_prev [V], stop code, stop sample)`` as the callback left them."""
+        H = self.header
+        return int(H[H_K]), int(H[H_STEP]), float(self.work[W_UPREV]), int(H[H_STOP]), int(H[H_STOP_K])
+
+
+def prepare(loop) -> Run:
+    """The compiled run of ``loop`` (its callback compiled or loaded), or :class:`Unavailable`."""
+    ctrl, est = programs(loop.controller, loop.estimator)
+    run = Run(loop, ctrl, est)
+    run.callback = _pointer()
+    return run
+
+
+def _pointer():
+    """The callback as a ctypes function pointer for ``mujoco.set_mjcb_control``, callable from Python too.
+
+    MuJoCo takes the pointer itself; Python code that wraps the installed
+    callback (a test raising Ctrl-C at a chosen step, say) may call it with
+    the MjModel and MjData, which go in as their addresses.
+    """
+    if "pointer" not in _COMPILED:
+        cf = callback()
+        base = type(cf.ctypes)
+
+        class Pointer(base):
+            _argtypes_, _restype_, _flags_ = base._argtypes_, base._restype_, base._flags_
+
+            def __call__(self, m, d):
+                return base.__call__(self, getattr(m, "_address", m), getattr(d, "_address", d))
+
+        _COMPILED["pointer"] = Pointer(cf.address)
+    return _COMPILED["pointer"]
