@@ -18,6 +18,7 @@ import numpy as np
 from invpend.argtypes import Parser
 from invpend.errors import Interrupted, InvpendError
 from invpend.params import Plant, load_plant, plant_names
+from invpend.reports import poles_line, print_comparison, print_validation
 
 __all__ = ["main"]
 
@@ -33,86 +34,6 @@ def _parse_set(items: list[str]) -> dict[str, float]:
         if not sep:
             raise InvpendError(f"--set {item!r}: expected FIELD=NUMBER")
     return changes
-
-
-def _print_block(title: str, names, A: np.ndarray, B: np.ndarray, fmt: str) -> None:
-    """One ``[A | B]`` block with the state names on rows and columns."""
-    print(title)
-    print(" " * 10 + "".join(f"{n:>13}" for n in names) + " |" + f"{'u':>12}")
-    for name, row_a, row_b in zip(names, A, B):
-        cells = "".join(f"{fmt.format(v + 0.0):>13}" for v in row_a)  # + 0.0: no "-0"
-        print(f"{name:<10}{cells} |{fmt.format(row_b[0] + 0.0):>12}")
-
-
-def _poles_text(poles: np.ndarray) -> str:
-    def one(z):
-        if abs(z.imag) < 1e-12 * max(1.0, abs(z)):
-            return f"{z.real:.6g}"
-        return f"{z.real:.6g}{z.imag:+.6g}j"
-
-    return ", ".join(one(z) for z in poles)
-
-
-def _print_report(report) -> None:
-    """The matrices, the models' agreement and the plant's controllability, each with its verdict."""
-    plant = report.plant
-    where = f"  [{plant.path}]" if plant.path else ""
-    print(f"{plant.name}{where}")
-    print(f"about {report.about}; state [{', '.join(plant.state_names)}]; input {plant.input_name}")
-    names = plant.state_names
-    _print_block("[A | B] analytic (closed form)", names, report.A_analytic, report.B_analytic, "{:.5g}")
-    _print_block("[A | B] MuJoCo (central differences of mj_forward)", names, report.A_mujoco, report.B_mujoco, "{:.5g}")
-    _print_block(f"relative error (|difference| / the larger entry, at least {report.floor:g} of the row's largest)",
-                 names, report.rel_error_A, report.rel_error_B, "{:.1e}")
-    print(f"open-loop poles, analytic: {_poles_text(report.poles_analytic)}")
-    print(f"open-loop poles, MuJoCo:   {_poles_text(report.poles_mujoco)}")
-    print()
-    tol, ok = report.tolerances, report.checks
-    mark = {True: "ok  ", False: "FAIL"}
-    cause = f"; {report.cause}" if report.cause else ""
-    print("the models (analytic against MuJoCo):")
-    print(f"{mark[ok['continuous A, B']]} continuous A, B: max relative error {report.max_rel_error:.1e} at "
-          f"{report.worst_entry} (tolerance {tol.linear:.0e}){cause}")
-    print(
-        f"{mark[ok['discrete Ad, Bd']]} discrete Ad, Bd (mjd_transitionFD, h = {report.timestep:g} s, implicitfast): "
-        f"max relative error {report.discrete_rel_error:.1e} (tolerance {tol.discrete:.0e})"
-    )
-    print(
-        f"{mark[ok['nonlinear x'] and ok['nonlinear theta']]} nonlinear, {np.rad2deg(report.nonlinear_initial_angle):g}° "
-        f"from {report.about}, no input, {report.nonlinear_duration:g} s at h = {report.nonlinear_timestep:g} s: "
-        f"max |Δx| = {report.nonlinear_x:.2e} m, max |Δθ| = {report.nonlinear_theta:.2e} rad "
-        f"(tolerance {tol.position:g} m, {tol.angle:g} rad)"
-    )
-    c = report.controllability
-    pole = _poles_text(np.array([c.pole]))
-    print("the plant (analytic pair):")
-    if c.controllable:
-        print(f"ok   controllable from u: PBH test at every pole, smallest margin {c.margin:.1e} at λ = {pole} "
-              f"(tolerance {c.tolerance:.0e})")
-    else:
-        modes = ", ".join(f"λ = {_poles_text(np.array([z]))} ({', '.join(states)})" for z, states in c.uncontrollable)
-        print(f"FAIL not controllable from u: u cannot move the mode{'s' if len(c.uncontrollable) > 1 else ''} "
-              f"at {modes}: PBH margin {c.margin:.1e} (tolerance {c.tolerance:.0e})")
-    failed = [name for name, good in ok.items() if not good]
-    models = "analytic model and MuJoCo agree" if report.agree else \
-        f"analytic model and MuJoCo DISAGREE ({', '.join(failed)})"
-    print(f"verdict: {models}; the plant is {'controllable' if c.controllable else 'NOT controllable'}")
-
-
-def _print_comparison(comparison) -> None:
-    pub = comparison.published
-    print(f"{pub.name}  [{pub.path}]")
-    print(f"against {comparison.plant.name}; published state [{', '.join(pub.state)}], "
-          f"theta_sign {pub.theta_sign:+d}, about {pub.about}; mapped to the tool's convention")
-    print(f"{'entry':<24}{'published':>12}{'tool, its values':>18}{'tool, plant file':>18}  likely cause")
-    for e in comparison.entries:
-        print(f"{e.what:<24}{e.published:>12.4g}{e.own:>18.4g}{e.corrected:>18.4g}  {e.cause or 'agrees'}")
-    bad = [e for e in comparison.entries if not e.agrees]
-    total = len(comparison.entries)
-    print(f"{total - len(bad)} of {total} entries agree within 5 % with the tool's model at the publication's own "
-          f"parameter values ('its values'); 'plant file' uses the corrected values of {comparison.plant.path}")
-    print("verdict: " + ("the publication agrees with the tool" if not bad
-                         else f"the publication DISAGREES with the tool in {len(bad)} entries"))
 
 
 def _cmd_validate(args) -> int:
@@ -143,7 +64,7 @@ def _cmd_validate(args) -> int:
         if args.json:
             print(json.dumps(comparison.to_json(), indent=2))
         else:
-            _print_comparison(comparison)
+            print_comparison(comparison)
         return 0 if comparison.agree else 1
     if args.all == bool(args.plant):
         raise InvpendError("validate: give one PLANT or --all")
@@ -166,7 +87,7 @@ def _cmd_validate(args) -> int:
         if not args.json:
             if i:
                 print("\n" + "-" * 72 + "\n")
-            _print_report(report)
+            print_validation(report)
     if args.json:
         data = [r.to_json() for r in reports]
         print(json.dumps(data if args.all else data[0], indent=2))
@@ -578,7 +499,7 @@ def _cmd_show(args) -> int:
     print(f"  cart mass with rotor       {plant.cart_mass_total:.6g} kg")
     print(f"  input limit                {plant.input_limit:.6g} ({plant.input_name})")
     print(f"  state                      [{', '.join(plant.state_names)}]")
-    print(f"  open-loop poles, upright   {_poles_text(np.sort_complex(np.linalg.eigvals(linearize(plant, 'upright')[0])))}")
+    print(f"  open-loop poles, upright   {poles_line(np.sort_complex(np.linalg.eigvals(linearize(plant, 'upright')[0])))}")
     try:
         model = build_model(plant)
     except ValueError as exc:  # MuJoCo's compiler refuses the model
