@@ -12,6 +12,7 @@ from collections.abc import Callable, Mapping
 import numpy as np
 
 from invpend.compiled import LinearProgram
+from invpend.errors import InvpendError
 from invpend.gains import IntegralFeedback, StateFeedback, poles_text
 from invpend.interfaces import Affine, Controller
 
@@ -124,7 +125,7 @@ class IntegralTracking(Controller):
 
     def __init__(self, gain: IntegralFeedback, dt: float, limit: float | None):
         if gain.C.shape[0] != 1:
-            raise ValueError("IntegralTracking integrates one output (the cart position)")
+            raise InvpendError("IntegralTracking integrates one output (the cart position)")
         self.gain = gain
         self._K = np.asarray(gain.K, float).ravel()
         self._ki = float(np.ravel(gain.ki)[0])
@@ -171,7 +172,7 @@ class Switching(Controller):
 
     def __init__(self, modes: Mapping[str, object], rule: Callable[[float, np.ndarray, str], str], initial: str):
         if initial not in modes:
-            raise ValueError(f"initial mode {initial!r} is not one of {list(modes)}")
+            raise InvpendError(f"initial mode {initial!r} is not one of {list(modes)}")
         self.modes = dict(modes)
         self.rule = rule
         self.initial = initial
@@ -191,7 +192,7 @@ class Switching(Controller):
         new = self.rule(t, x, self.mode)
         if new != self.mode:
             if new not in self.modes:
-                raise ValueError(f"switching rule returned unknown mode {new!r}")
+                raise InvpendError(f"switching rule returned unknown mode {new!r}")
             self.switches.append((t, self.mode, new))
             self.mode = new
         return self.modes[self.mode].step(t, x, r)

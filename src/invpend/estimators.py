@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from invpend.compiled import LinearProgram
+from invpend.errors import InvpendError
 from invpend.gains import EstimatorGain, poles_text
 from invpend.interfaces import Affine, Controller, Estimator, FusedStep
 from invpend.model import dynamics, wrap
@@ -95,11 +96,11 @@ class LinearObserver(Estimator):
 
     def __init__(self, design: EstimatorGain, *, x0=None, initial=None, u0: float = 0.0):
         if design.dt is None:
-            raise ValueError("LinearObserver needs a discrete design (give dt to observer/kalman)")
+            raise InvpendError("LinearObserver needs a discrete design (give dt to observer/kalman)")
         self.design = design
         n, p = design.Ad.shape[0], design.C.shape[0]
         if p != 2:
-            raise ValueError("LinearObserver reads the two measured outputs, x and θ")
+            raise InvpendError("LinearObserver reads the two measured outputs, x and θ")
         I_LC = np.eye(n) - design.L @ design.C
         self._M = np.hstack([I_LC @ design.Ad, I_LC @ design.Bd, design.L])
         self._x0 = np.zeros(n) if x0 is None else np.asarray(x0, float)

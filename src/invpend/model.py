@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from invpend.errors import InvpendError
 from invpend.params import Plant
 
 __all__ = ["dynamics", "energy", "linearize", "linearize_discrete", "operating_point", "pendulum_energy", "wrap"]
@@ -102,7 +103,7 @@ def dynamics(plant: Plant, x, u: float) -> np.ndarray:
 def operating_point(plant: Plant, about: str = "upright") -> np.ndarray:
     """The equilibrium state ``[0, θ0, 0, 0(, 0)]`` with θ0 = 0 (upright) or π (hanging)."""
     if about not in _ABOUT:
-        raise ValueError(f"about must be 'upright' or 'hanging', got {about!r}")
+        raise InvpendError(f"about must be 'upright' or 'hanging', got {about!r}")
     x0 = np.zeros(len(plant.state_names))
     x0[1] = _ABOUT[about]
     return x0

@@ -25,6 +25,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from invpend.errors import InvpendError
 from invpend.mjcf import build_model
 from invpend.model import operating_point
 from invpend.params import Plant
@@ -78,7 +79,7 @@ def transition_mujoco(plant: Plant, timestep: float, about: str = "upright") -> 
     it runs, since MuJoCo would call it inside the differencing.
     """
     if mujoco.get_mjcb_control() is not None:
-        raise RuntimeError("a MuJoCo control callback is installed; remove it before linearising")
+        raise InvpendError("a MuJoCo control callback is installed; remove it before linearising")
     model = build_model(plant, timestep=timestep)
     data = mujoco.MjData(model)
     smap = StateMap.of(model)

@@ -7,6 +7,8 @@ inside the package (``invpend/models``).
 
 from pathlib import Path
 
+from invpend.errors import InvpendError
+
 _PACKAGE = Path(__file__).resolve().parent
 
 
@@ -15,7 +17,7 @@ def models_dir() -> Path:
     for candidate in (_PACKAGE / "models", _PACKAGE.parents[1] / "models"):
         if (candidate / "cartpole.xml").exists():
             return candidate
-    raise FileNotFoundError(f"invpend's models/ folder is missing (looked beside {_PACKAGE})")
+    raise InvpendError(f"invpend's models/ folder is missing (looked beside {_PACKAGE})")
 
 
 def plants_dir() -> Path:
@@ -28,4 +30,4 @@ def scenarios_dir() -> Path:
     for candidate in (_PACKAGE / "scenarios", _PACKAGE.parents[1] / "scenarios"):
         if candidate.is_dir():
             return candidate
-    raise FileNotFoundError(f"invpend's scenarios/ folder is missing (looked beside {_PACKAGE})")
+    raise InvpendError(f"invpend's scenarios/ folder is missing (looked beside {_PACKAGE})")

@@ -133,7 +133,7 @@ def control_callback(fn: Callable[[mujoco.MjModel, mujoco.MjData], None]):
     ``fn`` on leaving, whether the block ends normally or by an exception.
     """
     if mujoco.get_mjcb_control() is not None:
-        raise RuntimeError("a MuJoCo control callback is already installed")
+        raise InvpendError("a MuJoCo control callback is already installed")
     mujoco.set_mjcb_control(fn)
     try:
         yield
