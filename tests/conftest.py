@@ -45,3 +45,13 @@ def write_plant(tmp_path):
         return path
 
     return write
+
+
+def shipped_variants():
+    """Every shipped plant as a pytest param; motor plants also with the other inductance (0 or 0.18 mH)."""
+    for name in plant_names():
+        plant = load_plant(name)
+        yield pytest.param(plant, id=name)
+        if plant.motor is not None:
+            other = 0.0 if plant.has_current_state else 0.18e-3
+            yield pytest.param(plant.with_values({"motor.inductance": other}), id=f"{name}-L={other:g}")

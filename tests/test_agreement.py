@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import shipped_variants
 
 from invpend import (
     linearize,
@@ -20,16 +21,6 @@ DISCRETE = 1e-8  # measured ≤ 2.2e-9 (hanging; ≤ 4.1e-11 upright)
 NONLINEAR = 6e-4  # rad, from 10° over 1 s at h = 0.1 ms; measured ≤ 5.0e-4
 
 
-def _variants():
-    """Every shipped plant, and every motor plant with and without inductance."""
-    for name in plant_names():
-        plant = load_plant(name)
-        yield pytest.param(plant, id=name)
-        if plant.motor is not None:
-            other = 0.0 if plant.has_current_state else 0.18e-3
-            yield pytest.param(plant.with_values({"motor.inductance": other}), id=f"{name}-L={other:g}")
-
-
 def _error(pair, other) -> float:
     errA, errB = relative_error(*pair, *other)
     return float(max(errA.max(), errB.max()))
@@ -40,7 +31,7 @@ def _slightly_off(plant, bound):
     return plant.with_values({"pendulum.mass": plant.pendulum.mass * (1 + 10 * bound)})
 
 
-@pytest.mark.parametrize("plant", list(_variants()))
+@pytest.mark.parametrize("plant", list(shipped_variants()))
 @pytest.mark.parametrize("about", ["upright", "hanging"])
 def test_continuous_A_B_agree(plant, about):
     """Within the README's figure; and a pendulum mass off by ten times that figure is caught."""
@@ -52,7 +43,7 @@ def test_continuous_A_B_agree(plant, about):
     assert _error(linearize(_slightly_off(plant, bound), about), mujoco_pair) > bound
 
 
-@pytest.mark.parametrize("plant", list(_variants()))
+@pytest.mark.parametrize("plant", list(shipped_variants()))
 @pytest.mark.parametrize("about", ["upright", "hanging"])
 def test_discrete_transition_matches_implicitfast_step_of_analytic_model(plant, about):
     """Within the README's figure; and a pendulum mass off by ten times that figure is caught."""

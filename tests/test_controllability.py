@@ -4,9 +4,9 @@ import json
 
 import numpy as np
 import pytest
+from conftest import GOOD_PLANT, shipped_variants
 
-from conftest import GOOD_PLANT
-from invpend import linearize, load_plant, plant_names
+from invpend import linearize, load_plant
 from invpend.cli import main
 from invpend.validate import CONTROLLABILITY_TOLERANCE, controllability
 
@@ -17,17 +17,7 @@ from invpend.validate import CONTROLLABILITY_TOLERANCE, controllability
 BALANCED_ON_PIVOT = GOOD_PLANT.replace("com_distance = 0.3\n", "com_distance = 0.0\ninertia = 0.006\n")
 
 
-def _shipped_variants():
-    """Every shipped plant; motor plants also with the other inductance (0 or 0.18 mH)."""
-    for name in plant_names():
-        plant = load_plant(name)
-        yield pytest.param(plant, id=name)
-        if plant.motor is not None:
-            other = 0.0 if plant.has_current_state else 0.18e-3
-            yield pytest.param(plant.with_values({"motor.inductance": other}), id=f"{name}-L={other:g}")
-
-
-@pytest.mark.parametrize("plant", list(_shipped_variants()))
+@pytest.mark.parametrize("plant", list(shipped_variants()))
 @pytest.mark.parametrize("about", ["upright", "hanging"])
 def test_every_shipped_plant_is_controllable(plant, about):
     """Measured margins 0.059 to 0.24, with and without inductance: six decades above the tolerance."""

@@ -217,9 +217,25 @@ def _cmd_sweep(args) -> int:
     from invpend.catalogue import load_scenario
     from invpend.plots import scatter_png
     from invpend.reports import sweep_summary_lines
-    from invpend.sampling import grid_samples, parse_grid, parse_vary, refuse_repeated_fields, samples_for
-    from invpend.sweep import (OUTPUTS, SampleFailed, check_out_folder, dask_executor, local_executor, make_out_folder,
-                               record_worst, run_sweep, scenario_for_samples, write_rows)
+    from invpend.sampling import (
+        grid_samples,
+        parse_grid,
+        parse_vary,
+        refuse_repeated_fields,
+        samples_for,
+    )
+    from invpend.sweep import (
+        OUTPUTS,
+        SampleFailed,
+        check_out_folder,
+        dask_executor,
+        local_executor,
+        make_out_folder,
+        record_worst,
+        run_sweep,
+        scenario_for_samples,
+        write_rows,
+    )
     from invpend.sweep_stats import is_valid, summarise
 
     scenario = load_scenario(args.scenario)
@@ -408,7 +424,9 @@ def run_from_args(scenario, args) -> int:
         with ExitStack() as stack:
             recorders = None
             if args.rrd:
-                from invpend.record import Recorder  # rerun is imported only when recording
+                from invpend.record import (
+                    Recorder,  # rerun is imported only when recording
+                )
 
                 made = {label: Recorder(path, overwrite=args.force, every=args.rrd_every)
                         for label, path in rrd_paths.items()}
@@ -440,21 +458,13 @@ def scenario_script(scenario, argv: list[str] | None = None) -> int:
                     epilog="Exit codes: 0 pass, 1 fail, 2 bad input, 130 interrupted (Ctrl-C).")
     add_run_options(parser)
     args = parser.parse_args(argv)
-    try:
-        return run_from_args(scenario, args)
-    except InvpendError as exc:
-        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
-        return 2
-    except Interrupted as exc:
-        print(f"{parser.prog}: {exc}", file=sys.stderr)
-        return 130
-    except KeyboardInterrupt:
-        print(f"{parser.prog}: interrupted", file=sys.stderr)
-        return 130
+    return _exit_code(parser.prog, lambda: run_from_args(scenario, args))
 
 
 def _cmd_list(args) -> int:
-    from invpend.catalogue import summaries  # read from the scripts' text: none of them runs
+    from invpend.catalogue import (
+        summaries,  # read from the scripts' text: none of them runs
+    )
 
     for name, summary in summaries().items():
         print(f"{name:<24} {summary}")
@@ -658,16 +668,21 @@ def _one_line_warning(message, category, *_args, **_kwargs) -> str:
 def main(argv: list[str] | None = None) -> int:
     warnings.formatwarning = _one_line_warning  # e.g. MuJoCo's (invpend.errors.MujocoWarning), as one line
     args = _parser().parse_args(argv)
+    return _exit_code("invpend", lambda: args.func(args))
+
+
+def _exit_code(prog: str, command) -> int:
+    """Run ``command()``; its code, or the user's failures as one line and their code (2 bad input, 130 Ctrl-C)."""
     try:
-        return args.func(args)
+        return command()
     except InvpendError as exc:
-        print(f"invpend: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     except Interrupted as exc:
-        print(f"invpend: {exc}", file=sys.stderr)
+        print(f"{prog}: {exc}", file=sys.stderr)
         return 130
     except KeyboardInterrupt:
-        print("invpend: interrupted", file=sys.stderr)
+        print(f"{prog}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # output piped into a reader that stopped early (e.g. head)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
