@@ -141,3 +141,11 @@ def test_shipped_plants_lie_inside_every_range(shipped_plant):
         spec, value = field_spec(dotted), shipped_plant.value(dotted)
         if value > 0:
             assert spec.low * 10 <= value <= spec.high / 10, dotted
+
+
+def test_an_uncertainty_table_is_a_known_section_and_leaves_the_values(write_plant):
+    plain = load_plant(write_plant(GOOD_PLANT, "plain.toml"))
+    ranged = load_plant(write_plant(GOOD_PLANT + '[uncertainty]\n"pendulum.mass" = "0.8x..1.2x"\n', "ranged.toml"))
+    assert ranged == plain and [r.field for r in ranged.uncertainty] == ["pendulum.mass"]
+    with pytest.raises(PlantError, match=r"unknown key 'wheels' \(expected one of .*uncertainty"):
+        load_plant(write_plant(GOOD_PLANT + "[wheels]\nn = 4\n"))

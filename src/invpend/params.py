@@ -33,12 +33,28 @@ File format (``models/plants/<name>.toml``)::
 Instead of ``[motor]`` a plant may have ``[force]`` (``gain`` [N per unit
 of u], ``limit`` [N]): the input u then acts on the cart as a force
 ``gain·u``.
+
+An optional ``[uncertainty]`` table says which fields are uncertain and
+over what range; its keys are dotted fields (quoted, or as dotted keys),
+its values uniform ranges in the syntax of ``invpend sweep --vary``
+(``a..b`` absolute, ``0.8x..1.2x`` relative to the value in the file)::
+
+    [uncertainty]
+    "pendulum.mass" = "0.95x..1.15x"
+    "cart.viscous_friction" = "0..5"   # N·s/m
+
+Each range is turned into SI units when the file loads and kept on the
+plant as :attr:`Plant.uncertainty` (:class:`UncertainRange`); it does not
+change the plant's own values. :func:`with_uncertainty` replaces or adds
+ranges (``FIELD=RANGE``, the ``--uncertain`` option); see
+:mod:`invpend.uncertainty` for the models built from them.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,10 +70,15 @@ __all__ = [
     "Pendulum",
     "Plant",
     "PlantError",
+    "UncertainRange",
     "field_names",
     "field_spec",
     "load_plant",
+    "physical_refusal",
     "plant_names",
+    "plant_reason",
+    "uniform_range",
+    "with_uncertainty",
 ]
 
 
@@ -168,6 +189,11 @@ class Plant:
         motor: the DC motor, or None for a force-driven plant.
         force: the force drive, or None for a motor-driven plant.
         path: the file it was loaded from, if any.
+        uncertainty: the uncertain fields and their ranges, in SI units
+            (the ``[uncertainty]`` table, in the file's order); empty when
+            nothing is declared uncertain. Not part of the plant's values:
+            it leaves the physics, equality and :meth:`with_values` alone
+            (the ranges are kept as they are, in absolute units).
     """
 
     name: str
@@ -178,6 +204,7 @@ class Plant:
     motor: Motor | None = None
     force: ForceDrive | None = None
     path: Path | None = dataclasses.field(default=None, compare=False)
+    uncertainty: tuple[UncertainRange, ...] = dataclasses.field(default=(), compare=False)
 
     def __post_init__(self) -> None:
         if (self.motor is None) == (self.force is None):
@@ -237,7 +264,34 @@ class Plant:
                 raise PlantError(f"{self._where()}: no field {dotted!r} to change")
             table[field] = value
         changed = ", ".join(f"{k} = {v:g}" if isinstance(v, (int, float)) else f"{k} = {v!r}" for k, v in changes.items())
-        return _from_raw(raw, self.path, where=f"{self._where()} with {changed}" if changes else None)
+        plant = _from_raw(raw, self.path, where=f"{self._where()} with {changed}" if changes else None)
+        return dataclasses.replace(plant, uncertainty=self.uncertainty) if self.uncertainty else plant
+
+    def uncertain(self, dotted: str) -> UncertainRange | None:
+        """The range of an uncertain field, or None when the field is not declared uncertain."""
+        return next((r for r in self.uncertainty if r.field == dotted), None)
+
+
+@dataclass(frozen=True)
+class UncertainRange:
+    """One uncertain plant field: its true value lies somewhere in ``[low, high]``.
+
+    Attributes:
+        field: dotted plant field, e.g. ``"pendulum.mass"``.
+        low, high: the ends of the range, ``low < high``, in the field's SI
+            unit (:func:`field_spec`, e.g. kg for ``pendulum.mass``); a
+            relative range (``0.8x..1.2x``) is stored as the absolute
+            values it gave against the nominal value it was read with.
+    """
+
+    field: str
+    low: float
+    high: float
+
+    @property
+    def unit(self) -> str:
+        """The field's SI unit ("" for a dimensionless one)."""
+        return field_spec(self.field).unit
 
 
 @dataclass(frozen=True)
@@ -312,6 +366,138 @@ def field_names() -> list[str]:
     return [f"{section}.{field}" if section else field for section, fields in _SCHEMA.items() for field in fields]
 
 
+NUMBER_PATTERN = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+"""A number as the range options write it (regular expression)."""
+
+_UNIFORM = re.compile(rf"({NUMBER_PATTERN})(x?)\.\.({NUMBER_PATTERN})(x?)")
+
+
+def uniform_range(spec: str, field: str, nominal: float) -> tuple[float, float] | None:
+    """A uniform range as absolute ``(low, high)``, or None when ``spec`` has another form.
+
+    ``a..b`` is absolute; an end with ``x`` (``0.8x..1.2x``) is relative to
+    ``nominal``, the field's value. This is the one parser of the range
+    syntax: ``invpend sweep --vary``, the ``[uncertainty]`` table and
+    ``--uncertain`` all read it here. ``spec`` must have no blanks.
+
+    Raises:
+        ValueError: with the reason (one line, without the field's or the
+            option's name in front): a relative range about a nominal of 0,
+            or a range that does not run from low to high.
+    """
+    m = _UNIFORM.fullmatch(spec)
+    if not m:
+        return None
+    lo, rel_lo, hi, rel_hi = float(m[1]), m[2], float(m[3]), m[4]
+    if (rel_lo or rel_hi) and nominal == 0:
+        raise ValueError(f"the nominal {field} is 0, so a relative range is empty; give an absolute one, e.g. 0.1..0.3")
+    lo, hi = lo * nominal if rel_lo else lo, hi * nominal if rel_hi else hi
+    if not lo < hi:
+        raise ValueError("the range must run from low to high")
+    return lo, hi
+
+
+def plant_reason(exc: PlantError, plant: Plant) -> str:
+    """A plant error's text without the plant file in front (the file is not at fault, the value is)."""
+    text = str(exc)
+    where = plant._where()
+    if where and text.startswith(where):
+        text = text[len(where):]
+        if text.startswith(" with "):  # "FILE with field = value: field: what"
+            text = text.partition(": ")[2]
+        text = text.removeprefix(": ")
+    return text
+
+
+def physical_refusal(plant: Plant, field: str, value: float) -> str | None:
+    """Why ``plant`` would refuse ``value`` for ``field`` (its physical range), or None when it accepts it."""
+    try:
+        plant.with_values({field: value})
+    except PlantError as exc:
+        return plant_reason(exc, plant)
+    return None
+
+
+def _fields_of(plant: Plant) -> list[str]:
+    """The dotted numeric fields this plant has (a motor plant has no force.*, and the other way round)."""
+    return [f for f in field_names() if not f.rpartition(".")[0] or getattr(plant, f.rpartition(".")[0]) is not None]
+
+
+def _uncertain_range(plant: Plant, field: str, spec: str, label: str) -> UncertainRange:
+    """``spec`` (no blanks) as the range of ``field`` on ``plant``; ``label`` leads every refusal."""
+    try:
+        nominal = plant.value(field)
+    except PlantError:
+        raise PlantError(f"{label}: unknown field {field!r} (expected one of {', '.join(_fields_of(plant))})") from None
+    try:
+        bounds = uniform_range(spec, field, nominal)
+    except ValueError as exc:
+        raise PlantError(f"{label}: {exc}") from None
+    if bounds is None:
+        unit = field_spec(field).unit
+        raise PlantError(f"{label}: expected a uniform range a..b (absolute) or 0.8x..1.2x (relative to the nominal "
+                         f"{nominal:g}{' ' + unit if unit else ''})")
+    for what, value in zip(("the low end", "the high end"), bounds):
+        reason = physical_refusal(plant, field, value)
+        if reason:
+            raise PlantError(f"{label}: {what} {value:g} is outside the physical range ({reason})")
+    if field == "motor.inductance" and not (nominal > 0 and bounds[0] > 0):
+        raise PlantError(f"{label}: the current is a state only when motor.inductance > 0, so this range mixes "
+                         "4- and 5-state models; give a range above 0 on a plant with inductance")
+    return UncertainRange(field, *bounds)
+
+
+def _uncertainty_table(where: str, table: object, plant: Plant) -> tuple[UncertainRange, ...]:
+    """The ``[uncertainty]`` table, checked against ``plant`` (its nominal values and physical ranges)."""
+    if not isinstance(table, dict):
+        raise PlantError(f'{where}: [uncertainty] must be a table of "FIELD" = "RANGE", e.g. "pendulum.mass" = "0.8x..1.2x"')
+    flat: list[tuple[str, object]] = []
+    for key, value in table.items():
+        if isinstance(value, dict):  # a dotted key without quotes (pendulum.mass = ...) or [uncertainty.pendulum]
+            flat += [(f"{key}.{sub}", v) for sub, v in value.items()]
+        else:
+            flat.append((key, value))
+    ranges: dict[str, UncertainRange] = {}
+    for key, value in flat:
+        field = key.strip()
+        label = f'{where}: uncertainty."{field}"'
+        if field in ranges:
+            raise PlantError(f"{label}: given twice; give each field once")
+        if not isinstance(value, str):
+            raise PlantError(f'{label}: must be a range string such as "0.8x..1.2x" or "0.1..0.3", got {value!r}')
+        ranges[field] = _uncertain_range(plant, field, value.replace(" ", ""), f'{label} = "{value}"')
+    return tuple(ranges.values())
+
+
+def with_uncertainty(plant: Plant, items: list[str] | tuple[str, ...], option: str = "--uncertain") -> Plant:
+    """A copy of ``plant`` with uncertain ranges replaced or added, from ``FIELD=RANGE`` strings.
+
+    ``RANGE`` is a uniform range as in ``--vary`` (``a..b`` or
+    ``0.8x..1.2x``, relative to the plant's present value of the field). A
+    field the plant already declares uncertain gets the new range in its
+    place; a new field is added after the others. Each field may be given
+    once.
+
+    Raises:
+        PlantError: one line naming ``option`` and the item: not
+            ``FIELD=RANGE``, an unknown field, a field given twice, a bad
+            range or one whose end lies outside the field's physical range.
+    """
+    ranges = {r.field: r for r in plant.uncertainty}
+    seen: dict[str, str] = {}
+    for item in items:
+        field, sep, spec = item.partition("=")
+        field, spec = field.strip(), spec.strip().replace(" ", "")
+        label = f"{option} {item!r}"
+        if not sep or not field or not spec:
+            raise PlantError(f"{label}: expected FIELD=RANGE, e.g. pendulum.mass=0.8x..1.2x")
+        if field in seen:
+            raise PlantError(f"{label}: {field} is already given by {option} {seen[field]!r}; give each field once")
+        ranges[field] = _uncertain_range(plant, field, spec, label)
+        seen[field] = item
+    return dataclasses.replace(plant, uncertainty=tuple(ranges.values()))
+
+
 def _check_number(where: str, field: str, value: object, spec: FieldSpec) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise PlantError(f"{where}: {field}: must be a number, got {value!r}")
@@ -343,7 +529,7 @@ def _section(where: str, raw: dict, section: str) -> dict[str, float]:
 
 def _from_raw(raw: dict, path: Path | None, where: str | None = None) -> Plant:
     where = where or (str(path) if path else "plant")
-    known_top = set(_TEXT_FIELDS) | set(_SCHEMA[""]) | {s for s in _SCHEMA if s}
+    known_top = set(_TEXT_FIELDS) | set(_SCHEMA[""]) | {s for s in _SCHEMA if s} | {"uncertainty"}
     for key, value in raw.items():
         if key not in known_top:
             raise PlantError(f"{where}: unknown key {key!r} (expected one of {', '.join(sorted(known_top))})")
@@ -380,7 +566,7 @@ def _from_raw(raw: dict, path: Path | None, where: str | None = None) -> Plant:
                              f"m·(2l)²/12 = {pend['inertia']:g} kg·m², outside {spec.text()}; give pendulum.inertia")
     motor = Motor(**_section(where, raw, "motor")) if "motor" in raw else None
     force = ForceDrive(**_section(where, raw, "force")) if "force" in raw else None
-    return Plant(
+    plant = Plant(
         name=raw["name"],
         source=raw["source"],
         gravity=top["gravity"],
@@ -390,6 +576,9 @@ def _from_raw(raw: dict, path: Path | None, where: str | None = None) -> Plant:
         force=force,
         path=path,
     )
+    if "uncertainty" in raw:  # checked against the plant's values, so last
+        plant = dataclasses.replace(plant, uncertainty=_uncertainty_table(where, raw["uncertainty"], plant))
+    return plant
 
 
 def _to_raw(plant: Plant) -> dict:

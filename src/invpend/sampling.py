@@ -34,29 +34,16 @@ from scipy import stats
 from scipy.stats import qmc
 
 from invpend.errors import InvpendError
-from invpend.params import Plant, PlantError
+from invpend.params import NUMBER_PATTERN as _NUMBER
+from invpend.params import Plant, PlantError, physical_refusal, uniform_range
+from invpend.params import plant_reason  # noqa: F401 - re-exported: it lived here before the parser was shared
 
 __all__ = ["MAX_SAMPLES", "Dimension", "Sample", "grid_samples", "parse_grid", "parse_vary", "refuse_repeated_fields",
            "samples_for"]
 
 
-_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
-
-
 MAX_SAMPLES = 1_000_000
 """Largest number of samples one sweep runs (more would not fit in memory before it started)."""
-
-
-def plant_reason(exc: PlantError, plant: Plant) -> str:
-    """A plant error's text without the plant file in front (the file is not at fault, the value is)."""
-    text = str(exc)
-    where = str(plant.path) if plant.path else ""
-    if where and text.startswith(where):
-        text = text[len(where):]
-        if text.startswith(" with "):  # "FILE with field = value: field: what"
-            text = text.partition(": ")[2]
-        text = text.removeprefix(": ")
-    return text
 
 
 def _nominal(option: str, item: str, field: str, plant: Plant) -> float:
@@ -69,11 +56,9 @@ def _nominal(option: str, item: str, field: str, plant: Plant) -> float:
 
 def _check_physical(option: str, item: str, plant: Plant, field: str, value: float, what: str) -> None:
     """Refuse ``value`` of ``field`` up front when the plant would refuse it."""
-    try:
-        plant.with_values({field: value})
-    except PlantError as exc:
-        raise InvpendError(f"{option} {item!r}: {what} {value:g} is outside the physical range "
-                           f"({plant_reason(exc, plant)})") from None
+    reason = physical_refusal(plant, field, value)
+    if reason:
+        raise InvpendError(f"{option} {item!r}: {what} {value:g} is outside the physical range ({reason})")
 
 
 @dataclass(frozen=True)
@@ -112,15 +97,12 @@ def parse_vary(item: str, plant: Plant) -> Dimension:
     if not sep or not spec:
         raise InvpendError(f"--vary {item!r}: expected FIELD=SPEC, e.g. pendulum.mass=0.8x..1.2x")
     nominal = _nominal("--vary", item, field, plant)
-    m = re.fullmatch(rf"({_NUMBER})(x?)\.\.({_NUMBER})(x?)", spec)
-    if m:
-        lo, rel_lo, hi, rel_hi = float(m[1]), m[2], float(m[3]), m[4]
-        if (rel_lo or rel_hi) and nominal == 0:
-            raise InvpendError(f"--vary {item!r}: the nominal {field} is 0, so a relative range is empty; "
-                               "give an absolute one, e.g. 0.1..0.3")
-        lo, hi = lo * nominal if rel_lo else lo, hi * nominal if rel_hi else hi
-        if not lo < hi:
-            raise InvpendError(f"--vary {item!r}: the range must run from low to high")
+    try:
+        bounds = uniform_range(spec, field, nominal)  # the range parser shared with [uncertainty] and --uncertain
+    except ValueError as exc:
+        raise InvpendError(f"--vary {item!r}: {exc}") from None
+    if bounds is not None:
+        lo, hi = bounds
         _check_physical("--vary", item, plant, field, lo, "the low end")
         _check_physical("--vary", item, plant, field, hi, "the high end")
         return Dimension(field, "uniform", low=lo, high=hi)
