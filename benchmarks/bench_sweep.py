@@ -1,44 +1,113 @@
-"""Sweep throughput: samples per second in one process and on the local process pool.
+"""Sweep throughput against the physics limit: batched on rollout threads, on 1 thread, on the process pool.
 
 Each sample is a 10 s LQR balance at 1 kHz (seed 001's LQR on ifam_lqr from
-2°, ``lqr_balance``'s first variant) with the pendulum mass varied ±10 %.
-The same samples run one after another in this process, then on a pool
-of 2 workers (the machine's cores); the ratio is the pool's scaling.
+2°, ``lqr_balance``'s first variant; 10 000 physics steps) with the pendulum
+mass varied ±10 %. All in this one process:
 
-    .venv/bin/python benchmarks/bench_sweep.py [--samples N] [--workers K]
+- the samples batched (``invpend.batch``: ``mujoco.rollout`` threads, the
+  compiled callback) on 2 threads, then on 1;
+- the same samples on the local process pool of 2 workers (one by one in
+  each worker, the compiled path);
+- the physics limit: cores × bare ``mj_step`` steps per second ÷ steps per
+  sample, the bare figure being one ``mujoco.mj_step(m, d, 10000)`` call on
+  the nominal model, timed (best of 3) just before and just after each
+  batched run, so that the ratio is taken against the machine as it was.
+
+The batched rows must equal the pool's, sample for sample (``repr``, NaN
+included). Each configuration runs ``--repeat`` times, interleaved; the
+figures printed are each run's, then the range.
+
+    .venv/bin/python benchmarks/bench_sweep.py [--samples N] [--repeat R] [--no-pool]
 """
 
-import argparse
+import argparse  # noqa: I001  (invpend before mujoco: it makes BLAS single-threaded before numpy loads)
+import os
 import time
 
 from invpend import load_plant  # first: it makes BLAS single-threaded, here and in the workers
+
+import mujoco
+from invpend.batch import batched_sweep
 from invpend.sampling import parse_vary, samples_for
-from invpend.sweep import evaluate, local_executor, run_sweep
+from invpend.sim import loop_model
+from invpend.sweep import local_executor, run_sweep
+
+SCENARIO, PLANT, DURATION, CORES = "lqr_balance", "ifam_lqr", 10.0, 2
+
+
+def bare_seconds(model) -> float:
+    """One bare ``mj_step(m, d, 10000)`` call, best of 3 [s]."""
+    data = mujoco.MjData(model)
+    best = float("inf")
+    for _ in range(3):
+        start = time.perf_counter()
+        mujoco.mj_step(model, data, 10_000)
+        best = min(best, time.perf_counter() - start)
+    return best
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=1000)
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument("--no-pool", action="store_true", help="skip the process pool")
     args = parser.parse_args()
-    plant = load_plant("ifam_lqr")
+    plant = load_plant(PLANT)
     samples = samples_for([parse_vary("pendulum.mass=±10%", plant)], args.samples, seed=0)
+    model = loop_model(plant, 1e-3)
+    steps = round(DURATION / model.opt.timestep)  # physics steps per sample
+    runners = {n: batched_sweep(SCENARIO, PLANT, DURATION, n) for n in (CORES, 1)}
+    assert not isinstance(runners[CORES], str), runners[CORES]
+    runners[CORES].run(samples[:4])  # compile/load the callback, design, warm the caches
 
-    start = time.perf_counter()
-    single = [evaluate("lqr_balance", "ifam_lqr", s, 10.0) for s in samples]
-    t_single = time.perf_counter() - start
+    pool = None if args.no_pool else local_executor(CORES)
+    if pool is not None:
+        run_sweep(SCENARIO, PLANT, samples[:CORES], pool, duration=DURATION)  # start the workers
+    figures: dict[str, list[float]] = {"2 threads": [], "1 thread": [], "pool": [], "fraction": [], "1 vs 2": []}
+    reference = None
+    print(f"{args.samples} samples of a 10 s LQR balance at 1 kHz ({steps} physics steps each), "
+          f"{os.cpu_count()} CPUs")
+    for rep in range(args.repeat):
+        rates = {}
+        for threads in (CORES, 1):
+            before = bare_seconds(model)
+            start = time.perf_counter()
+            rows, interrupted = runners[threads].run(samples)
+            seconds = time.perf_counter() - start
+            after = bare_seconds(model)
+            assert not interrupted and runners[threads].batched == len(samples), runners[threads].one_by_one
+            reference = reference or [repr(r) for r in rows]
+            assert [repr(r) for r in rows] == reference, "batched rows differ between runs"
+            bare = (before + after) / 2
+            limit = CORES * (10_000 / bare) / steps
+            rates[threads] = args.samples / seconds
+            print(f"  batched, {threads} thread{'s' if threads > 1 else ' '}: {seconds:6.2f} s  "
+                  f"{rates[threads]:6.1f} samples/s   bare mj_step(10000) {before * 1e3:.1f}/{after * 1e3:.1f} ms: "
+                  f"limit {limit:6.1f} samples/s, fraction {rates[threads] / limit:.3f}")
+            if threads == CORES:
+                figures["fraction"].append(rates[threads] / limit)
+        figures["2 threads"].append(rates[CORES])
+        figures["1 thread"].append(rates[1])
+        figures["1 vs 2"].append(rates[CORES] / rates[1])
+        if pool is not None:
+            start = time.perf_counter()
+            pooled, _ = run_sweep(SCENARIO, PLANT, samples, pool, duration=DURATION)
+            seconds = time.perf_counter() - start
+            assert [repr(r) for r in pooled] == reference, "the pool's rows differ from the batched rows"
+            figures["pool"].append(args.samples / seconds)
+            print(f"  process pool, {CORES} workers: {seconds:6.2f} s  {args.samples / seconds:6.1f} samples/s")
+    if pool is not None:
+        pool.shutdown()
 
-    with local_executor(args.workers) as pool:
-        run_sweep("lqr_balance", "ifam_lqr", samples[: args.workers], pool, duration=10.0)  # start the workers
-        start = time.perf_counter()
-        pooled, _ = run_sweep("lqr_balance", "ifam_lqr", samples, pool, duration=10.0)
-        t_pool = time.perf_counter() - start
+    def span(name, fmt="{:.1f}"):
+        values = figures[name]
+        return fmt.format(min(values)) + ("" if len(values) == 1 else "–" + fmt.format(max(values)))
 
-    assert [repr(r) for r in single] == [repr(r) for r in pooled]
-    print(f"{args.samples} samples of a 10 s LQR balance at 1 kHz")
-    print(f"one process:     {t_single:7.1f} s   {args.samples / t_single:6.1f} samples/s")
-    print(f"{args.workers} workers:       {t_pool:7.1f} s   {args.samples / t_pool:6.1f} samples/s")
-    print(f"scaling: {t_single / t_pool:.2f}x on {args.workers} workers (target >= 1.7x)")
+    print(f"batched on {CORES} threads: {span('2 threads')} samples/s, {span('fraction', '{:.2f}')} of the physics "
+          f"limit (target >= 0.75)")
+    print(f"batched on 1 thread: {span('1 thread')} samples/s; {CORES} threads against 1: {span('1 vs 2', '{:.2f}')}x")
+    if figures["pool"]:
+        print(f"process pool ({CORES} workers): {span('pool')} samples/s; rows identical to the batched ones")
 
 
 if __name__ == "__main__":

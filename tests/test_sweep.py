@@ -194,7 +194,7 @@ def test_unreachable_or_malformed_dask_address_is_one_line(tmp_path, capsys, add
 
 
 def _threads(monkeypatch):
-    """Samples one at a time in this process (fast; MuJoCo's control callback is process-global)."""
+    """Samples one at a time in this process when on the pool (fast; MuJoCo's control callback is process-global)."""
     monkeypatch.setattr(sweep, "local_executor", lambda workers: ThreadPoolExecutor(max_workers=1))
 
 
@@ -239,7 +239,7 @@ def test_an_output_folder_that_cannot_be_written_is_refused_first(tmp_path, caps
 
 
 def test_samples_outside_the_physical_range_are_counted_invalid(tmp_path, capsys):
-    """±100 %: one sample in eight has a negative mass. It is not run, and the others are (on the real pool)."""
+    """±100 %: one sample in eight has a negative mass. It is not run, and the others are (batched, on 1 thread)."""
     out = tmp_path / "sw"
     assert main(["sweep", "pole_placement", "--vary", "pendulum.mass=±100%", "--samples", "8", "--duration", "0.5",
                  "--workers", "1", "--out", str(out)]) == 1
@@ -269,7 +269,7 @@ def test_a_failing_sample_keeps_the_finished_ones(tmp_path, capsys, monkeypatch)
 
     monkeypatch.setattr(sweep, "evaluate", evaluate)
     out = tmp_path / "sw"
-    assert main(["sweep", "pole_placement", "--grid", "pendulum.mass=0.1..0.4:4", "--duration", "0.5",
+    assert main(["sweep", "pole_placement", "--grid", "pendulum.mass=0.1..0.4:4", "--duration", "0.5", "--no-batch",
                  "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.splitlines()[-1] == (
@@ -282,10 +282,13 @@ def test_a_failing_sample_keeps_the_finished_ones(tmp_path, capsys, monkeypatch)
 
 
 def test_ctrl_c_writes_what_finished_and_exits_130(tmp_path):
-    """SIGINT to a running sweep (a subprocess, as from a terminal): exit 130, one line, the finished rows written."""
+    """SIGINT to a sweep on the pool (a subprocess, as from a terminal): exit 130, one line, the finished rows written.
+
+    The batched sweep's Ctrl-C is tested in test_batch.py.
+    """
     out = tmp_path / "sw"
     cmd = [sys.executable, "-m", "invpend.cli", "sweep", "pole_placement", "--vary", "pendulum.mass=0.5x..2x",
-           "--samples", "200", "--duration", "5", "--workers", "1", "--out", str(out)]
+           "--samples", "200", "--duration", "5", "--workers", "1", "--no-batch", "--out", str(out)]
     # SIGINT as a terminal has it (a shell without job control starts background jobs with it ignored).
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))

@@ -214,6 +214,7 @@ def _cmd_sweep(args) -> int:
 
     from tqdm import tqdm
 
+    from invpend.batch import batched_sweep
     from invpend.catalogue import load_scenario
     from invpend.plots import scatter_png
     from invpend.reports import sweep_summary_lines
@@ -255,17 +256,25 @@ def _cmd_sweep(args) -> int:
     check_out_folder(out, args.force)
     scenario_for_samples(args.scenario, args.duration)  # bad scenario input fails here, before any worker starts
 
-    if args.dask:
-        executor, close = dask_executor(args.dask, args.dask_timeout)
+    # Batched in this process (rollout threads, compiled callback) when the scenario is linear; else a pool or Dask.
+    batched = "--dask given" if args.dask else "--no-batch given" if args.no_batch else \
+        batched_sweep(args.scenario, plant_ref, args.duration, args.workers)
+    if not isinstance(batched, str):
+        desc, close = f"sweep {args.scenario} (batched, {batched.threads} threads)", lambda: None
+    elif args.dask:
+        desc, (executor, close) = f"sweep {args.scenario}", dask_executor(args.dask, args.dask_timeout)
     else:
-        executor = local_executor(args.workers)
+        desc, executor = f"sweep {args.scenario}", local_executor(args.workers)
         close = functools.partial(executor.shutdown, cancel_futures=True)
     rows, interrupted, failure = [], False, None
     try:
         make_out_folder(out)
-        with tqdm(total=len(samples), desc=f"sweep {args.scenario}", unit="sample") as bar:
-            rows, interrupted = run_sweep(args.scenario, plant_ref, samples, executor, duration=args.duration,
-                                          progress=bar)
+        with tqdm(total=len(samples), desc=desc, unit="sample") as bar:
+            if isinstance(batched, str):
+                rows, interrupted = run_sweep(args.scenario, plant_ref, samples, executor, duration=args.duration,
+                                              progress=bar)
+            else:
+                rows, interrupted = batched.run(samples, progress=bar)
     except SampleFailed as exc:
         rows, failure = exc.rows, exc
     finally:
@@ -484,9 +493,9 @@ def _cmd_show(args) -> int:
 
     from invpend.mjcf import build_model
     from invpend.model import linearize
-    from invpend.params import field_names, field_spec
+    from invpend.params import field_names, field_spec, with_uncertainty
 
-    plant = load_plant(args.plant).with_values(_parse_set(args.set))
+    plant = with_uncertainty(load_plant(args.plant).with_values(_parse_set(args.set)), args.uncertain)
     print(f"{plant.name}" + (f"  [{plant.path}]" if plant.path else ""))
     print(f"source: {plant.source}")
     print(f"{'field':<28}{'value':>12}  {'unit':<16}plausible range")
@@ -496,6 +505,22 @@ def _cmd_show(args) -> int:
             continue
         spec = field_spec(dotted)
         print(f"{dotted:<28}{plant.value(dotted):>12.6g}  {spec.unit:<16}{spec.text()}")
+    if plant.uncertainty:
+        from invpend.uncertainty import covers, norm_bounded, polytope
+
+        print("uncertainty ([uncertainty] table and --uncertain; the true value lies in [low, high])")
+        print(f"{'field':<28}{'nominal':>12}{'low':>12}{'high':>12}  unit")
+        for r in plant.uncertainty:
+            print(f"{r.field:<28}{plant.value(r.field):>12.6g}{r.low:>12.6g}{r.high:>12.6g}  {r.unit}")
+        poly = polytope(plant, 1e-3)
+        model = norm_bounded(poly)
+        cover = covers(model, poly)
+        print(f"  {len(poly.vertices)} vertices; norm-bounded model at h = 1 ms, upright: H {model.H.shape[0]}×"
+              f"{model.H.shape[1]}, E {model.E.shape[0]}×{model.E.shape[1]}, "
+              f"{'covers' if cover.covered else 'does NOT cover'} every vertex "
+              f"(largest ‖Δ‖ = {cover.largest_delta:.6g}, residual {cover.largest_residual:.1e})")
+    else:
+        print("uncertainty: none declared (no [uncertainty] table, no --uncertain)")
     print("derived")
     if plant.motor is not None:
         mot = plant.motor
@@ -597,8 +622,13 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="a scenario's controller on perturbed physics: how often its spec holds",
                        epilog="A sample outside the plant's physical range (a normal spread can reach any value) is "
                               "not run: it is written as invalid (valid = False, with the reason) and left out of "
-                              "the pass rate. Exit 0 when every sample is valid and passes, 1 otherwise, 2 on bad "
-                              "input, 130 on Ctrl-C (the finished samples are written).")
+                              "the pass rate. How the samples run: batched in this process, a few dozen at a time on "
+                              "--workers threads (mujoco.rollout with the compiled control callback), when the "
+                              "scenario's controller and estimator are linear (they have a program) and neither "
+                              "--dask nor --no-batch is given; otherwise, and with INVPEND_PYTHON_LOOP=1, one by one "
+                              "on a local process pool or on Dask. Both give the same rows. Exit 0 when every sample "
+                              "is valid and passes, 1 otherwise, 2 on bad input, 130 on Ctrl-C (the finished samples "
+                              "are written).")
     p.add_argument("scenario", help="scenario name (see `invpend list`)")
     p.add_argument("--vary", action="append", default=[], metavar="FIELD=SPEC",
                    help="a varied plant field: 0.8x..1.2x, 0.1..0.3, ±10%%, ±0.02 or a,b,c (repeatable, each "
@@ -609,7 +639,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=nonneg_int, default=0, help="seed (>= 0) of the samples and of their noise")
     p.add_argument("--plant", help="the nominal plant the controller is designed on (default: the scenario's)")
     p.add_argument("--duration", type=positive_float, help="simulated time per sample [s]")
-    p.add_argument("--workers", type=positive_int, help="local processes (default: one per core)")
+    p.add_argument("--workers", type=positive_int,
+                   help="threads of a batched sweep, or local processes (default: one per core)")
+    p.add_argument("--no-batch", action="store_true",
+                   help="run the samples on the local process pool even when they could run batched")
     p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://scheduler:8786")
     p.add_argument("--dask-timeout", type=positive_float, default=5.0, metavar="SECONDS",
                    help="how long to try reaching the --dask scheduler [s] (default 5)")
@@ -657,6 +690,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("plant", help="shipped plant name or path to a plant .toml")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a plant value, e.g. motor.inductance=0.00018 (repeatable)")
+    p.add_argument("--uncertain", action="append", default=[], metavar="FIELD=RANGE",
+                   help="declare a field uncertain over a range, replacing the plant file's, e.g. "
+                        "pendulum.mass=0.7x..1.5x or cart.viscous_friction=0..5 (repeatable, each field once)")
     p.set_defaults(func=_cmd_show)
     return parser
 

@@ -26,9 +26,14 @@ own trace buffers, the noise, the reference, the parameters and the work
 state), its sizes and indices, and the counters the stepping loop reads.
 The header's address sits in ``d->userdata[0]`` (the loop's model is
 compiled with ``nuserdata = 1``; the int64 is stored in the double's bits),
-so every mjData carries its own run and several can step at once (e.g. on
-``mujoco.rollout``'s threads). The callback reaches ``d->qpos``, ``qvel``,
-``act``, ``ctrl``, ``qfrc_applied`` and ``userdata`` through their byte
+so every mjData carries its own run and several can step at once. On
+``mujoco.rollout``'s threads, where an mjData serves one sample after
+another, the batched sweep (:mod:`invpend.batch`) passes the address as the
+rollout's control (``mjSTATE_USERDATA``), which rollout writes before every
+step; a run's first step zeroes ``ctrl`` and ``qfrc_applied``, which the
+previous sample on that mjData left behind (a no-op on a fresh mjData).
+The callback reaches ``d->qpos``, ``qvel``, ``act``, ``ctrl``,
+``qfrc_applied`` and ``userdata`` through their byte
 offsets in ``struct mjData_`` (``include/mujoco/mjdata.h`` of MuJoCo 4.0),
 written below as constants and checked against the live arrays of every
 run's mjData before the callback is used: a MuJoCo whose layout differs is
@@ -349,6 +354,11 @@ def _physics_step(H, P, W, qpos, qvel, act, ctrl, qfrc, log, est, noise, ref, ua
     if H[H_STOP] != STOP_NONE:
         return
     step = H[H_STEP]
+    if step == 0:  # a run's first step starts from no command and no push, also on a reused mjData (rollout)
+        for j in range(H[H_NU]):
+            ctrl[j] = 0.0
+        for j in range(H[H_NV]):
+            qfrc[j] = 0.0
     i = H[H_PUSH_I]
     while i < H[H_NPUSH] and push[i, 0] <= step:
         if push[i, 0] == step:

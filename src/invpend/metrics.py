@@ -49,7 +49,11 @@ FIGURES: dict[str, tuple[str, str]] = {
 
 def pendulum_settling_time(t: np.ndarray, theta: np.ndarray, band_floor: float = 0.0) -> float:
     """Last time |θ| exceeds max(2 % of its peak, ``band_floor``) [s]; 0 if never, NaN without samples."""
-    mag = np.abs(wrap(theta))
+    return _settling(t, np.abs(wrap(theta)), band_floor)
+
+
+def _settling(t: np.ndarray, mag: np.ndarray, band_floor: float) -> float:
+    """:func:`pendulum_settling_time` of the angle's magnitude |wrap(θ)| [rad]."""
     if mag.size == 0:
         return math.nan
     band = max(0.02 * mag.max(), band_floor)
@@ -105,16 +109,17 @@ def figures(trace: Trace, *, step_time: float = 0.0, tail: float = 0.5, pendulum
     out["u_peak_applied"] = float(np.nanmax(np.abs(trace.u_applied)))
     out["saturation_time"] = float(trace.saturated.sum() * trace.control_period)
     out["x_peak"] = float(np.abs(x).max())
-    out["pendulum_peak"] = float(np.abs(wrap(th)).max())
+    mag = np.abs(wrap(th))  # |θ| from upright, whatever the turns: computed once for the three figures
+    out["pendulum_peak"] = float(mag.max())
     end = t >= t[-1] - tail
     out["final_x"] = float(x[end].mean())
-    out["final_theta"] = float(np.abs(wrap(th[end])).mean())
+    out["final_theta"] = float(mag[end].mean())
 
     after = t >= step_time
     if not after.any():  # the run ended before the step
         return out
     ts = t[after] - step_time
-    out["pendulum_settling_time"] = pendulum_settling_time(ts, th[after], pendulum_band_floor)
+    out["pendulum_settling_time"] = _settling(ts, mag[after], pendulum_band_floor)
     r = trace.reference[after]
     start = x[after][0]
     step = r[-1] - start

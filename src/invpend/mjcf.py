@@ -27,6 +27,7 @@ only when Kt = Ke (as for an ideal motor in SI units).
 
 from __future__ import annotations
 
+import functools
 import warnings
 
 import mujoco
@@ -50,6 +51,12 @@ def _mujoco_warning(text: str) -> None:
 mujoco.set_mju_user_warning(_mujoco_warning)
 
 
+@functools.lru_cache(maxsize=1)
+def _template() -> mujoco.MjSpec:
+    """``models/cartpole.xml`` parsed once per process; each build edits a copy (parsing costs 0.5 ms, a copy 0.02 ms)."""
+    return mujoco.MjSpec.from_file(str(models_dir() / "cartpole.xml"))
+
+
 def build_spec(plant: Plant, timestep: float | None = None) -> mujoco.MjSpec:
     """The cart-pole MjSpec with every physical value taken from ``plant``.
 
@@ -57,7 +64,7 @@ def build_spec(plant: Plant, timestep: float | None = None) -> mujoco.MjSpec:
         plant: the rig.
         timestep: physics timestep [s]; None keeps the XML's 1 ms.
     """
-    spec = mujoco.MjSpec.from_file(str(models_dir() / "cartpole.xml"))
+    spec = _template().copy()
     half = plant.cart.travel / 2
     l = plant.pendulum.com_distance
 

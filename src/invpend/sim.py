@@ -174,7 +174,7 @@ class StopRules:
 
 
 @functools.lru_cache(maxsize=16)
-def _compiled(plant: Plant, timestep: float) -> mujoco.MjModel:
+def loop_model(plant: Plant, timestep: float) -> mujoco.MjModel:
     """The plant's model, compiled once per (plant, timestep): runs only read it.
 
     One ``userdata`` slot per mjData: the compiled callback finds its run there (:mod:`invpend.compiled`).
@@ -344,16 +344,21 @@ class ClosedLoop:
     :mod:`invpend.compiled` instead, which does the work of :meth:`sample` and
     :meth:`physics_step` into the same buffers. Afterwards ``path`` says
     which ran ("compiled" or "python") and ``path_note`` why not compiled.
+    ``data`` lends an MjData of the model's sizes instead of making one (0.5 ms).
     """
 
     def __init__(self, plant: Plant, controller: Controller, estimator: Estimator | None, sensors: Sensors,
                  reference: Callable[[float], float] | None, settings: LoopSettings, *, x0, seed: int,
-                 compiled: bool | None = None):
+                 compiled: bool | None = None, data: mujoco.MjData | None = None):
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise InvpendError(f"seed must be a whole number >= 0, got {seed!r}")
         self.plant, self.controller, self.estimator, self.settings = plant, controller, estimator, settings
-        self.model = _compiled(plant, settings.timestep)
-        self.data = mujoco.MjData(self.model)
+        self.model = loop_model(plant, settings.timestep)
+        if data is None:
+            self.data = mujoco.MjData(self.model)
+        else:  # lent by the caller (a batch's scratch for a model of these sizes): reset, as a new one would be
+            self.data = data
+            mujoco.mj_resetData(self.model, data)
         self.smap = StateMap.of(self.model)
         self.smap.write(self.data, _checked_x0(x0, self.smap.size))
         self.readout: Readout = sensors.start(np.random.default_rng(seed), settings.samples)

@@ -19,13 +19,13 @@ from dataclasses import replace
 from pathlib import Path
 
 from invpend.errors import InvpendError
-from invpend.params import Plant, PlantError, load_plant
-from invpend.sampling import Sample, plant_reason
+from invpend.params import Plant, PlantError, load_plant, plant_reason
+from invpend.sampling import Sample
 from invpend.catalogue import load_scenario
 from invpend.runner import judge, simulate
 
-__all__ = ["OUTPUTS", "SampleFailed", "check_out_folder", "dask_executor", "evaluate", "local_executor", "make_out_folder",
-           "record_worst", "run_sweep", "write_rows"]
+__all__ = ["OUTPUTS", "SampleFailed", "check_out_folder", "dask_executor", "evaluate", "invalid_row", "judged_row",
+           "local_executor", "make_out_folder", "record_worst", "run_sweep", "write_rows"]
 
 OUTPUTS = ("results.csv", "summary.txt", "scatter.png", "worst.rrd")
 """The files a sweep writes into its folder."""
@@ -61,19 +61,42 @@ def evaluate(scenario: str, plant: str, sample: Sample, duration: float | None =
 
     Returns the sample's row: index, seed, the varied values, pass/fail, valid and why not, and every
     figure. A sample the plant refuses (a value outside its physical range) is not run: its row has
-    ``valid = False`` and the reason.
+    ``valid = False`` and the reason. The loop takes the compiled path when it can (numba is loaded
+    once per process for it): the same trace as the Python path, about three times faster.
     """
+    _load_compiled()
     sc = replace(scenario_for_samples(scenario, duration), seed=sample.seed)
     nominal = _plant(plant)
-    row = {"index": sample.index, "seed": sample.seed, **sample.values}
     try:
         perturbed = nominal.with_values(sample.values)
     except PlantError as exc:
-        return {**row, "passed": False, "valid": False, "invalid_reason": plant_reason(exc, nominal), "stop_reason": ""}
+        return invalid_row(sample, plant_reason(exc, nominal))
     trace, *_ = simulate(sc, perturbed, design_plant=nominal)
+    return judged_row(sc, sample, trace)
+
+
+def invalid_row(sample: Sample, reason: str) -> dict:
+    """The row of a sample that is not run (a value outside the plant's physical range)."""
+    return {"index": sample.index, "seed": sample.seed, **sample.values, "passed": False, "valid": False,
+            "invalid_reason": reason, "stop_reason": ""}
+
+
+def judged_row(sc, sample: Sample, trace) -> dict:
+    """The row of a sample that ran: its trace judged with the scenario's spec (every figure)."""
     values, rows = judge(sc, trace)
-    return {**row, "passed": all(r.passed for r in rows), "valid": True, "invalid_reason": "",
-            "stop_reason": trace.stop_reason or "", **values}
+    return {"index": sample.index, "seed": sample.seed, **sample.values, "passed": all(r.passed for r in rows),
+            "valid": True, "invalid_reason": "", "stop_reason": trace.stop_reason or "", **values}
+
+
+@functools.lru_cache(maxsize=1)
+def _load_compiled() -> None:
+    """Load numba and the compiled callback once per process, so that every sample's loop can take it."""
+    from invpend import compiled
+
+    try:
+        compiled.callback()
+    except compiled.Unavailable:
+        pass  # the Python path, with the loop's own warning if that is surprising
 
 
 def run_sweep(scenario: str, plant: str, samples: list[Sample], executor: Executor, *, duration: float | None = None,
