@@ -55,3 +55,15 @@ def shipped_variants():
         if plant.motor is not None:
             other = 0.0 if plant.has_current_state else 0.18e-3
             yield pytest.param(plant.with_values({"motor.inductance": other}), id=f"{name}-L={other:g}")
+
+
+class StopAfter:
+    """A progress bar whose user presses Ctrl-C after n samples."""
+
+    def __init__(self, n):
+        self.n = n
+
+    def update(self, k):
+        self.n -= k
+        if self.n <= 0:
+            raise KeyboardInterrupt

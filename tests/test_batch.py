@@ -10,6 +10,7 @@ import sys
 import time
 
 import pytest
+from conftest import StopAfter
 
 from invpend import load_plant, sweep
 from invpend.batch import BatchedSweep, batched_sweep
@@ -113,18 +114,6 @@ def test_cli_batched_writes_what_the_pool_writes(tmp_path, monkeypatch):
         pool, batched = ((tmp_path / d / name).read_text().replace(str(tmp_path / d), "OUT") for d in ("pool", "batched"))
         assert batched == pool, name
     assert (tmp_path / "batched" / "worst.rrd").stat().st_size > 1000
-
-
-class StopAfter:
-    """A progress bar whose user presses Ctrl-C after n samples."""
-
-    def __init__(self, n):
-        self.n = n
-
-    def update(self, k):
-        self.n -= k
-        if self.n <= 0:
-            raise KeyboardInterrupt
 
 
 def test_ctrl_c_keeps_the_finished_samples():

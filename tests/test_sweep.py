@@ -13,6 +13,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
+from conftest import StopAfter
 
 from invpend import InvpendError, load_plant, sweep
 from invpend.cli import main
@@ -70,18 +71,6 @@ def test_process_pool_and_dask_give_identical_samples():
             remote = _sweep(client.get_executor())
     assert [repr(r) for r in local] == [repr(r) for r in remote]  # bit-identical, NaN included
     assert len(local) == 4 and all(r["seed"] == 11 + r["index"] for r in local)
-
-
-class StopAfter:
-    """A progress bar whose user presses Ctrl-C after n samples."""
-
-    def __init__(self, n):
-        self.n = n
-
-    def update(self, k):
-        self.n -= k
-        if self.n <= 0:
-            raise KeyboardInterrupt
 
 
 def test_ctrl_c_keeps_the_finished_samples():
