@@ -297,3 +297,10 @@ def test_ctrl_c_writes_what_finished_and_exits_130(tmp_path):
     with (out / "results.csv").open() as fh:
         assert len(list(csv.DictReader(fh))) == int(m[1])
     assert f"stopped: {m[1]} of 200 samples finished (written)" in stdout.decode()
+
+
+def test_the_summary_names_the_variant_a_sweep_runs(tmp_path, capsys):
+    """lqr_balance has variants (2°, 5°, ...): a sweep runs the first, and says so."""
+    main(["sweep", "lqr_balance", "--grid", "pendulum.mass=0.07..0.09:2", "--duration", "0.5", "--out", str(tmp_path / "s")])
+    lines = (tmp_path / "s" / "summary.txt").read_text(encoding="utf-8").splitlines()
+    assert lines[1] == "(its first variant, '2°': a sweep runs one variant of a scenario)"

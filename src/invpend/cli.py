@@ -284,7 +284,8 @@ def _cmd_sweep(args) -> int:
             interrupted = True
     write_rows(rows, out / "results.csv")
     summary = summarise(rows, fields)
-    lines = sweep_summary_lines(args.scenario, nominal, summary, interrupted or failure is not None, len(samples))
+    lines = sweep_summary_lines(args.scenario, nominal, summary, interrupted or failure is not None, len(samples),
+                                variant=scenario.variants[0].label if scenario.variants else "")
     valid = [r for r in rows if is_valid(r)]
     record = valid and not interrupted and failure is None
     written = [out / "results.csv", out / "summary.txt"] + ([out / "scatter.png"] if rows else []) \

@@ -23,8 +23,11 @@ if TYPE_CHECKING:
 __all__ = ["about_markdown", "poles_line", "print_comparison", "print_matrix_block", "print_validation", "format_limit", "format_value", "print_result", "sweep_summary_lines", "verdict_markdown"]
 
 
-def sweep_summary_lines(name: str, nominal, s: dict, stopped: bool, planned: int) -> list[str]:
-    """The lines of a sweep's summary.txt (and what it prints): rate, invalid samples, influence, spread, worst."""
+def sweep_summary_lines(name: str, nominal, s: dict, stopped: bool, planned: int, variant: str = "") -> list[str]:
+    """The lines of a sweep's summary.txt (and what it prints): rate, invalid samples, influence, spread, worst.
+
+    ``variant``: the label of the scenario variant swept (a sweep runs a scenario's first variant), or "".
+    """
     lo, hi = s["rate_ci95"]
     valid = "valid " if s["invalid"] else ""
     if s["samples"]:
@@ -32,6 +35,8 @@ def sweep_summary_lines(name: str, nominal, s: dict, stopped: bool, planned: int
                  f"({100 * s['rate']:.1f} %, 95 % interval {100 * lo:.1f}–{100 * hi:.1f} %)"]
     else:
         lines = [f"{name} on {nominal.name}: no valid samples"]
+    if variant:
+        lines.append(f"(its first variant, {variant!r}: a sweep runs one variant of a scenario)")
     if s["invalid"]:
         lines.append(f"invalid: {s['invalid']} sample{'s' if s['invalid'] > 1 else ''} outside the plant's physical "
                      "range, not run and not counted "
