@@ -1,6 +1,12 @@
 """Shared fixtures: the shipped plants and a way to write plant files."""
 
+import os
+import re
+import signal
+import subprocess
+import sys
 import textwrap
+import time
 
 import pytest
 
@@ -67,3 +73,27 @@ class StopAfter:
         self.n -= k
         if self.n <= 0:
             raise KeyboardInterrupt
+
+
+def interrupt_sweep(args: list[str], total: int, progress: bytes, out) -> tuple[int, str, str, int]:
+    """Start ``invpend sweep ARGS --samples TOTAL --out OUT`` as from a terminal, press Ctrl-C once the
+    progress bar matches ``progress``; ``(exit code, stdout, stderr, samples its last line says finished)``.
+
+    SIGINT is reset to its default in the child: a shell without job control starts background jobs with it
+    ignored. The finished count is -1 when the last line is not the sweep's one-line interruption.
+    """
+    cmd = [sys.executable, "-m", "invpend.cli", "sweep", *args, "--samples", str(total), "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    os.set_blocking(proc.stderr.fileno(), False)
+    err, deadline = b"", time.monotonic() + 120
+    while not re.search(progress + rb"/" + str(total).encode() + rb"\b", err) and time.monotonic() < deadline:
+        err += proc.stderr.read() or b""
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    stdout, rest = proc.communicate(timeout=120)
+    err = (err + (rest or b"")).decode()
+    last = err.replace("\r", "\n").strip().splitlines()[-1]
+    m = re.fullmatch(rf"invpend: interrupted: (\d+) of {total} samples finished, written to {re.escape(str(out))}/results.csv",
+                     last)
+    return proc.returncode, stdout.decode(), err, int(m[1]) if m else -1

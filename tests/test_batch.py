@@ -2,15 +2,9 @@
 
 import csv
 import math
-import os
-import re
-import signal
-import subprocess
-import sys
-import time
 
 import pytest
-from conftest import StopAfter
+from conftest import StopAfter, interrupt_sweep
 
 from invpend import load_plant, sweep
 from invpend.batch import BatchedSweep, batched_sweep
@@ -143,23 +137,10 @@ def test_a_failing_sample_keeps_the_finished_ones(monkeypatch):
 def test_ctrl_c_of_a_batched_sweep_writes_what_finished_and_exits_130(tmp_path):
     """SIGINT to a batched sweep (a subprocess, as from a terminal): the stepping batch finishes, exit 130, rows written."""
     out = tmp_path / "sw"
-    cmd = [sys.executable, "-m", "invpend.cli", "sweep", "lqr_balance", "--vary", "pendulum.mass=±10%",
-           "--samples", "2000", "--duration", "5", "--out", str(out)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    os.set_blocking(proc.stderr.fileno(), False)
-    err, deadline = b"", time.monotonic() + 120
-    while not re.search(rb"\b(\d\d+)/2000\b", err) and time.monotonic() < deadline:  # the progress bar
-        err += proc.stderr.read() or b""
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    _, rest = proc.communicate(timeout=120)
-    err = (err + (rest or b"")).decode()
-    assert proc.returncode == 130 and "Traceback" not in err
+    code, _, err, finished = interrupt_sweep(["lqr_balance", "--vary", "pendulum.mass=±10%", "--duration", "5"],
+                                             2000, rb"\b(\d\d+)", out)
+    assert code == 130 and "Traceback" not in err
     assert "batched, " in err  # the progress bar says how the samples ran
-    last = err.replace("\r", "\n").strip().splitlines()[-1]
-    m = re.fullmatch(rf"invpend: interrupted: (\d+) of 2000 samples finished, written to {re.escape(str(out))}/results.csv",
-                     last)
-    assert m and 10 <= int(m[1]) < 2000
+    assert 10 <= finished < 2000
     with (out / "results.csv").open() as fh:
-        assert len(list(csv.DictReader(fh))) == int(m[1])
+        assert len(list(csv.DictReader(fh))) == finished

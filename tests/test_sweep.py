@@ -2,18 +2,14 @@
 
 import csv
 import os
-import re
-import signal
 import socket
-import subprocess
-import sys
 import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
-from conftest import StopAfter
+from conftest import StopAfter, interrupt_sweep
 
 from invpend import InvpendError, load_plant, sweep
 from invpend.cli import main
@@ -276,27 +272,13 @@ def test_ctrl_c_writes_what_finished_and_exits_130(tmp_path):
     The batched sweep's Ctrl-C is tested in test_batch.py.
     """
     out = tmp_path / "sw"
-    cmd = [sys.executable, "-m", "invpend.cli", "sweep", "pole_placement", "--vary", "pendulum.mass=0.5x..2x",
-           "--samples", "200", "--duration", "5", "--workers", "1", "--no-batch", "--out", str(out)]
-    # SIGINT as a terminal has it (a shell without job control starts background jobs with it ignored).
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    os.set_blocking(proc.stderr.fileno(), False)
-    err, deadline = b"", time.monotonic() + 120
-    while not re.search(rb"\b([3-9]|\d\d+)/200\b", err) and time.monotonic() < deadline:  # the progress bar
-        err += proc.stderr.read() or b""
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    stdout, rest = proc.communicate(timeout=120)
-    err = (err + (rest or b"")).decode()
-    assert proc.returncode == 130 and "Traceback" not in err
-    last = err.replace("\r", "\n").strip().splitlines()[-1]
-    m = re.fullmatch(rf"invpend: interrupted: (\d+) of 200 samples finished, written to {re.escape(str(out))}/results.csv",
-                     last)
-    assert m and 3 <= int(m[1]) < 200
+    code, stdout, err, finished = interrupt_sweep(["pole_placement", "--vary", "pendulum.mass=0.5x..2x", "--duration", "5",
+                                                   "--workers", "1", "--no-batch"], 200, rb"\b([3-9]|\d\d+)", out)
+    assert code == 130 and "Traceback" not in err
+    assert 3 <= finished < 200
     with (out / "results.csv").open() as fh:
-        assert len(list(csv.DictReader(fh))) == int(m[1])
-    assert f"stopped: {m[1]} of 200 samples finished (written)" in stdout.decode()
+        assert len(list(csv.DictReader(fh))) == finished
+    assert f"stopped: {finished} of 200 samples finished (written)" in stdout
 
 
 def test_the_summary_names_the_variant_a_sweep_runs(tmp_path, capsys):
