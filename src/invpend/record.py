@@ -345,7 +345,7 @@ class Recorder:
             about: markdown describing the run (scenario, design), shown in
                 the summary until :meth:`summary` replaces it.
         """
-        self._plant, self._estimated = plant, estimated
+        self._plant = plant
         self._half, self._limit = plant.cart.travel / 2, input_limit
         self._about, self._verdict = about, ""
         self._series = recorded_series(plant, estimated)
