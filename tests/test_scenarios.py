@@ -15,7 +15,7 @@ from invpend.runner import run_scenario
 CATALOGUE = {
     "open_loop_step", "open_loop_tilt", "pole_placement_slow", "pole_placement", "pole_placement_rig", "observer",
     "lqr_balance", "kalman_balance", "tracking_integral", "disturbance", "model_mismatch", "sampling_and_delay",
-    "swingup", "swingup_observer", "robust_balance", "robust_tracking",
+    "swingup", "swingup_observer", "robust_balance", "robust_tracking", "robust_filtering",
 }
 
 
@@ -168,6 +168,7 @@ ON_THE_TEST_RIG_FOR_2_S = {
     "swingup": 1, "swingup_observer": 1,  # not caught by 2 s
     "robust_balance": 0,  # with --uncertain (the test rig has no [uncertainty] table), as robust_tracking
     "robust_tracking": 1,  # the step at 1 s has not settled by 2 s on any plant of the set
+    "robust_filtering": 0,
 }
 
 
@@ -262,6 +263,38 @@ def test_robust_tracking_with_integral_action_across_the_set(results):
     assert r[f"{lqr}, 95 % interval high"].value < r[f"{gc}, 95 % interval low"].value
     assert r["stressed set, guaranteed_cost: certificate, worst V(x⁺)/V(x) over the vertices"].value < 1
     assert r["lqr: success_rate"].value >= 0.95  # on the plant's own set the LQR is enough
+
+
+def test_robust_filtering_compares_the_filters_on_the_same_plants_and_noise(results):
+    """Kalman against Sayed's filter on 100 plants of quanser_ip01's set: both balance every plant; the rows
+    and the finding say, with numbers, that the robust filter is worse on average and better only in the worst
+    dx/dt (what this rig shows; the issue's hoped-for margin is not there)."""
+    result = results["robust_filtering"]
+    r = rows(result)
+    assert r["Kalman: success_rate"].value == 1 and r["robust Kalman: success_rate"].value == 1
+    across = r["robust Kalman / Kalman: RMS dθ/dt error across the set, mean"].value
+    assert across == pytest.approx(r["robust Kalman: RMS dθ/dt error across the set, mean"].value
+                                   / r["Kalman: RMS dθ/dt error across the set, mean"].value)
+    assert across > 1 and r["robust Kalman: RMS dx/dt error across the set, worst"].value \
+        < r["Kalman: RMS dx/dt error across the set, worst"].value
+    # the mismatch is what hurts: across the set the Kalman filter's errors are several times its nominal ones
+    assert r["Kalman: RMS dθ/dt error across the set, mean"].value > 3 * r["Kalman: RMS dθ/dt error, nominal plant"].value
+    text = " ".join(result.findings)
+    assert f"errors are {r['robust Kalman / Kalman: RMS dx/dt error across the set, mean'].value:.2f}× and {across:.2f}×" in text
+    assert "Why: Sayed's filter minimises" in text
+
+
+def test_robust_kalman_recipe_is_the_kalman_filter_without_uncertainty():
+    from invpend import load_plant
+    from invpend.recipes import Kalman, RobustKalman
+    from invpend.seeds import rig_potentiometers
+
+    plant = load_plant("quanser_ip01")
+    certain = replace(plant, uncertainty=())
+    kalman = Kalman(rig_potentiometers.variances)(plant, 1e-3).design
+    assert np.abs(RobustKalman(rig_potentiometers.variances)(certain, 1e-3).design.L - kalman.L).max() \
+        <= 1e-8 * np.abs(kalman.L).max()
+    assert np.abs(RobustKalman(rig_potentiometers.variances)(plant, 1e-3).design.L - kalman.L).max() > 1e-3
 
 
 def test_swingup_campaign_follows_the_seed_and_explains_its_misses():

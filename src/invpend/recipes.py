@@ -42,6 +42,7 @@ __all__ = [
     "Piecewise",
     "PolePlacement",
     "Robust",
+    "RobustKalman",
     "SquareWave",
     "Step",
     "SwingUp",
@@ -228,15 +229,53 @@ class Kalman:
     acceleration_noise: tuple[float, float] = (1.0, 1.0)
     model: Callable[[Plant], Plant] | None = None
 
-    def __call__(self, plant: Plant, dt: float) -> LinearObserver:
+    def noise_model(self, plant: Plant, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(G, Qn, Rn)``: how the process noise enters, its covariance per sample, the measurements'."""
         noise = self.measurement_noise(plant) if callable(self.measurement_noise) else self.measurement_noise
         G = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
-        Qn = np.diag((np.asarray(self.acceleration_noise) * dt) ** 2)
+        return G, np.diag((np.asarray(self.acceleration_noise) * dt) ** 2), np.diag(noise)
+
+    def __call__(self, plant: Plant, dt: float) -> LinearObserver:
+        G, Qn, Rn = self.noise_model(plant, dt)
 
         def compute(design, A, B):
-            return design.kalman(A, G, measured_outputs(), Qn, np.diag(noise), B=B, dt=dt)
+            return design.kalman(A, G, measured_outputs(), Qn, Rn, B=B, dt=dt)
 
-        return LinearObserver(_designed(self, plant, dt, compute, measurement_noise=tuple(noise)))
+        return LinearObserver(_designed(self, plant, dt, compute, measurement_noise=tuple(np.diag(Rn))))
+
+
+@dataclass(frozen=True)
+class RobustKalman(Kalman):
+    """The robust filter of Sayed (2001) (:func:`invpend.robust.robust_kalman`) for the plant's uncertainty set.
+
+    The noise model of :class:`Kalman` (the same Q, R and noise input), the same discrete model, and the
+    norm-bounded model ``δF = H·Δ·E_F`` covering the vertices of the plant's ``[uncertainty]`` table at the
+    control period (:func:`invpend.uncertainty.norm_bounded`); the input's uncertainty ``E_G`` is not
+    used (the filter takes B as known). ``alpha`` sets ``λ̂ = (1 + α)·λ_low``. With no uncertainty it is
+    the Kalman filter.
+    """
+
+    alpha: float = 0.5
+
+    def __call__(self, plant: Plant, dt: float) -> LinearObserver:
+        believed = design_plant(plant, self.model)
+        G, Qn, Rn = self.noise_model(plant, dt)
+        box = {"uncertainty": [[u.field, u.low, u.high] for u in believed.uncertainty]}
+
+        def compute(design, A, B):
+            from invpend import robust, uncertainty
+
+            Ad, Bd = design.discretize(A, B, dt)
+            if believed.uncertainty:
+                nb = uncertainty.norm_bounded(uncertainty.polytope(believed, dt))
+                M, EF = nb.H, nb.E_F
+            else:  # the filter reduces to the Kalman filter
+                M, EF = np.zeros((4, 1)), np.zeros((1, 4))
+            return robust.robust_kalman(Ad, G, measured_outputs(), Qn, Rn, M, EF, np.zeros((EF.shape[0], G.shape[1])),
+                                        B=Bd, dt=dt, alpha=self.alpha)
+
+        return LinearObserver(_designed(self, plant, dt, compute, key_extra=box,
+                                        measurement_noise=tuple(np.diag(Rn))))
 
 
 @dataclass(frozen=True)
