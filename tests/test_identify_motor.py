@@ -5,6 +5,7 @@ import pytest
 
 from invpend.cli import main
 from invpend.identify import BenchData, fit_motor, read_bench_csv
+from invpend.params import load_plant
 from invpend.paths import models_dir
 
 QUADRO1 = models_dir().parent / "examples" / "seed001_quadro1.csv"
@@ -47,6 +48,23 @@ def test_seed001_data_give_ke_near_6e_3_and_flag_R():
     assert fit.inertia == pytest.approx(8.5e-6, rel=0.02)
     block = fit.toml(pinion_radius=0.006, voltage_limit=12.0)
     assert block.startswith("[motor]") and "back_emf_constant = 0.006189" in block
+    assert "coulomb_friction = 0.003893" in block and "viscous_friction = 7.598e-07" in block
+
+
+def test_the_printed_motor_block_loads_with_its_frictions(tmp_path):
+    """Seed 001's F = 3.89e-3 N·m reaches the plant, reflected to the cart as F·Kg/r."""
+    fit = fit_motor(read_bench_csv(QUADRO1), spin_down_tau=2.0, spin_down_from=1786.0)
+    path = tmp_path / "rig.toml"
+    path.write_text('name = "rig"\nsource = "bench"\ngravity = 9.81\n[cart]\nmass = 0.5\nviscous_friction = 0.0\n'
+                    'travel = 0.8\n[pendulum]\nmass = 0.1\ncom_distance = 0.2\nviscous_friction = 0.0\n'
+                    + fit.toml(gear_ratio=3.0, pinion_radius=0.006, voltage_limit=12.0))
+    plant = load_plant(path)
+    assert plant.motor.coulomb_friction == pytest.approx(fit.coulomb.value, rel=1e-3)
+    assert plant.coulomb_limits[0] == pytest.approx(fit.coulomb.value * 3.0 / 0.006, rel=1e-3)
+    assert plant.motor.viscous_friction == pytest.approx(fit.viscous.value, rel=1e-3)
+    negative = fit_motor(BenchData(2.0 * np.array([0.9, 0.8, 0.7, 0.6]) + 0.01 * np.array([100.0, 200, 300, 400]),
+                                   np.array([0.9, 0.8, 0.7, 0.6]), np.array([100.0, 200, 300, 400])))
+    assert "viscous_friction = 0.0   # N·m·s/rad at the shaft; the fit gave" in negative.toml()
 
 
 def test_cli_prints_estimates_warning_and_toml(capsys):

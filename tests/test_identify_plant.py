@@ -243,3 +243,20 @@ def test_intervals_hold_the_truth_over_generated_rigs():
         true = np.array([truth[f] for f in fields])
         held += (fit.low <= true) & (true <= fit.high)
     assert np.all(held / rigs >= 0.85), dict(zip(fields, held / rigs))
+
+
+def test_fits_the_dry_frictions_with_the_viscous_one():
+    """Dry friction on the track (0.4 N) and at the pivot (3e-3 N·m) beside the cart's viscous friction, from
+    starts 25–33 % off: each within 2 %, its interval holding the truth."""
+    truth = {"cart.viscous_friction": 1.5, "cart.coulomb_friction": 0.4, "pendulum.coulomb_friction": 0.003}
+    rig = load_plant("quanser_ip01").with_values(truth)
+    half = rig.cart.travel / 2
+    sensors = Sensors(position=adc(12, -half, half, noise_std=2 * half / 4096),
+                      angle=encoder(4096 / (2 * math.pi), noise_std=1e-3))
+    tr = run(rig, Playback(_excite(3, 4001), 1e-3), x0=[0, math.pi, 0, 0], duration=4.0, sensors=sensors,
+             stop=StopRules(fall_angle=None), seed=3)
+    recording = Recording(tr.t, tr.u_applied, tr.measured[:, 0], tr.measured[:, 1], "synthetic")
+    start = {"cart.viscous_friction": 1.2, "cart.coulomb_friction": 0.3, "pendulum.coulomb_friction": 0.002}
+    fit = fit_plant(recording, load_plant("quanser_ip01").with_values(start), list(truth))
+    for field, value, low, high in zip(fit.fields, fit.value, fit.low, fit.high):
+        assert value == pytest.approx(truth[field], rel=0.02) and low < truth[field] < high

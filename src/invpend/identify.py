@@ -162,7 +162,16 @@ class MotorFit:
             f"gear_ratio = {gear_ratio:g}",
             f"pinion_radius = {value(pinion_radius)}  # m",
             f"voltage_limit = {value(voltage_limit)}  # V",
+            _friction_line("viscous_friction", self.viscous, "N·m·s/rad at the shaft"),
+            _friction_line("coulomb_friction", self.coulomb, "N·m at the shaft"),
         ]) + "\n"
+
+
+def _friction_line(field: str, estimate: Estimate, unit: str) -> str:
+    """A friction field of the ``[motor]`` block; a negative fit (not physical) is written as 0 and says so."""
+    if estimate.value < 0:
+        return f"{field} = 0.0   # {unit}; the fit gave {estimate.value:.3g}, negative, so left at 0"
+    return f"{field} = {estimate.value:.4g}   # {unit}, ± {estimate.stderr:.2g}"
 
 
 def _ols(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

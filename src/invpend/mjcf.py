@@ -8,9 +8,12 @@ through :class:`mujoco.MjSpec`, element by name:
 element             set from                                    unit
 ==================  ==========================================  =========
 option.gravity      ``gravity``                                 m/s²
-joint ``slider``    range ±``cart.travel``/2, damping           m, N·s/m
-                    ``cart.viscous_friction``
-joint ``hinge``     damping ``pendulum.viscous_friction``       N·m·s/rad
+joint ``slider``    range ±``cart.travel``/2, damping           m, N·s/m,
+                    ``cart.viscous_friction`` + the motor's     N
+                    reflected, frictionloss the dry friction
+                    (:attr:`Plant.coulomb_limits`)
+joint ``hinge``     damping ``pendulum.viscous_friction``,      N·m·s/rad,
+                    frictionloss ``pendulum.coulomb_friction``  N·m
 body ``cart``       mass ``cart.mass``                          kg
 body ``pendulum``   mass, centre at ``com_distance``,           kg, m,
                     inertia about the centre                    kg·m²
@@ -22,7 +25,9 @@ actuator ``drive``  motor: ``<dcmotor>``, gear Kg/r,            rad/m,
 
 MuJoCo's dcmotor uses one motor constant K = sqrt(Kt·Ke) for torque and
 back-EMF; the analytic model uses Kt and Ke as given, so the two agree
-only when Kt = Ke (as for an ideal motor in SI units).
+only when Kt = Ke (as for an ideal motor in SI units). The friction-loss
+constraints' softness (``solreffriction``, ``solimpfriction``) is the one
+:func:`invpend.model.friction_force` models.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ import warnings
 import mujoco
 
 from invpend.errors import MujocoWarning
+from invpend.model import FRICTION_IMPEDANCE, FRICTION_TIME_CONSTANT
 from invpend.paths import models_dir
 from invpend.params import Plant
 
@@ -74,8 +80,13 @@ def build_spec(plant: Plant, timestep: float | None = None) -> mujoco.MjSpec:
 
     slider = spec.joint("slider")
     slider.range = [-half, half]
-    slider.damping = [plant.cart.viscous_friction, 0.0, 0.0]
-    spec.joint("hinge").damping = [plant.pendulum.viscous_friction, 0.0, 0.0]
+    slider.damping = [plant.cart_viscous_total, 0.0, 0.0]
+    hinge = spec.joint("hinge")
+    hinge.damping = [plant.pendulum.viscous_friction, 0.0, 0.0]
+    for joint, limit in zip((slider, hinge), plant.coulomb_limits):
+        joint.frictionloss = limit
+        joint.solref_friction = [FRICTION_TIME_CONSTANT, 1.0]
+        joint.solimp_friction = [FRICTION_IMPEDANCE, FRICTION_IMPEDANCE, *joint.solimp_friction[2:]]
 
     spec.body("cart").mass = plant.cart.mass
     pend = spec.body("pendulum")

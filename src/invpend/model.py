@@ -40,12 +40,14 @@ References:
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 from invpend.errors import InvpendError
 from invpend.params import Plant
 
-__all__ = ["dynamics", "energy", "linearize", "linearize_discrete", "operating_point", "pendulum_energy", "wrap"]
+__all__ = ["FRICTION_IMPEDANCE", "FRICTION_TIME_CONSTANT", "dynamics", "energy", "friction_force", "linearize", "linearize_discrete", "operating_point", "pendulum_energy", "wrap"]
 
 _ABOUT = {"upright": 0.0, "hanging": np.pi}
 
@@ -66,6 +68,69 @@ def _drive(plant: Plant, x_dot: float, u: float, current: float | None) -> float
     return mot.torque_constant * G * current
 
 
+FRICTION_TIME_CONSTANT = 0.01
+"""Time constant of MuJoCo's friction-loss constraints (``solreffriction``, damping ratio 1) [s]."""
+FRICTION_IMPEDANCE = 0.99
+"""Their impedance (``solimpfriction``'s d0 = dmax) [-]: the closer to 1, the harder the stick."""
+
+
+def friction_force(plant: Plant, Minv: np.ndarray, acc: np.ndarray, v: np.ndarray) -> np.ndarray:
+    r"""Dry friction on (cart, pendulum) [N, N·m], by the law MuJoCo's friction-loss constraints follow.
+
+    MuJoCo does not switch between stick and slip: each step it solves for the
+    friction forces λ the box-constrained quadratic program
+
+    .. math::
+
+        \min_{|λ_i| ≤ η_i}\; \tfrac12 λ^T (A + R) λ + λ^T (a_0 - a_{ref}),
+        \qquad A = M^{-1},\; a_{ref} = -\frac{2}{d\,τ} v,\;
+        R = \frac{1 - d}{d}\,\mathrm{diag}(M^{-1}(q_0))
+
+    (its Computation chapter: soft constraints, friction loss): without the
+    limits η the joint would decelerate as :math:`\dot v = a_{ref}`, a stop
+    within about τ; within them the friction sticks, outside them it slides
+    with :math:`|λ_i| = η_i`. Here :math:`a_0` is the acceleration without
+    friction, :math:`M^{-1}` the inverse mass matrix, :math:`q_0` the model's
+    reference pose (upright), τ = :data:`FRICTION_TIME_CONSTANT` and
+    d = :data:`FRICTION_IMPEDANCE`. MuJoCo raises τ to two timesteps when it
+    is shorter (``refsafe``), so above a 5 ms timestep the laws differ. As a
+    constraint it is computed from the velocity at the start of each step,
+    so MuJoCo's trajectory approaches this continuous law as the timestep
+    shrinks. The program is solved exactly, by its active set (at most 9).
+
+    Args:
+        plant: the rig (its :attr:`~invpend.params.Plant.coulomb_limits` are η).
+        Minv: the inverse mass matrix at the current pose (2×2).
+        acc: the accelerations without dry friction [m/s², rad/s²].
+        v: the velocities [m/s, rad/s].
+    """
+    eta = np.asarray(plant.coulomb_limits, float)
+    m, l = plant.pendulum.mass, plant.pendulum.com_distance
+    M0 = np.array([[plant.cart_mass_total + m, m * l], [m * l, plant.pendulum.inertia + m * l * l]])
+    d, tau = FRICTION_IMPEDANCE, FRICTION_TIME_CONSTANT
+    on = eta > 0
+    H = (Minv + np.diag((1 - d) / d * np.diag(np.linalg.inv(M0))))[np.ix_(on, on)]
+    c = (acc + 2 / (d * tau) * v)[on]
+    limits = eta[on]
+    best = None
+    for signs in itertools.product((-1, 0, 1), repeat=len(limits)):  # -1/+1: at the limit, 0: free
+        signs = np.array(signs)
+        lam = signs * limits
+        free = signs == 0
+        if free.any():
+            rest = c[free] + H[np.ix_(free, ~free)] @ lam[~free]
+            lam[free] = -np.linalg.solve(H[np.ix_(free, free)], rest)
+        grad = H @ lam + c
+        if np.all(np.abs(lam[free]) <= limits[free] * (1 + 1e-12)) and np.all(signs[~free] * grad[~free] <= 1e-12 * (1 + np.abs(c[~free]))):
+            best = lam
+            break
+    if best is None:  # round-off at a boundary between two active sets: the nearest feasible one
+        best = np.clip(-np.linalg.solve(H, c), -limits, limits)
+    out = np.zeros(2)
+    out[on] = best
+    return out
+
+
 def dynamics(plant: Plant, x, u: float) -> np.ndarray:
     """Time derivative of the state, ``ẋ = f(x, u)`` (eqs. 1-3).
 
@@ -80,7 +145,7 @@ def dynamics(plant: Plant, x, u: float) -> np.ndarray:
     """
     M, m = plant.cart_mass_total, plant.pendulum.mass
     l, J = plant.pendulum.com_distance, plant.pendulum.inertia
-    c, b, g = plant.cart.viscous_friction, plant.pendulum.viscous_friction, plant.gravity
+    c, b, g = plant.cart_viscous_total, plant.pendulum.viscous_friction, plant.gravity
     _, th, xd, thd = x[:4]
     current = x[4] if plant.has_current_state else None
 
@@ -91,8 +156,11 @@ def dynamics(plant: Plant, x, u: float) -> np.ndarray:
     r1 = F - c * xd + m * l * s * thd * thd
     r2 = m * g * l * s - b * thd
     det = a11 * a22 - a12 * a12
-    xdd = (a22 * r1 - a12 * r2) / det
-    thdd = (a11 * r2 - a12 * r1) / det
+    Minv = np.array([[a22, -a12], [-a12, a11]]) / det
+    acc = Minv @ np.array([r1, r2])
+    if any(plant.coulomb_limits):
+        acc = acc + Minv @ friction_force(plant, Minv, acc, np.array([xd, thd]))
+    xdd, thdd = acc
     out = [xd, thd, xdd, thdd]
     if current is not None:
         mot = plant.motor
@@ -129,7 +197,7 @@ def linearize(plant: Plant, about: str = "upright") -> tuple[np.ndarray, np.ndar
     sigma = np.cos(operating_point(plant, about)[1])
     M, m = plant.cart_mass_total, plant.pendulum.mass
     l, J = plant.pendulum.com_distance, plant.pendulum.inertia
-    c, b, g = plant.cart.viscous_friction, plant.pendulum.viscous_friction, plant.gravity
+    c, b, g = plant.cart_viscous_total, plant.pendulum.viscous_friction, plant.gravity
     delta = (M + m) * (J + m * l * l) - (m * l) ** 2
     Minv = np.array([[J + m * l * l, -m * l * sigma], [-m * l * sigma, M + m]]) / delta
     stiffness = np.array([[0.0, 0.0], [0.0, m * g * l * sigma]])

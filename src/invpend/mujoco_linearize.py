@@ -18,6 +18,12 @@ off). The continuous-time derivative is the limit of a vanishing step, so
 :func:`linearize_mujoco` evaluates the model with a timestep of
 :data:`CONTINUOUS_TIMESTEP`, where that prediction equals the present
 current to about 1e-8 relative.
+
+Both leave dry friction (joint ``frictionloss``) out, as
+:func:`invpend.model.linearize` does: at rest it sticks, and a derivative
+taken there describes a cart held by its friction, not the plant a
+controller moves (the friction-loss flag is disabled on the model
+differenced).
 """
 
 from __future__ import annotations
@@ -39,6 +45,12 @@ CONTINUOUS_TIMESTEP = 1e-12
 _EPS = 1e-5
 
 
+def _linearised_model(plant: Plant, timestep: float) -> mujoco.MjModel:
+    model = build_model(plant, timestep=timestep)
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
+    return model
+
+
 def _derivative(model, data, smap: StateMap, s, u) -> np.ndarray:
     smap.write(data, s)
     data.ctrl[smap.drive] = u
@@ -57,7 +69,7 @@ def linearize_mujoco(plant: Plant, about: str = "upright") -> tuple[np.ndarray, 
         ``A`` (n×n), ``B`` (n×1) in the state order of
         :func:`invpend.model.linearize`.
     """
-    model = build_model(plant, timestep=CONTINUOUS_TIMESTEP)
+    model = _linearised_model(plant, CONTINUOUS_TIMESTEP)
     data = mujoco.MjData(model)
     smap = StateMap.of(model)
     s0 = operating_point(plant, about)
@@ -80,7 +92,7 @@ def transition_mujoco(plant: Plant, timestep: float, about: str = "upright") -> 
     """
     if mujoco.get_mjcb_control() is not None:
         raise InvpendError("a MuJoCo control callback is installed; remove it before linearising")
-    model = build_model(plant, timestep=timestep)
+    model = _linearised_model(plant, timestep)
     data = mujoco.MjData(model)
     smap = StateMap.of(model)
     smap.write(data, operating_point(plant, about))

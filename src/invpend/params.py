@@ -14,12 +14,14 @@ File format (``models/plants/<name>.toml``)::
     [cart]
     mass = 0.45                   # kg, without reflected rotor inertia
     viscous_friction = 0.0        # N·s/m
+    coulomb_friction = 0.0        # N, dry friction on the track (optional, default 0)
     travel = 0.914                # m between end stops, centred on x = 0
     [pendulum]
     mass = 0.21                   # kg
     com_distance = 0.305          # m, pivot to centre of mass
     inertia = 0.00651             # kg·m² about the centre of mass (optional)
     viscous_friction = 0.0        # N·m·s/rad at the pivot
+    coulomb_friction = 0.0        # N·m at the pivot (optional, default 0)
     [motor]                       # DC motor, gearbox, pinion and rack; u is voltage
     torque_constant = 0.00767     # N·m/A
     back_emf_constant = 0.00767   # V·s/rad
@@ -29,6 +31,14 @@ File format (``models/plants/<name>.toml``)::
     gear_ratio = 3.7              # motor turns per pinion turn
     pinion_radius = 0.00635       # m
     voltage_limit = 6.0           # V
+    viscous_friction = 0.0        # N·m·s/rad at the motor shaft (optional, default 0)
+    coulomb_friction = 0.0        # N·m at the motor shaft (optional, default 0)
+
+The motor's frictions reach the cart through the gear and pinion: the
+viscous one as ``viscous_friction·(Kg/r)²`` [N·s/m], the Coulomb one as
+``coulomb_friction·Kg/r`` [N], added to the cart's own. Coulomb (dry)
+friction is MuJoCo's joint ``frictionloss``; see :mod:`invpend.model` for
+the law both models follow.
 
 Instead of ``[motor]`` a plant may have ``[force]`` (``gain`` [N per unit
 of u], ``limit`` [N]): the input u then acts on the cart as a force
@@ -94,11 +104,13 @@ class Cart:
         mass: cart mass [kg], without the motor's reflected rotor inertia.
         viscous_friction: viscous friction on the track [N·s/m].
         travel: distance between the end stops [m], centred on x = 0.
+        coulomb_friction: dry friction on the track, the largest force it holds [N].
     """
 
     mass: float
     viscous_friction: float
     travel: float
+    coulomb_friction: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -111,12 +123,14 @@ class Pendulum:
         inertia: moment of inertia about the centre of mass, about the
             pivot axis [kg·m²].
         viscous_friction: viscous friction at the pivot [N·m·s/rad].
+        coulomb_friction: dry friction at the pivot, the largest torque it holds [N·m].
     """
 
     mass: float
     com_distance: float
     inertia: float
     viscous_friction: float
+    coulomb_friction: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -138,6 +152,8 @@ class Motor:
         gear_ratio: Kg, motor turns per pinion turn [-].
         pinion_radius: r [m].
         voltage_limit: largest terminal voltage magnitude [V].
+        viscous_friction: viscous friction at the motor shaft [N·m·s/rad].
+        coulomb_friction: dry friction at the motor shaft [N·m].
     """
 
     torque_constant: float
@@ -148,6 +164,8 @@ class Motor:
     gear_ratio: float
     pinion_radius: float
     voltage_limit: float
+    viscous_friction: float = 0.0
+    coulomb_friction: float = 0.0
 
     @property
     def transmission(self) -> float:
@@ -242,6 +260,18 @@ class Plant:
         extra = self.motor.reflected_mass if self.motor is not None else 0.0
         return self.cart.mass + extra
 
+    @property
+    def cart_viscous_total(self) -> float:
+        """Viscous friction on the cart plus the motor shaft's, reflected: ``c + B_m·(Kg/r)²`` [N·s/m]."""
+        extra = self.motor.viscous_friction * self.motor.transmission**2 if self.motor is not None else 0.0
+        return self.cart.viscous_friction + extra
+
+    @property
+    def coulomb_limits(self) -> tuple[float, float]:
+        """Dry friction's limits on the cart and the pendulum: ``(F_c + τ_m·Kg/r, τ_p)`` [N, N·m]."""
+        extra = self.motor.coulomb_friction * self.motor.transmission if self.motor is not None else 0.0
+        return self.cart.coulomb_friction + extra, self.pendulum.coulomb_friction
+
     def value(self, dotted: str) -> float:
         """A field by its dotted name, e.g. ``"pendulum.mass"``."""
         section, _, field = dotted.rpartition(".")
@@ -328,6 +358,7 @@ _SCHEMA: dict[str, dict[str, FieldSpec]] = {
         "mass": FieldSpec("kg", 1e-3, 1e4),
         "viscous_friction": FieldSpec("N·s/m", 0.0, 1e4),
         "travel": FieldSpec("m", 0.01, 100.0),
+        "coulomb_friction": FieldSpec("N", 0.0, 1e5, required=False),
     },
     "pendulum": {
         "mass": FieldSpec("kg", 1e-4, 1e4),
@@ -335,6 +366,7 @@ _SCHEMA: dict[str, dict[str, FieldSpec]] = {
         "com_distance": FieldSpec("m", 0.0, 10.0),
         "inertia": FieldSpec("kg·m²", 1e-10, 1e4, required=False),
         "viscous_friction": FieldSpec("N·m·s/rad", 0.0, 1e3),
+        "coulomb_friction": FieldSpec("N·m", 0.0, 1e4, required=False),
     },
     "motor": {
         "torque_constant": FieldSpec("N·m/A", 1e-6, 100.0),
@@ -345,6 +377,8 @@ _SCHEMA: dict[str, dict[str, FieldSpec]] = {
         "gear_ratio": FieldSpec("", 1e-3, 1e4),
         "pinion_radius": FieldSpec("m", 1e-4, 1.0),
         "voltage_limit": FieldSpec("V", 0.0, 1e5, low_open=True),
+        "viscous_friction": FieldSpec("N·m·s/rad", 0.0, 100.0, required=False),
+        "coulomb_friction": FieldSpec("N·m", 0.0, 100.0, required=False),
     },
     "force": {"gain": FieldSpec("N per unit of u", 0.0, 1e7, low_open=True),
               "limit": FieldSpec("N", 0.0, 1e7, low_open=True)},

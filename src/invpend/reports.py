@@ -160,6 +160,8 @@ def print_validation(report) -> None:
                  names, report.rel_error_A, report.rel_error_B, "{:.1e}")
     print(f"open-loop poles, analytic: {poles_line(report.poles_analytic)}")
     print(f"open-loop poles, MuJoCo:   {poles_line(report.poles_mujoco)}")
+    if report.friction_note:
+        print(f"note: {report.friction_note}")
     print()
     tol, ok = report.tolerances, report.checks
     mark = {True: "ok  ", False: "FAIL"}

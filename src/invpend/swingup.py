@@ -77,7 +77,7 @@ class EnergySwingUp(Controller):
         self.jp = p.inertia + p.mass * p.com_distance**2
         self.mass = plant.cart_mass_total + p.mass
         self.beta, self.gamma = drive_coefficients(plant)
-        self.friction = plant.cart.viscous_friction
+        self.friction = plant.cart_viscous_total
         self.energy_needed = 2 * self.m * self.g * self.l
         self.a_max = accel_fraction * limit * self.beta / self.mass
         self.e_ref = energy_margin * self.energy_needed

@@ -157,6 +157,16 @@ class ValidationReport:
         return motor_constant_note(self.plant)
 
     @property
+    def friction_note(self) -> str | None:
+        """What the linearisations leave out: the plant's dry friction, or None without it."""
+        cart, pendulum = self.plant.coulomb_limits
+        if not (cart or pendulum):
+            return None
+        return (f"dry friction (cart {cart:.4g} N, pendulum {pendulum:.4g} N·m) is in both nonlinear models and left "
+                "out of both linearisations: it has no derivative at rest, where it sticks (MuJoCo is differenced "
+                "with its friction loss disabled)")
+
+    @property
     def controllable(self) -> bool:
         """The plant is controllable from u (PBH test of the analytic pair)."""
         return self.controllability.controllable
@@ -205,6 +215,7 @@ class ValidationReport:
             "max_rel_error": self.max_rel_error,
             "worst_entry": self.worst_entry,
             "cause": self.cause,
+            "friction_note": self.friction_note,
             "poles_analytic": [cx(z) for z in self.poles_analytic],
             "poles_mujoco": [cx(z) for z in self.poles_mujoco],
             "discrete": {"timestep": self.timestep, "max_rel_error": self.discrete_rel_error},
