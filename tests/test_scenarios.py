@@ -16,6 +16,7 @@ CATALOGUE = {
     "open_loop_step", "open_loop_tilt", "pole_placement_slow", "pole_placement", "pole_placement_rig", "observer",
     "lqr_balance", "kalman_balance", "tracking_integral", "disturbance", "model_mismatch", "sampling_and_delay",
     "swingup", "swingup_observer", "robust_balance", "robust_tracking", "robust_filtering",
+    "limit_cycle",
 }
 
 
@@ -169,6 +170,7 @@ ON_THE_TEST_RIG_FOR_2_S = {
     "robust_balance": 0,  # with --uncertain (the test rig has no [uncertainty] table), as robust_tracking
     "robust_tracking": 1,  # the step at 1 s has not settled by 2 s on any plant of the set
     "robust_filtering": 0,
+    "limit_cycle": 1,  # its cycle is measured after 10 s: nothing to measure in 2 s
 }
 
 
@@ -282,6 +284,21 @@ def test_robust_filtering_compares_the_filters_on_the_same_plants_and_noise(resu
     text = " ".join(result.findings)
     assert f"errors are {r['robust Kalman / Kalman: RMS dx/dt error across the set, mean'].value:.2f}× and {across:.2f}×" in text
     assert "Why: Sayed's filter minimises" in text
+
+
+def test_limit_cycle_is_made_by_the_friction_and_predicted_by_its_describing_function(results):
+    """Seed 000's "balanced but kept oscillating": with 0.5 N of dry friction on the rig's sensors the cart swings
+    ±12.5 mm every 2.4 s, the describing function says ±14.9 mm every 2.18 s (within 30 %); without friction the
+    quantised readings move it by a twentieth of that; on ideal sensors the cart sticks and the period lengthens."""
+    result = results["limit_cycle"]
+    r = rows(result)
+    assert r["rig: amplitude: |measured / predicted − 1|"].value <= 0.3
+    assert r["rig: period: |measured / predicted − 1|"].value <= 0.3
+    assert r["rig: amplitude_predicted"].value == pytest.approx(0.0149, rel=0.02)
+    assert r["rig: amplitude_measured"].value > 10 * r["quantisation, no friction: amplitude_measured"].value
+    assert r["friction, ideal sensors: period_measured"].value > 1.3 * r["rig: period_measured"].value
+    text = " ".join(result.findings)
+    assert "The dry friction makes the cycle" in text and "a dwell the relay model does not have" in text
 
 
 def test_robust_kalman_recipe_is_the_kalman_filter_without_uncertainty():

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from invpend.metrics import Row
+from invpend.params import field_spec
 from invpend.trace import Trace
 
 if TYPE_CHECKING:
@@ -103,6 +104,8 @@ def print_result(result: ScenarioResult, out=None) -> None:
     first = result.runs[0]
     print(f"{sc.name}: {sc.summary}", file=out)
     where = f" [{result.plant.path}]" if result.plant.path else ""
+    where += "".join(f", {field} = {value:g} {field_spec(field).unit} (the scenario's)"
+                     for field, value in first.scenario.plant_changes)
     print(f"plant: {result.plant.name}{where}; {sc.duration:g} s at {1 / first.scenario.control_period:g} Hz, "
           f"|u| ≤ {first.trace.input_limit:g} {'V' if result.plant.motor else ''}".rstrip(), file=out)
     same_design = all(r.design == first.design for r in result.runs)

@@ -106,6 +106,8 @@ def simulate(sc: Scenario, plant: Plant, *, design_plant: Plant | None = None, r
     perturbed physics.
     """
     design_for = plant if design_plant is None else design_plant
+    if sc.plant_changes:
+        plant, design_for = (p.with_values(dict(sc.plant_changes)) for p in (plant, design_for))
     n = len(plant.state_names)
     x0 = np.zeros(n)
     x0[: len(sc.x0)] = sc.x0[:n]

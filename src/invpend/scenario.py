@@ -68,6 +68,10 @@ class Scenario:
         disturbances: pushes on the cart, taps on the pendulum.
         stop: early-stop rules.
         seed: seed of all randomness in the run.
+        plant_changes: ``(dotted field, SI value)`` pairs set on the plant the run uses, physics and design
+            alike: an assumption of the experiment that the plant file does not state (e.g. a dry
+            friction), printed with the run. Set after any other change, so a sweep of the same field
+            sees it fixed.
         spec: what each run is judged by.
         expect_fail: rows this scenario exists to show failing (the verdict
             passes when exactly these fail); with variants, "label: metric".
@@ -95,6 +99,7 @@ class Scenario:
     disturbances: tuple[Disturbance, ...] = ()
     stop: StopRules = StopRules()
     seed: int = 0
+    plant_changes: tuple[tuple[str, float], ...] = ()
     spec: Spec = Spec()
     expect_fail: tuple[str, ...] = ()
     pendulum_band_floor: float = 0.0

@@ -1,0 +1,194 @@
+"""Limit cycles of a balancing loop: measured in a trace, and predicted by a describing function.
+
+The prediction treats the cart's dry friction as the loop's one
+nonlinearity: the ideal Coulomb law ``f = −F_c·sign(ẋ)``, a relay of height
+``F_c`` [N] on the cart's velocity, fed back around the linear closed loop
+``G(s)`` from a force on the cart to the cart's velocity (the plant's
+linearisation about upright, the state feedback ``u = −K·x̂`` and the
+filtered derivative ``s/(τs + 1)`` of the measured x and θ for the
+velocities; continuous time, which at 1 kHz and a cycle of a few seconds is
+exact to well within the measurement). A cycle of velocity amplitude ``a``
+and frequency ω satisfies ``G(jω)·N(a) = −1`` with ``N(a) = 4F_c/(π·a)``;
+python-control's :func:`control.describing_function_response` finds the
+crossing. The cart's position then swings ``a/ω`` either side.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from invpend.model import linearize
+from invpend.params import Plant
+
+__all__ = ["Cycle", "LimitCycleCheck", "force_to_velocity", "measure_cycle", "predict_cycle"]
+
+
+@dataclass(frozen=True)
+class Cycle:
+    """A limit cycle of the cart.
+
+    Attributes:
+        amplitude: half the cart's peak-to-peak swing [m].
+        period: [s].
+        cycles: how many whole cycles the measurement saw (0 for a prediction).
+    """
+
+    amplitude: float
+    period: float
+    cycles: int = 0
+
+
+def measure_cycle(t: np.ndarray, x: np.ndarray, after: float) -> Cycle:
+    """The cart's cycle after ``after`` seconds: mean period between upward crossings, mean half swing.
+
+    A crossing counts only when x goes from below ``mean − h`` to above ``mean + h``, ``h`` a third of
+    the half swing, so that sensor noise and quantisation steps do not make crossings of their own. NaN
+    (and 0 cycles) when fewer than two crossings are seen.
+    """
+    keep = t >= after
+    if keep.sum() < 3:
+        return Cycle(math.nan, math.nan, 0)
+    t, x = t[keep], x[keep] - np.mean(x[keep])
+    h = (np.max(x) - np.min(x)) / 6
+    ups, below = [], False
+    for k in range(len(x)):
+        if x[k] < -h:
+            below = True
+        elif x[k] > h and below:
+            ups.append(k)
+            below = False
+    if len(ups) < 2:
+        return Cycle(math.nan, math.nan, 0)
+    swings = [(x[a:b].max() - x[a:b].min()) / 2 for a, b in zip(ups, ups[1:])]
+    return Cycle(float(np.mean(swings)), float(np.mean(np.diff(t[ups]))), len(ups) - 1)
+
+
+def force_to_velocity(plant: Plant, K, tau: float):
+    """``G(s)``: the balancing loop's transfer from a force on the cart [N] to the cart's velocity [m/s]."""
+    import control
+
+    A, B = linearize(plant, "upright")
+    m, l = plant.pendulum.mass, plant.pendulum.com_distance
+    M0 = np.array([[plant.cart_mass_total + m, m * l], [m * l, plant.pendulum.inertia + m * l * l]])
+    force = np.r_[0.0, 0.0, np.linalg.inv(M0)[:, 0]][:, None]
+    K = np.ravel(K)
+    P = control.ss(A[:4, :4], np.hstack([B[:4], force]), np.eye(4)[:3], 0, inputs=["u", "f"],
+                   outputs=["x", "th", "xd"], name="plant")
+    D = control.tf([1.0, 0.0], [tau, 1.0])
+    cx = control.ss(control.tf2ss(-(K[0] + K[2] * D)), inputs="x", outputs="ux", name="cart")
+    ct = control.ss(control.tf2ss(-(K[1] + K[3] * D)), inputs="th", outputs="ut", name="pendulum")
+    total = control.summing_junction(["ux", "ut"], "u", name="sum")
+    return control.interconnect([P, cx, ct, total], inputs="f", outputs="xd")
+
+
+def predict_cycle(plant: Plant, K, tau: float) -> Cycle | None:
+    """The describing function's cycle of the cart (see the module docstring), or None when there is none.
+
+    Args:
+        plant: the rig; its cart's dry friction :attr:`~invpend.params.Plant.coulomb_limits` ``[0]`` is F_c.
+        K: the state feedback gain (u = −K·x̂) [V per state unit].
+        tau: the filtered derivative's time constant [s].
+    """
+    import control
+
+    friction = plant.coulomb_limits[0]
+    if friction <= 0:
+        return None
+    G = force_to_velocity(plant, K, tau)
+    with warnings.catch_warnings():  # Nyquist's notes on the contour, irrelevant here
+        warnings.simplefilter("ignore")
+        found = control.describing_function_response(
+            G, lambda v: friction * np.sign(v), np.logspace(-4, 1, 120), omega=np.logspace(-2, 3, 4000))
+    if not found.intersections:
+        return None
+    velocity, omega = min(found.intersections, key=lambda c: c[0])
+    return Cycle(float(velocity / omega), float(2 * np.pi / omega))
+
+
+@dataclass(frozen=True)
+class LimitCycleCheck:
+    """The check of ``limit_cycle``: the first run's cycle measured and predicted; the others' measured.
+
+    Rows ``amplitude_measured``, ``amplitude_predicted`` [m], ``period_measured``, ``period_predicted`` [s]
+    for the first run, and the relative differences, each judged against ``tolerance``; the other runs'
+    measured cycle, informative (they show which effect makes it).
+
+    Attributes:
+        after: the cycle is measured after this time [s] (the start's transient left out).
+        tolerance: largest |measured / predicted − 1| [-].
+    """
+
+    after: float = 10.0
+    tolerance: float = 0.3
+
+    def cycles(self, plant: Plant, runs) -> list[tuple[str, Cycle, Cycle | None]]:
+        """(label, measured, predicted) for each run; the prediction on the run's own plant and design."""
+        out = []
+        for r in runs:
+            rig = plant.with_values(dict(r.scenario.plant_changes))
+            measured = measure_cycle(r.trace.t, r.trace.state[:, 0], self.after)
+            tau = getattr(r.estimator, "tau", None)
+            predicted = None if tau is None else predict_cycle(rig, r.controller.gain.K, tau)
+            out.append((r.label, measured, predicted))
+        return out
+
+    def __call__(self, plant: Plant, runs) -> list:
+        from invpend.metrics import Row
+
+        (label, measured, predicted), *others = self.cycles(plant, runs)
+        name = f"{label}: " if label else ""
+        rows = [Row.info(f"{name}amplitude_measured", measured.amplitude, "m"),
+                Row.info(f"{name}period_measured", measured.period, "s")]
+        if predicted is not None:
+            rows += [Row.info(f"{name}amplitude_predicted", predicted.amplitude, "m"),
+                     Row.info(f"{name}period_predicted", predicted.period, "s"),
+                     Row.bound(f"{name}amplitude: |measured / predicted − 1|",
+                               abs(measured.amplitude / predicted.amplitude - 1), self.tolerance),
+                     Row.bound(f"{name}period: |measured / predicted − 1|",
+                               abs(measured.period / predicted.period - 1), self.tolerance)]
+        for other, cycle, _ in others:
+            rows += [Row.info(f"{other}: amplitude_measured", cycle.amplitude, "m"),
+                     Row.info(f"{other}: period_measured", cycle.period, "s")]
+        return rows
+
+    def stuck(self, trace) -> float:
+        """Fraction of the time after ``after`` that the cart stands still (|ẋ| < 1 mm/s) [-]."""
+        keep = trace.t >= self.after
+        return float(np.mean(np.abs(trace.state[keep, 2]) < 1e-3)) if keep.any() else math.nan
+
+    def findings(self, plant: Plant, runs) -> list[str]:
+        """Which of friction and quantisation makes the cycle, and how well the describing function predicts it."""
+        out, dry, smooth = [], [], []
+        for (label, measured, predicted), r in zip(self.cycles(plant, runs), runs):
+            friction = plant.with_values(dict(r.scenario.plant_changes)).coulomb_limits[0]
+            (dry if friction > 0 else smooth).append((label, measured, self.stuck(r.trace)))
+            what = f"{label}: " if label else ""
+            if not math.isfinite(measured.amplitude):
+                out.append(f"{what}no cycle of the cart after {self.after:g} s (dry friction {friction:g} N).")
+                continue
+            line = (f"{what}the cart swings ±{1000 * measured.amplitude:.2g} mm every {measured.period:.3g} s "
+                    f"({measured.cycles} cycles; dry friction {friction:g} N; standing still "
+                    f"{100 * self.stuck(r.trace):.0f} % of the time)")
+            if predicted is not None:
+                line += (f"; the describing function of its friction predicts ±{1000 * predicted.amplitude:.2g} mm "
+                         f"every {predicted.period:.3g} s ({100 * (measured.amplitude / predicted.amplitude - 1):+.0f} %, "
+                         f"{100 * (measured.period / predicted.period - 1):+.0f} %)")
+            out.append(line + ".")
+        swings = [m.amplitude for _, m, _ in dry if math.isfinite(m.amplitude)]
+        if swings and smooth:
+            jitter = max((m.amplitude for _, m, _ in smooth if math.isfinite(m.amplitude)), default=0.0)
+            out.append(f"The dry friction makes the cycle: without it the quantised readings alone move the cart by "
+                       f"±{1000 * jitter:.2g} mm, {jitter / max(swings):.0%} of the swing with it (the relay's "
+                       "describing function makes the swing proportional to F_c and its period independent of it).")
+        if len(dry) > 1:
+            (l0, m0, s0), (l1, m1, s1) = max(dry, key=lambda d: d[2]), min(dry, key=lambda d: d[2])
+            if m0.period > m1.period:
+                out.append(f"Where the cart sticks longer at each reversal ({l0}: {100 * s0:.0f} % of the time, "
+                           f"against {100 * s1:.0f} % for {l1}) — until the controller's force exceeds F_c — the "
+                           f"period lengthens ({m0.period:.3g} s against {m1.period:.3g} s): a dwell the relay model "
+                           "does not have. The sensors' noise and quantisation keep the drive moving, which brings "
+                           "the rig's cycle close to the prediction.")
+        return out
