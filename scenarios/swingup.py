@@ -9,7 +9,10 @@ pendulum falls again. Full state. Judged: caught by 10 s; from 5 s after
 the catch |θ| < 0.05 rad and |x| < 0.05 m; the cart within 90 % of the
 half-travel; |u| within the plant's own limit; and 48 of 50 random hanging
 starts caught with the same margins. On a plant that cannot do it within
-its limits, the finding says which budget ran out; the campaign's finding
+its limits, the finding says so: infeasible when even ideal pumping within
+the swing-up's acceleration bound needs more than half the 10 s (rows
+"ideal pumping time within a_max", "feasible within the deadline"), else
+which budget ran out; the campaign's finding
 says how many starts were caught and, for those missed, why. ``--seed``
 moves the campaign's starts and noise.
 """
@@ -34,7 +37,8 @@ def findings(plant, runs):
         how = "from the sensors alone, through one nonlinear observer for both modes" if run.estimator else "full state"
         return [f"From hanging at rest ({how}) the pendulum is caught at t = {t_catch:.2f} s "
                 f"({turns} mode switch{'es' if turns != 1 else ''}) and balanced within the margins."] + campaign
-    return [f"{plant.name} is not swung up within its limits: {CHECK.diagnosis(plant, run)}."] + campaign
+    why = CHECK.infeasible(plant, run) or f"{plant.name} is not swung up within its limits: {CHECK.diagnosis(plant, run)}"
+    return [why + "."] + campaign
 
 
 SCENARIO = Scenario(

@@ -142,11 +142,14 @@ def test_swingup_on_quanser_within_its_limits(results, name):
     assert np.abs(result.trace.u_applied).max() <= result.plant.input_limit
     print(f"{name}: {r['random hanging starts caught (of 50)']:.0f} of 50 random hanging starts caught")
     assert r["random hanging starts caught (of 50)"] >= 48
-    assert result.trace.state[:, 1].min() < 0.5 < np.pi - 0.3 < result.trace.state[0, 1]  # it really came up
+    from invpend.model import wrap
+
+    assert np.abs(wrap(result.trace.state[:, 1])).min() < 0.05 and result.trace.state[0, 1] > np.pi - 0.3  # it came up
 
 
 def test_swingup_on_the_other_shipped_plants():
-    """usp_lasi swings up; ifam_lqr's long pendulum cannot within its (assumed) track, and says why."""
+    """usp_lasi swings up; ifam_lqr's long pendulum cannot within its (assumed) track in the time allowed, and
+    says why: ideal pumping within the 1.84 m/s² its 0.8 m track holds needs 6.6 s, more than half of the 10 s."""
     from invpend import load_plant
 
     scenario = replace(load_scenario("swingup"), checks=replace(load_scenario("swingup").checks, campaign=5, required=5))
@@ -154,7 +157,8 @@ def test_swingup_on_the_other_shipped_plants():
     assert lasi.passed
     ifam = run_scenario(scenario=scenario, plant=load_plant("ifam_lqr"))
     assert not ifam.passed
-    assert "track budget" in ifam.findings[0] and "of the 0.88 J it needs" in ifam.findings[0]
+    assert "cannot be swung up within the 10 s allowed" in ifam.findings[0] and "the track allows 1.84" in ifam.findings[0]
+    assert rows(ifam)["ideal pumping time within a_max"].value == pytest.approx(6.58, abs=0.01)
 
 
 # Each scenario on the test rig, cut to 2 s: its exit code, and why.

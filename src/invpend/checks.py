@@ -314,9 +314,35 @@ class SwingUpChecks:
         """Each random start, run as the scenario runs (its ``seed`` moves the starts and the noise), judged."""
         return _campaign(self, plant, replace(scenario, checks=None, findings=None, report=None))
 
+    def feasibility(self, controller) -> tuple[float, float, bool]:
+        """``(a_max [m/s²], ideal pumping time [s], feasible)`` for the run's swing-up.
+
+        Feasible when even ideal pumping within the swing-up's acceleration bound
+        (:func:`invpend.swingup.pumping_time`) needs at most half the deadline: the other half is for
+        the energy controller's gentler pumping close to its target and for the catch.
+        """
+        swing = controller.modes["swing"]
+        needed = swing.ideal_pumping_time
+        return swing.a_max, needed, needed <= self.deadline / 2
+
+    def infeasible(self, plant: Plant, run) -> str | None:
+        """Why this plant cannot be swung up within the deadline and its limits, or None when it can."""
+        a_max, needed, feasible = self.feasibility(run.controller)
+        if feasible:
+            return None
+        swing = run.controller.modes["swing"]
+        return (f"{plant.name} cannot be swung up within the {self.deadline:g} s allowed: even ideal bang-bang pumping "
+                f"within a_max = {a_max:.3g} m/s² (the drive sustains {swing.a_drive:.3g} m/s² at the pendulum's "
+                f"frequency, the track allows {swing.a_track:.3g}) needs {needed:.3g} s to bring it up, more than half "
+                "of that time")
+
     def __call__(self, plant: Plant, runs) -> list[Row]:
         run = runs[0]
         rows = self.margins(plant, run.trace)
+        a_max, needed, feasible = self.feasibility(run.controller)
+        rows += [Row.info("swing-up's acceleration bound a_max", a_max, "m/s²"),
+                 Row.info("ideal pumping time within a_max", needed, "s"),
+                 Row.info("feasible within the deadline (1) or not (0)", float(feasible))]
         if self.campaign:
             caught = [start.caught for start in self.run_campaign(plant, run.scenario)]
             rows.append(Row.bound(f"random hanging starts caught (of {self.campaign})", sum(caught), self.required,
@@ -348,6 +374,8 @@ class SwingUpChecks:
         if guard > 0.2:
             budget = (f"track budget: the track guard braked the cart {100 * guard:.0f} % of the time to keep it within "
                       f"{swing.x_soft:.2f} m of the centre")
+        elif reached >= 1:
+            budget = "the energy was there: the catch, or the balance after it, missed (see the margins)"
         elif saturated > 0.3:
             budget = f"force budget: the input was at its limit {100 * saturated:.0f} % of the time"
         else:

@@ -189,18 +189,24 @@ def place(A, B, poles, *, dt: float | None = None, x0=None, u0: float = 0.0) -> 
     return StateFeedback(K=K, poles=achieved, requested=requested, dt=dt, x0=x0, u0=u0)
 
 
-def lqr(A, B, Q, R, *, dt: float | None = None, x0=None, u0: float = 0.0) -> StateFeedback:
+def lqr(A, B, Q, R, *, dt: float | None = None, x0=None, u0: float = 0.0, decay: float = 0.0) -> StateFeedback:
     """Linear-quadratic regulator (``control.lqr``, or ``control.dlqr`` with dt).
 
     Minimises ∫ (xᵀQx + uᵀRu) dt (or Σ per sample with dt); the optimal
-    cost from x0 is ``x0ᵀ·P·x0``.
+    cost from x0 is ``x0ᵀ·P·x0``. With ``decay`` = α > 0 [1/s] (continuous
+    time only) it minimises ∫ e^(2αt)(xᵀQx + uᵀRu) dt instead — the LQR of
+    ``A + α·I`` — so every closed-loop pole lies left of −α (Anderson & Moore,
+    *Optimal Control*, §3.5, "prescribed degree of stability"); P is then that
+    problem's, and V = xᵀPx falls at least as fast as e^(−2αt).
     """
+    if decay and dt is not None:
+        raise DesignError("lqr: a prescribed decay is for the continuous design (no dt)")
     Ap, Bp = _pair(A, B, dt)
     fn = control.lqr if dt is None else control.dlqr
     with _solving("lqr"):
-        K, P, E = fn(Ap, Bp, np.atleast_2d(Q), np.atleast_2d(R))
+        K, P, E = fn(Ap + decay * np.eye(Ap.shape[0]), Bp, np.atleast_2d(Q), np.atleast_2d(R))
     K = np.asarray(K)
-    achieved = np.sort_complex(np.asarray(E, dtype=complex))
+    achieved = np.sort_complex(np.asarray(E, dtype=complex) - decay)
     stable = np.all(np.abs(achieved) < 1) if dt else np.all(achieved.real < 0)
     if not stable:
         raise DesignError(f"lqr: closed loop not stable, poles {_text(achieved)}")

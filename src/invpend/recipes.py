@@ -283,20 +283,28 @@ class SwingUp:
     """Energy swing-up, then a catch into LQR balance, and back if it falls.
 
     See :mod:`invpend.swingup`. The balancing LQR has ``Q = diag(q)``,
-    ``R = r``; the catch region is ``catch_level`` times the largest LQR
-    level set on which |K·e| stays within the input limit.
+    ``R = r`` and every closed-loop pole left of ``−decay`` [1/s] (so that,
+    caught anywhere on the guarded track, the cart is back near the centre
+    within the catch's settling time on any rig); the catch region is
+    ``catch_level`` times the largest LQR level set on which |K·e| stays
+    within the input limit. ``energy_margin``, ``accel_fraction`` and
+    ``energy_gain`` are :class:`~invpend.swingup.EnergySwingUp`'s.
     """
 
     q: tuple[float, ...] = (10.0, 10.0, 1.0, 1.0)
     r: float = 1.0
     catch_level: float = 2.0
     energy_margin: float = 0.05
-    accel_fraction: float = 0.5
+    accel_fraction: float = 1.0
+    decay: float = 0.6
+    energy_gain: float = 10.0
 
     def __call__(self, plant: Plant, dt: float, limit: float) -> Switching:
-        gain = _designed(self, plant, dt, lambda design, A, B: design.lqr(A, B, np.diag(self.q), self.r))
-        swing = EnergySwingUp(plant, limit, energy_margin=self.energy_margin, accel_fraction=self.accel_fraction)
+        gain = _designed(self, plant, dt, lambda design, A, B: design.lqr(A, B, np.diag(self.q), self.r,
+                                                                          decay=self.decay))
         rule = LyapunovCatch(gain, limit, level=self.catch_level)
+        swing = EnergySwingUp(plant, limit, energy_margin=self.energy_margin, accel_fraction=self.accel_fraction,
+                              gain=self.energy_gain)
         return Switching({"swing": swing, "balance": WrappedFeedback(gain)}, rule, "swing")
 
 

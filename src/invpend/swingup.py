@@ -15,8 +15,28 @@ so :math:`\dot E = -m l k (E - E_r)(\dot θ\cos θ)^2` drives E to a small
 :math:`E_r > 0` (enough to reach the top), a weak spring keeps the cart near
 the centre, and a *track guard* brakes at full deceleration whenever the
 cart could not otherwise stop before ``soft_limit`` of the half-travel.
-The acceleration becomes a voltage through the drive's force law, back-EMF
-included: :math:`u = (M a + (c + K_t K_e G^2/R)\,\dot x) / (K_t G / R)`.
+The acceleration becomes a voltage through the plant's own equations
+(collocated partial feedback linearisation, Spong 1994): the force that
+gives the cart acceleration a with the pendulum's reaction included,
+:math:`F = (M + m)a + m l\cos θ\,\ddot θ(a) - m l \sin θ\,\dot θ^2 + c\dot x`
+with :math:`\ddot θ(a) = (m g l \sin θ - b\dot θ - m l \cos θ\, a)/J_p`,
+then :math:`u = (F + K_t K_e G^2/R\,\dot x)/(K_t G/R)` (the drive's force
+law, back-EMF included). Without the reaction terms a heavy pendulum on a
+light cart (m/M of a half) turns the pumping into noise.
+
+Derived from the plant (:class:`EnergySwingUp`), so that a rig it was not
+tuned on is swung up: the bound :math:`a_{max}` on the pumping
+acceleration is the smaller of what the drive sustains while the cart
+oscillates at the pendulum's own frequency :math:`ω_0 = \sqrt{m g l/J_p}`
+with velocity amplitude :math:`a/ω_0` (back-EMF and friction take their
+share: :math:`a_{drive} = β u_{max}/(M + m + (c + γ)/ω_0)`), and what the
+track holds (a cart oscillating at :math:`ω_0` with acceleration amplitude a
+swings :math:`±a/ω_0^2`; half of the guarded travel is allowed:
+:math:`a_{track} = ω_0^2 x_{soft}/2`); the energy gain is a multiple of
+:math:`a_{max}/(2 m g l)`, so the pumping saturates (bang-bang, the fastest)
+until the energy is close to its target. :func:`pumping_time` says how long
+even ideal pumping within :math:`a_{max}` needs: a rig where that exceeds
+the time allowed cannot be swung up by any controller within those bounds.
 
 :class:`LyapunovCatch` switches to the balancing LQR inside the level set
 :math:`V = e^T P e < c_{in}` of its Riccati solution (``e`` the state with θ
@@ -34,6 +54,7 @@ References:
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -44,7 +65,7 @@ from invpend.interfaces import Controller
 from invpend.model import wrap
 from invpend.params import Plant
 
-__all__ = ["EnergySwingUp", "LyapunovCatch", "WrappedFeedback", "drive_coefficients"]
+__all__ = ["EnergySwingUp", "LyapunovCatch", "WrappedFeedback", "drive_coefficients", "pumping_time"]
 
 
 def drive_coefficients(plant: Plant) -> tuple[float, float]:
@@ -56,6 +77,29 @@ def drive_coefficients(plant: Plant) -> tuple[float, float]:
     return mot.torque_constant * G / mot.resistance, mot.torque_constant * mot.back_emf_constant * G * G / mot.resistance
 
 
+def pumping_time(plant: Plant, a_max: float, *, start: float = 0.01, timestep: float = 1e-3,
+                 horizon: float = 60.0) -> float:
+    """The time [s] the fastest pumping with |a| ≤ a_max takes from hanging to the energy of upright.
+
+    The cart's acceleration a changes the pendulum's energy at ``Ė = −m·l·cos θ·θ̇·a − b·θ̇²``, so
+    bang-bang ``a = −a_max·sign(θ̇·cos θ)`` adds energy as fast as the bound allows: no controller within
+    it can swing the pendulum up sooner. Integrated (semi-implicit Euler at ``timestep``) on the
+    pendulum alone, with its pivot friction, from ``start`` [rad] off hanging at rest; inf when the
+    energy of upright is not reached within ``horizon`` (the losses win).
+    """
+    p = plant.pendulum
+    m, l, g, b = p.mass, p.com_distance, plant.gravity, p.viscous_friction
+    jp = p.inertia + m * l * l
+    th, w = math.pi - start, 0.0
+    for k in range(round(horizon / timestep)):
+        if 0.5 * jp * w * w + m * g * l * (math.cos(th) - 1.0) >= 0.0:
+            return k * timestep
+        a = -a_max if w * math.cos(th) > 0 else a_max
+        w += timestep * (m * g * l * math.sin(th) - b * w - m * l * math.cos(th) * a) / jp
+        th += timestep * w
+    return math.inf
+
+
 class EnergySwingUp(Controller):
     """Energy shaping for the voltage- (or force-) driven cart (see module docstring).
 
@@ -64,28 +108,43 @@ class EnergySwingUp(Controller):
         limit: the loop's input limit [V].
         energy_margin: E_r as a fraction of the energy 2·m·g·l the swing needs [-].
         gain: k as a multiple of a_max / (2·m·g·l) [-].
-        accel_fraction: a_max as a fraction of the drive's acceleration at
-            standstill and full input [-].
+        accel_fraction: a_max as a fraction of the drive's sustained acceleration a_drive [-].
         centring: (k_x [1/s²], k_v [1/s]) of the spring keeping the cart near 0.
         soft_limit: fraction of the half-travel the track guard keeps the cart within [-].
+        track_fraction: the share of that guarded half-travel the pumping may swing the cart over [-].
+
+    Attributes:
+        a_drive, a_track, a_max: the bounds of the module docstring [m/s²]; a_max = min(accel_fraction·a_drive,
+            a_track).
     """
 
-    def __init__(self, plant: Plant, limit: float, *, energy_margin: float = 0.05, gain: float = 3.0,
-                 accel_fraction: float = 0.5, centring: tuple[float, float] = (2.0, 2.4), soft_limit: float = 0.7):
+    def __init__(self, plant: Plant, limit: float, *, energy_margin: float = 0.05, gain: float = 10.0,
+                 accel_fraction: float = 1.0, centring: tuple[float, float] = (2.0, 2.4), soft_limit: float = 0.7,
+                 track_fraction: float = 0.5):
         p = plant.pendulum
+        self.plant = plant
         self.m, self.l, self.g = p.mass, p.com_distance, plant.gravity
         self.jp = p.inertia + p.mass * p.com_distance**2
         self.mass = plant.cart_mass_total + p.mass
         self.beta, self.gamma = drive_coefficients(plant)
         self.friction = plant.cart_viscous_total
+        self.pivot_friction = p.viscous_friction
         self.energy_needed = 2 * self.m * self.g * self.l
-        self.a_max = accel_fraction * limit * self.beta / self.mass
+        self.x_soft = soft_limit * plant.cart.travel / 2
+        w0 = math.sqrt(self.m * self.g * self.l / self.jp)
+        self.a_drive = limit * self.beta / (self.mass + (self.friction + self.gamma) / w0)
+        self.a_track = track_fraction * w0 * w0 * self.x_soft
+        self.a_max = min(accel_fraction * self.a_drive, self.a_track)
         self.e_ref = energy_margin * self.energy_needed
         self.k = gain * self.a_max / self.energy_needed
         self.kx, self.kv = centring
-        self.x_soft = soft_limit * plant.cart.travel / 2
         self.steps = 0
         self.guard_steps = 0  # steps on which the track guard overrode the swing-up
+
+    @functools.cached_property
+    def ideal_pumping_time(self) -> float:
+        """:func:`pumping_time` within this swing-up's a_max [s]: no controller within the bound is faster."""
+        return pumping_time(self.plant, self.a_max)
 
     def reset(self) -> None:
         self.steps = self.guard_steps = 0
@@ -104,7 +163,11 @@ class EnergySwingUp(Controller):
         if vel * pos > 0 and vel * vel >= 2 * self.a_max * max(room, 0.0):
             self.guard_steps += 1
             a = -self.a_max if vel > 0 else self.a_max
-        return (self.mass * a + (self.friction + self.gamma) * vel) / self.beta
+        s, c = math.sin(th), math.cos(th)
+        mlc = self.m * self.l * c
+        thdd = (self.m * self.g * self.l * s - self.pivot_friction * thd - mlc * a) / self.jp
+        force = self.mass * a + mlc * thdd - self.m * self.l * s * thd * thd + self.friction * vel
+        return (force + self.gamma * vel) / self.beta
 
 
 class WrappedFeedback(Controller):
