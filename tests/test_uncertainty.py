@@ -49,10 +49,11 @@ def _bad(write_plant, table: str) -> str:
     return message.replace(str(path), "FILE")
 
 
-FIELDS = ("gravity, cart.mass, cart.viscous_friction, cart.travel, pendulum.mass, pendulum.com_distance, "
-          "pendulum.inertia, pendulum.viscous_friction, motor.torque_constant, motor.back_emf_constant, "
-          "motor.resistance, motor.inductance, motor.rotor_inertia, motor.gear_ratio, motor.pinion_radius, "
-          "motor.voltage_limit")
+FIELDS = ("gravity, cart.mass, cart.viscous_friction, cart.travel, cart.coulomb_friction, pendulum.mass, "
+          "pendulum.com_distance, pendulum.inertia, pendulum.viscous_friction, pendulum.coulomb_friction, "
+          "motor.torque_constant, motor.back_emf_constant, motor.resistance, motor.inductance, motor.rotor_inertia, "
+          "motor.gear_ratio, motor.pinion_radius, motor.voltage_limit, motor.viscous_friction, "
+          "motor.coulomb_friction")
 
 BAD_TABLES = {
     "unknown field": ('"pendulum.colour" = "0..1"\n',
