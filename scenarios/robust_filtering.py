@@ -10,24 +10,21 @@ once on the nominal plant and run on 100 plants drawn from the set and, with
 success rates, on the same noise.
 """
 
+from dataclasses import replace
+
+from invpend.catalogue import load_scenario
 from invpend.filter_campaign import EstimatorCampaign
-from invpend.metrics import Spec
-from invpend.recipes import LQR, Kalman, RobustKalman
-from invpend.scenario import Scenario, Variant, main
+from invpend.recipes import Kalman, RobustKalman
+from invpend.scenario import Variant, main
 from invpend.seeds import rig_potentiometers
 
 CAMPAIGN = EstimatorCampaign(standard="Kalman", robust="robust Kalman")
 
-SCENARIO = Scenario(
+SCENARIO = replace(
+    load_scenario("kalman_balance"),
     name="robust_filtering",
     summary="seed 002: Kalman filter vs Sayed's robust filter on 100 plants of the uncertainty set, same noise",
-    plant="quanser_ip01",
     duration=5.0,
-    x0=(0.0, 0.05, 0.0, 0.0),
-    controller=LQR(r=0.1),
-    sensors=rig_potentiometers,
-    seed=1,
-    spec=Spec(final_theta=0.02, info=()),
     variants=(
         Variant("Kalman", {"estimator": Kalman(rig_potentiometers.variances)}),
         Variant("robust Kalman", {"estimator": RobustKalman(rig_potentiometers.variances)}),

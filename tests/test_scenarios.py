@@ -157,7 +157,7 @@ def test_swingup_on_the_other_shipped_plants():
     assert lasi.passed
     ifam = run_scenario(scenario=scenario, plant=load_plant("ifam_lqr"))
     assert not ifam.passed
-    assert "cannot be swung up within the 10 s allowed" in ifam.findings[0] and "the track allows 1.84" in ifam.findings[0]
+    assert "not feasible by the rule" in ifam.findings[0] and "the track allows 1.84" in ifam.findings[0]
     assert rows(ifam)["ideal pumping time within a_max"].value == pytest.approx(6.58, abs=0.01)
 
 

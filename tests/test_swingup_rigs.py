@@ -7,11 +7,9 @@ pumping within it needs to bring the pendulum up; a rig is feasible when that
 is at most half the 10 s deadline. Each rig then runs the ``swingup``
 scenario's campaign of 50 random hanging starts.
 
-Where it stands: of the 15 feasible rigs below, 13 catch 48 or more of 50
-starts; rig 3009 catches 47 (its 0.22 J pendulum reaches the track guard) and
-rig 3012 36 (a 0.61 m track under a 0.32 m pendulum: after a catch at 0.5 rad
-the LQR's recovery runs the cart into the stop). The issue's bar — 48 of 50 on
-every feasible rig — is not met on those two; this test holds what is true.
+Every feasible rig must catch at least 48 of the 50 (all 15 catch 50 today).
+The same holds, checked by hand, for seeds 1000–1019, 4000–4019 and twenty
+force-driven rigs 2000–2019.
 """
 from concurrent.futures import ProcessPoolExecutor
 
@@ -55,7 +53,7 @@ def test_infeasible_rigs_are_reported_with_the_reason(campaigns):
     assert 3 <= len(infeasible) <= 8
     for seed, (_, needed, _, why) in infeasible.items():
         assert needed > 5.0 and why is not None
-        assert "cannot be swung up within the 10 s allowed: even ideal bang-bang pumping within a_max" in why
+        assert "a swing-up within the 10 s allowed is not feasible by the rule: even ideal bang-bang pumping" in why
 
 
 def test_feasible_rigs_are_swung_up_and_caught(campaigns):
@@ -63,5 +61,4 @@ def test_feasible_rigs_are_swung_up_and_caught(campaigns):
     assert len(feasible) >= 12
     caught = np.array(list(feasible.values()))
     print({seed: n for seed, n in feasible.items()})
-    assert (caught >= 48).sum() >= len(feasible) - 2  # 13 of 15 today; see the module docstring
-    assert caught.min() >= 35
+    assert caught.min() >= 48

@@ -331,10 +331,10 @@ class SwingUpChecks:
         if feasible:
             return None
         swing = run.controller.modes["swing"]
-        return (f"{plant.name} cannot be swung up within the {self.deadline:g} s allowed: even ideal bang-bang pumping "
-                f"within a_max = {a_max:.3g} m/s² (the drive sustains {swing.a_drive:.3g} m/s² at the pendulum's "
-                f"frequency, the track allows {swing.a_track:.3g}) needs {needed:.3g} s to bring it up, more than half "
-                "of that time")
+        return (f"{plant.name}: a swing-up within the {self.deadline:g} s allowed is not feasible by the rule: even "
+                f"ideal bang-bang pumping within a_max = {a_max:.3g} m/s² (the drive sustains {swing.a_drive:.3g} m/s² "
+                f"at the pendulum's frequency, the track allows {swing.a_track:.3g}) needs {needed:.3g} s to bring it "
+                "up, more than half of that time (a swing-up that must also catch takes up to twice the ideal)")
 
     def __call__(self, plant: Plant, runs) -> list[Row]:
         run = runs[0]

@@ -121,7 +121,9 @@ def friction_force(plant: Plant, Minv: np.ndarray, acc: np.ndarray, v: np.ndarra
             rest = c[free] + H[np.ix_(free, ~free)] @ lam[~free]
             lam[free] = -np.linalg.solve(H[np.ix_(free, free)], rest)
         grad = H @ lam + c
-        if np.all(np.abs(lam[free]) <= limits[free] * (1 + 1e-12)) and np.all(signs[~free] * grad[~free] <= 1e-12 * (1 + np.abs(c[~free]))):
+        inside = np.all(np.abs(lam[free]) <= limits[free] * (1 + 1e-12))
+        held = np.all(signs[~free] * grad[~free] <= 1e-12 * (1 + np.abs(c[~free])))  # no gain in leaving a limit
+        if inside and held:
             best = lam
             break
     if best is None:  # round-off at a boundary between two active sets: the nearest feasible one

@@ -20,6 +20,7 @@ whose designs are stored loads neither :mod:`invpend.design` nor control.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 
@@ -287,7 +288,11 @@ class SwingUp:
     caught anywhere on the guarded track, the cart is back near the centre
     within the catch's settling time on any rig); the catch region is
     ``catch_level`` times the largest LQR level set on which |K·e| stays
-    within the input limit. ``energy_margin``, ``accel_fraction`` and
+    within the input limit, and a catch is refused where the linear balance
+    would take the cart beyond ``catch_room`` of the half-travel (None: no
+    such check). The energy target is ``energy_margin`` of the energy the
+    swing needs, or less (:meth:`arrival_margin`) so that the pendulum passes
+    the top slowly enough to be caught. ``accel_fraction`` and
     ``energy_gain`` are :class:`~invpend.swingup.EnergySwingUp`'s.
     """
 
@@ -298,12 +303,24 @@ class SwingUp:
     accel_fraction: float = 1.0
     decay: float = 0.6
     energy_gain: float = 10.0
+    catch_room: float | None = 0.7
+    arrival: float = 0.5
+
+    def arrival_margin(self, plant: Plant, rule: LyapunovCatch) -> float:
+        """The energy margin [-] at which the pendulum passes the top at ``arrival`` times the θ̇ that, alone,
+        puts the state on the catch region's edge (``√(c_in/P₄₄)``): any faster and a small catch region lets
+        it whirl by."""
+        p = plant.pendulum
+        rate = self.arrival * math.sqrt(rule.c_in / rule.P[3, 3])
+        return 0.5 * (p.inertia + p.mass * p.com_distance**2) * rate**2 / (2 * p.mass * plant.gravity * p.com_distance)
 
     def __call__(self, plant: Plant, dt: float, limit: float) -> Switching:
         gain = _designed(self, plant, dt, lambda design, A, B: design.lqr(A, B, np.diag(self.q), self.r,
                                                                           decay=self.decay))
-        rule = LyapunovCatch(gain, limit, level=self.catch_level)
-        swing = EnergySwingUp(plant, limit, energy_margin=self.energy_margin, accel_fraction=self.accel_fraction,
+        room = None if self.catch_room is None else (*design_model(plant), self.catch_room * plant.cart.travel / 2)
+        rule = LyapunovCatch(gain, limit, level=self.catch_level, track=room)
+        swing = EnergySwingUp(plant, limit, energy_margin=min(self.energy_margin, self.arrival_margin(plant, rule)),
+                              accel_fraction=self.accel_fraction,
                               gain=self.energy_gain)
         return Switching({"swing": swing, "balance": WrappedFeedback(gain)}, rule, "swing")
 

@@ -207,10 +207,19 @@ class LyapunovCatch:
         hysteresis: c_out / c_in [-].
         catch_angle: never catch beyond this |θ| [rad].
         fall_angle: back to swing-up beyond this |θ| [rad].
+        track: ``(A, B, room)``: the design model and the largest |x| [m] the balance may reach. A catch
+            is then also refused when the linear closed loop ``A − B·K`` from the present state would take
+            the cart beyond ±room within ``horizon`` (predicted in steps of 20 ms): the voltage alone
+            allows catches that a short track cannot finish.
+        horizon: how far that prediction looks [s].
     """
 
+    STEP = 0.02
+    """Step of the catch's track prediction [s]."""
+
     def __init__(self, gain: StateFeedback, limit: float, *, level: float = 2.0, hysteresis: float = 10.0,
-                 catch_angle: float = 0.6, fall_angle: float = 1.0):
+                 catch_angle: float = 0.6, fall_angle: float = 1.0, track: tuple | None = None,
+                 horizon: float = 3.0):
         K = np.atleast_2d(gain.K)
         self.P = np.asarray(gain.P)
         n = self.P.shape[0]
@@ -219,6 +228,22 @@ class LyapunovCatch:
         self.c_out = hysteresis * self.c_in
         self.catch_angle, self.fall_angle = catch_angle, fall_angle
         self._e = np.zeros(n)
+        self._flow, self.room = None, math.inf
+        if track is not None:
+            from scipy.linalg import expm
+
+            A, B, self.room = track
+            step = expm((np.asarray(A) - np.asarray(B).reshape(n, -1) @ K[:, :n]) * self.STEP)
+            self._flow = np.array([np.linalg.matrix_power(step, k)[0] for k in range(1, round(horizon / self.STEP) + 1)])
+
+    def fits(self, x) -> bool:
+        """The linear balance from x keeps |x| within the room over the horizon (always, without ``track``)."""
+        if self._flow is None:
+            return True
+        e = self._e
+        e[:] = x[: len(e)]
+        e[1] = wrap(e[1])
+        return bool(np.abs(self._flow @ e).max() <= self.room)
 
     def value(self, x) -> float:
         """V = eᵀ·P·e with θ wrapped."""
@@ -230,5 +255,5 @@ class LyapunovCatch:
     def __call__(self, t: float, x, mode: str) -> str:
         th = abs(wrap(float(x[1])))
         if mode == "swing":
-            return "balance" if th < self.catch_angle and self.value(x) < self.c_in else "swing"
+            return "balance" if th < self.catch_angle and self.value(x) < self.c_in and self.fits(x) else "swing"
         return "swing" if th > self.fall_angle or self.value(x) > self.c_out else "balance"
