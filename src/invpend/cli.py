@@ -331,7 +331,12 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
                         help="also write the verdict as JSON ('-' for stdout)")
     parser.add_argument("--rrd", metavar="PATH", type=output_path,
                         help="record the run to a Rerun .rrd file (one file per variant: PATH-LABEL.rrd)")
-    parser.add_argument("--force", action="store_true", help="overwrite an existing --rrd or --json file")
+    parser.add_argument("--plot", metavar="PATH", type=output_path,
+                        help="draw the run as a scope figure, x, θ and u over time (.png, .svg or .pdf; one per "
+                             "variant: PATH-LABEL.png)")
+    parser.add_argument("--csv", metavar="PATH", type=output_path,
+                        help="write the trace as CSV with a header of names and units (one per variant)")
+    parser.add_argument("--force", action="store_true", help="overwrite an existing --rrd, --json, --plot or --csv file")
     parser.add_argument("--rrd-every", type=positive_int, default=1, metavar="N",
                         help="record every N-th sample (thinning)")
 
@@ -344,6 +349,40 @@ def _rrd_path(path: str, label: str, single: bool):
         return p
     safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
     return p.with_name(f"{p.stem}-{safe}{p.suffix or '.rrd'}")
+
+
+def _variant_outputs(option: str, path, labels: list[str], overwrite: bool, suffixes: tuple[str, ...]) -> dict:
+    """One checked output path per variant label for ``option`` (empty without the option)."""
+    if not path:
+        return {}
+    from pathlib import Path
+
+    if Path(path).suffix.lower() not in suffixes:
+        raise InvpendError(f"{option} {path}: the file must end in {' or '.join(suffixes)}")
+    return {label: check_output(option, _rrd_path(path, label, len(labels) == 1), overwrite=overwrite)
+            for label in labels}
+
+
+def _write_pictures(result, figures: dict, tables: dict) -> None:
+    """The scope figure and the CSV of each variant, where asked for; each path printed."""
+    from invpend.controllers import StateFeedbackControl
+    from invpend.recipes import design_model
+    from invpend.scope import linear_prediction
+
+    verdict = "PASS" if result.passed else "FAIL"
+    for run in result.runs:
+        if run.label in figures:
+            prediction = None
+            if isinstance(run.controller, StateFeedbackControl) and len(run.trace):
+                A, B = design_model(result.plant.with_values(dict(run.scenario.plant_changes)))
+                prediction = linear_prediction(run.trace, A, B, run.controller.gain.K)
+            band = run.scenario.pendulum_band_floor or None
+            fig = run.trace.plot(title=f"{result.scenario.name} {run.label}".strip(), verdict=verdict, band=band,
+                                 prediction=prediction)
+            fig.savefig(figures[run.label])
+            print(f"wrote {figures[run.label]}")
+        if run.label in tables:
+            print(f"wrote {run.trace.to_csv(tables[run.label])}")
 
 
 def check_output(option: str, path, *, overwrite: bool = True):
@@ -433,6 +472,8 @@ def run_from_args(scenario, args) -> int:
     if args.rrd:
         rrd_paths = {label: check_output("--rrd", _rrd_path(args.rrd, label, len(labels) == 1), overwrite=args.force)
                      for label in labels}
+    figures = _variant_outputs("--plot", args.plot, labels, args.force, (".png", ".svg", ".pdf"))
+    tables = _variant_outputs("--csv", args.csv, labels, args.force, (".csv",))
     plant = load_plant(args.plant) if args.plant else None
     if args.uncertain:
         from invpend.params import with_uncertainty
@@ -458,6 +499,7 @@ def run_from_args(scenario, args) -> int:
             print(json.dumps(result.to_json(), indent=2))
         else:
             print_result(result)
+            _write_pictures(result, figures, tables)
             if args.json:
                 try:
                     Path(args.json).write_text(json.dumps(result.to_json(), indent=2) + "\n", encoding="utf-8")
@@ -592,6 +634,9 @@ def _run_options(parser: argparse.ArgumentParser) -> None:
 def _parser() -> argparse.ArgumentParser:
     parser = Parser(prog="invpend", description="invpend: a MuJoCo laboratory for the inverted pendulum on a DC-motor-driven cart.",
                     epilog="Exit codes: 0 success, 1 a negative verdict, 2 bad input, 130 interrupted (Ctrl-C).")
+    import invpend
+
+    parser.add_argument("--version", action="version", version=f"invpend {invpend.__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Subcommand)
 
     from invpend.argtypes import positive_float

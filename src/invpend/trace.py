@@ -67,6 +67,18 @@ class Trace:
     def __len__(self) -> int:
         return len(self.t)
 
+    def plot(self, **options):
+        """The run as a scope picture, a matplotlib Figure (:func:`invpend.scope.scope_figure`, same options)."""
+        from invpend.scope import scope_figure
+
+        return scope_figure(self, **options)
+
+    def to_csv(self, path):
+        """Write the trace as CSV with a header of names and units (:func:`invpend.scope.write_csv`); the path."""
+        from invpend.scope import write_csv
+
+        return write_csv(self, path)
+
 
 def spans(flags: np.ndarray, merge: int) -> list[tuple[int, int]]:
     """[start, stop) index spans where ``flags`` is set, gaps shorter than ``merge`` samples bridged."""

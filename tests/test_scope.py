@@ -1,0 +1,73 @@
+"""Scope figures and CSV traces: a run to look at without Rerun."""
+
+from dataclasses import replace
+from importlib.metadata import version
+
+import numpy as np
+import pytest
+
+from invpend.catalogue import load_scenario
+from invpend.cli import main
+from invpend.runner import run_scenario
+from invpend.scope import read_csv
+
+
+@pytest.fixture(scope="module")
+def pole_placement():
+    return run_scenario(scenario=replace(load_scenario("pole_placement"), duration=2.0))
+
+
+def test_the_figure_has_units_on_every_axis_and_the_verdict_in_its_title(pole_placement):
+    run = pole_placement.runs[0]
+    fig = run.trace.plot(title="pole_placement", verdict="FAIL")
+    x, th, u = fig.axes
+    assert (x.get_ylabel(), th.get_ylabel(), u.get_ylabel(), u.get_xlabel()) == (
+        "cart x [m]", "pendulum θ [rad]", "input u [V]", "time t [s]")
+    assert fig._suptitle.get_text() == "pole_placement — FAIL"
+    drawn = {line.get_label(): line for line in x.get_lines()}
+    np.testing.assert_array_equal(drawn["x"].get_ydata(), run.trace.state[:, 0])
+    np.testing.assert_array_equal(drawn["reference"].get_ydata(), run.trace.reference)
+    limits = [line.get_ydata()[0] for line in u.get_lines() if line.get_linestyle() == "--"]
+    assert sorted(limits) == [-3.5, 3.5]  # seed 000's clamp
+
+
+def test_run_plot_and_csv_write_one_file_per_variant_and_say_so(tmp_path, capsys):
+    assert main(["run", "kalman_balance", "--duration", "1", "--plot", str(tmp_path / "kb.png"),
+                 "--csv", str(tmp_path / "kb.csv")]) == 0
+    out = capsys.readouterr().out
+    names = ["kb-Kalman.png", "kb-derivative.png", "kb-Kalman.csv", "kb-derivative.csv"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(names)
+    assert all(f"wrote {tmp_path / name}" in out for name in names)
+    assert (tmp_path / "kb-Kalman.png").read_bytes()[:4] == b"\x89PNG"
+    assert main(["run", "pole_placement", "--plot", str(tmp_path / "x.gif")]) == 2
+    assert "--plot" in capsys.readouterr().err
+
+
+def test_csv_round_trips_the_trace(pole_placement, tmp_path):
+    trace = pole_placement.runs[0].trace
+    back = read_csv(trace.to_csv(tmp_path / "pp.csv"))
+    assert open(tmp_path / "pp.csv", encoding="utf-8").readline().startswith("t [s],x [m],theta [rad],x_dot [m/s]")
+    for name, column in (("t", trace.t), ("x", trace.state[:, 0]), ("theta_dot", trace.state[:, 3]),
+                         ("x_measured", trace.measured[:, 0]), ("u_applied", trace.u_applied)):
+        np.testing.assert_allclose(back[name], column, rtol=1e-12, atol=0)
+
+
+def test_the_linear_prediction_follows_a_run_that_stays_linear(pole_placement):
+    """pole_placement's step: the linear closed loop of its design, from the same start, within 2 mm of MuJoCo
+    (the clamp acts for 5 ms)."""
+    from invpend.recipes import design_model
+    from invpend.scope import linear_prediction
+
+    run = pole_placement.runs[0]
+    A, B = design_model(pole_placement.plant)
+    t, states = linear_prediction(run.trace, A, B, run.controller.gain.K)
+    assert np.abs(states[:, 0] - run.trace.state[:, 0]).max() < 2e-3
+
+
+def test_version_is_the_package_metadata(capsys):
+    import invpend
+
+    with pytest.raises(SystemExit) as stop:
+        main(["--version"])
+    assert stop.value.code == 0 and capsys.readouterr().out.strip() == f"invpend {version('invpend')}"
+    assert invpend.__version__ == version("invpend")
