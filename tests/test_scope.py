@@ -71,3 +71,22 @@ def test_version_is_the_package_metadata(capsys):
         main(["--version"])
     assert stop.value.code == 0 and capsys.readouterr().out.strip() == f"invpend {version('invpend')}"
     assert invpend.__version__ == version("invpend")
+
+
+def test_variant_files_are_named_by_a_slug_of_the_label():
+    from invpend.cli import slug
+
+    assert [slug(s) for s in ("10°", "friction, ideal sensors", "robust Kalman", "Kalman", "°")] == [
+        "10deg", "friction-ideal-sensors", "robust-Kalman", "Kalman", "deg"]
+
+
+def test_run_takes_set_as_validate_does(capsys):
+    """--set changes the plant the run uses; a bad field or value is one line, exit 2."""
+    assert main(["run", "pole_placement", "--duration", "1", "--set", "pendulum.mass=0.25", "--json", "-"]) == 1
+    import json
+
+    heavy = json.loads(capsys.readouterr().out)
+    assert main(["run", "pole_placement", "--duration", "1", "--json", "-"]) == 1  # 1 s: not settled yet
+    assert heavy["metrics"] != json.loads(capsys.readouterr().out)["metrics"]
+    assert main(["run", "pole_placement", "--set", "pendulum.colour=1"]) == 2
+    assert capsys.readouterr().err.strip().endswith("no field 'pendulum.colour' to change")

@@ -321,6 +321,8 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     from invpend.argtypes import nonneg_int, output_path, positive_float, positive_int
 
     parser.add_argument("--plant", help="run on this plant (shipped name or path to a .toml)")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="change a plant value for this run, in SI units (e.g. pendulum.mass=0.25; repeatable)")
     parser.add_argument("--uncertain", action="append", default=[], metavar="FIELD=RANGE",
                         help="declare a field of the plant uncertain over a range, replacing the plant file's "
                              "(e.g. force.gain=0.2x..1.2x; repeatable): what robust_balance designs for")
@@ -347,8 +349,14 @@ def _rrd_path(path: str, label: str, single: bool):
     p = Path(path)
     if single or not label:
         return p
-    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in label)
-    return p.with_name(f"{p.stem}-{safe}{p.suffix or '.rrd'}")
+    return p.with_name(f"{p.stem}-{slug(label)}{p.suffix or '.rrd'}")
+
+
+def slug(label: str) -> str:
+    """A variant label as a file-name part: "10°" → "10deg", "friction, ideal sensors" → "friction-ideal-sensors"."""
+    import re
+
+    return re.sub(r"[^0-9A-Za-z_.]+", "-", label.replace("°", "deg")).strip("-") or "variant"
 
 
 def _variant_outputs(option: str, path, labels: list[str], overwrite: bool, suffixes: tuple[str, ...]) -> dict:
@@ -475,6 +483,8 @@ def run_from_args(scenario, args) -> int:
     figures = _variant_outputs("--plot", args.plot, labels, args.force, (".png", ".svg", ".pdf"))
     tables = _variant_outputs("--csv", args.csv, labels, args.force, (".csv",))
     plant = load_plant(args.plant) if args.plant else None
+    if args.set:
+        plant = (plant or load_plant(scenario.plant)).with_values(_parse_set(args.set))
     if args.uncertain:
         from invpend.params import with_uncertainty
 
