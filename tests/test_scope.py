@@ -90,3 +90,24 @@ def test_run_takes_set_as_validate_does(capsys):
     assert heavy["metrics"] != json.loads(capsys.readouterr().out)["metrics"]
     assert main(["run", "pole_placement", "--set", "pendulum.colour=1"]) == 2
     assert capsys.readouterr().err.strip().endswith("no field 'pendulum.colour' to change")
+
+
+def test_plot_of_a_recording_draws_what_run_plot_draws(tmp_path, capsys):
+    """`invpend plot RUN.rrd` reads the series back by name: the same lines, the same title and verdict."""
+    assert main(["run", "pole_placement", "--duration", "2", "--rrd", str(tmp_path / "pp.rrd")]) == 1
+    assert main(["plot", str(tmp_path / "pp.rrd"), "--out", str(tmp_path / "pp.svg")]) == 0
+    assert f"wrote {tmp_path / 'pp.svg'}" in capsys.readouterr().out
+    from invpend.scope import read_scope_data, scope_figure
+
+    data, title, verdict = read_scope_data(tmp_path / "pp.rrd")
+    trace = run_scenario(scenario=replace(load_scenario("pole_placement"), duration=2.0)).runs[0].trace
+    from_file, from_run = scope_figure(data, title=title, verdict=verdict), trace.plot(title="pole_placement",
+                                                                                        verdict="FAIL")
+    assert from_file._suptitle.get_text() == from_run._suptitle.get_text() == "pole_placement — FAIL"
+    for a, b in zip(from_file.axes, from_run.axes):
+        assert a.get_ylabel() == b.get_ylabel()
+        for la, lb in zip(a.get_lines(), b.get_lines()):
+            assert la.get_label() == lb.get_label()
+            np.testing.assert_allclose(la.get_ydata(), lb.get_ydata(), rtol=0, atol=1e-12)
+    assert main(["plot", str(tmp_path / "pp.svg"), "--out", str(tmp_path / "x.png")]) == 2
+    assert "not a readable Rerun recording" in capsys.readouterr().err

@@ -532,6 +532,17 @@ def scenario_script(scenario, argv: list[str] | None = None) -> int:
     return _exit_code(parser.prog, lambda: run_from_args(scenario, args))
 
 
+def _cmd_plot(args) -> int:
+    """``invpend plot RECORDING.rrd --out PATH``: the scope figure of a recording, as ``run --plot`` draws it."""
+    from invpend.scope import read_scope_data, scope_figure
+
+    out = _variant_outputs("--out", args.out, [""], args.force, (".png", ".svg", ".pdf"))[""]
+    data, title, verdict = read_scope_data(args.recording)
+    scope_figure(data, title=title, verdict=verdict).savefig(out)
+    print(f"wrote {out}")
+    return 0
+
+
 def _cmd_list(args) -> int:
     from invpend.catalogue import (
         summaries,  # read from the scripts' text: none of them runs
@@ -681,6 +692,15 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("list", help="list the scenarios")
     p.set_defaults(func=_cmd_list)
+
+    from invpend.argtypes import output_path as _output_path
+
+    p = sub.add_parser("plot", help="draw a recording (.rrd) as a scope figure, as `run --plot` does",
+                       epilog="Exit codes: 0 written, 2 bad input (one line).")
+    p.add_argument("recording", help="an .rrd file written by `invpend run --rrd`")
+    p.add_argument("--out", required=True, metavar="PATH", type=_output_path, help="the figure (.png, .svg or .pdf)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
+    p.set_defaults(func=_cmd_plot)
 
     from invpend.argtypes import nonneg_float, nonneg_int, output_path, positive_int
 

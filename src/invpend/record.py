@@ -447,6 +447,16 @@ class Recorder:
         self._verdict = verdict_markdown
 
 
+def read_summary(path: str | os.PathLike) -> str:
+    """The markdown of a recording's summary document (what ran, the plant, the verdict); "" without one."""
+    for chunk in rr.chunk.RrdReader(str(path)).stream():
+        batch = chunk.to_record_batch()
+        if chunk.entity_path.lstrip("/") == "run/summary" and "TextDocument:text" in batch.schema.names:
+            text = batch.column("TextDocument:text").to_pylist()[-1]
+            return text[0] if isinstance(text, list) else text
+    return ""
+
+
 def read_series(path: str | os.PathLike) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """The scalar series of an ``.rrd`` file: entity path -> (times [s], values (n, k)), in time order."""
     parts: dict[str, list[tuple[np.ndarray, list]]] = {}

@@ -12,14 +12,17 @@ from __future__ import annotations
 
 import csv
 import math
+import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from invpend.errors import InvpendError
 from invpend.model import wrap
 from invpend.trace import Trace
 
-__all__ = ["CSV_COLUMNS", "linear_prediction", "read_csv", "scope_figure", "write_csv"]
+__all__ = ["CSV_COLUMNS", "ScopeData", "linear_prediction", "read_csv", "read_scope_data", "scope_figure", "write_csv"]
 
 CSV_COLUMNS: tuple[tuple[str, str], ...] = (
     ("t", "s"), ("x", "m"), ("theta", "rad"), ("x_dot", "m/s"), ("theta_dot", "rad/s"),
@@ -58,12 +61,76 @@ def read_csv(path: str | Path) -> dict[str, np.ndarray]:
     return {name: data[:, j] for j, name in enumerate(names)}
 
 
-def scope_figure(trace: Trace, *, title: str = "", verdict: str | None = None, band: float | None = None,
+@dataclass(frozen=True)
+class ScopeData:
+    """What a scope figure draws (from a :class:`Trace`, or from a recording by :func:`read_scope_data`).
+
+    Attributes:
+        t: sample times [s]; x, x_measured, reference [m]; theta, theta_measured [rad] (wrapped, from
+            upright); u_commanded, u_applied [V or command units].
+        half_travel: the end stops at ±this [m]; input_limit: the clamp [V or command units].
+        input_unit: "V" or "command".
+        stop_reason: why the run ended early, or None (a recording keeps it as an event, not read here).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    x_measured: np.ndarray
+    reference: np.ndarray
+    theta: np.ndarray
+    theta_measured: np.ndarray
+    u_commanded: np.ndarray
+    u_applied: np.ndarray
+    half_travel: float
+    input_limit: float
+    input_unit: str
+    stop_reason: str | None = None
+
+    @classmethod
+    def of(cls, trace: Trace) -> ScopeData:
+        return cls(trace.t, trace.state[:, 0], trace.measured[:, 0], trace.reference, wrap(trace.state[:, 1]),
+                   wrap(trace.measured[:, 1]), trace.u_commanded, trace.u_applied, trace.plant.cart.travel / 2,
+                   trace.input_limit, "V" if trace.plant.motor is not None else "command", trace.stop_reason)
+
+
+def read_scope_data(path: str | Path) -> tuple[ScopeData, str, str | None]:
+    """``(data, title, verdict)`` of an invpend ``.rrd`` recording, read by series name.
+
+    Raises:
+        InvpendError: not a recording invpend wrote (the message names the file and what is missing).
+    """
+    from invpend.record import read_named_series, read_summary
+
+    try:
+        series = read_named_series(path)
+        summary = read_summary(path)
+    except Exception as exc:  # rerun raises RuntimeError for a damaged file; any failure here is the file's
+        raise InvpendError(f"{path}: not a readable Rerun recording ({' '.join(str(exc).split())})") from None
+    names = {"x": ("cart/position", "x true"), "x_measured": ("cart/position", "x measured"),
+             "reference": ("cart/position", "x reference"), "theta": ("pendulum/angle", "θ true"),
+             "theta_measured": ("pendulum/angle", "θ measured"), "u_commanded": ("input/voltage", "u commanded"),
+             "u_applied": ("input/voltage", "u applied"), "half_travel": ("cart/position", "track end +"),
+             "input_limit": ("input/voltage", "+limit")}
+    missing = [f"{e} '{n}'" for e, n in names.values() if (e, n) not in series]
+    if missing:
+        raise InvpendError(f"{path}: no {missing[0]} series; is this a recording written by invpend?")
+    t = series[names["x"]][0]
+    values = {key: series[which][1] for key, which in names.items()}
+    title = summary.partition("\n")[0].lstrip("# ").strip()
+    found = re.search(r"## scenario verdict: (PASS|FAIL)", summary)
+    data = ScopeData(t, values["x"], values["x_measured"], values["reference"], wrap(values["theta"]),
+                     wrap(values["theta_measured"]), values["u_commanded"], values["u_applied"],
+                     float(values["half_travel"][0]), float(values["input_limit"][0]),
+                     "V" if "| motor.voltage_limit |" in summary else "command")
+    return data, title, found.group(1) if found else None
+
+
+def scope_figure(run: Trace | ScopeData, *, title: str = "", verdict: str | None = None, band: float | None = None,
                  prediction: tuple[np.ndarray, np.ndarray] | None = None):
     """The scope picture of a run (a :class:`matplotlib.figure.Figure`; nothing is shown or saved).
 
     Args:
-        trace: the run.
+        run: the run's trace, or its :class:`ScopeData`.
         title: what ran (scenario, variant).
         verdict: "PASS" / "FAIL", put in the title.
         band: half-width of the pendulum's settling band [rad], drawn around upright.
@@ -71,20 +138,18 @@ def scope_figure(trace: Trace, *, title: str = "", verdict: str | None = None, b
     """
     from matplotlib.figure import Figure  # no pyplot: no global state, no backend choice
 
-    unit_u = "V" if trace.plant.motor is not None else "command"
+    d = ScopeData.of(run) if isinstance(run, Trace) else run
     fig = Figure(figsize=(8, 7), dpi=110, layout="constrained")
     ax_x, ax_th, ax_u = fig.subplots(3, 1, sharex=True)
-    t = trace.t
-    half = trace.plant.cart.travel / 2
-    ax_x.plot(t, trace.state[:, 0], color="tab:blue", label="x", zorder=3)
-    ax_x.plot(t, trace.measured[:, 0], color="tab:cyan", lw=0.7, label="x measured", zorder=2)
-    ax_x.plot(t, trace.reference, color="black", lw=1, ls=":", label="reference")
-    for side, label in ((-half, "end stops"), (half, None)):
+    t = d.t
+    ax_x.plot(t, d.x, color="tab:blue", label="x", zorder=3)
+    ax_x.plot(t, d.x_measured, color="tab:cyan", lw=0.7, label="x measured", zorder=2)
+    ax_x.plot(t, d.reference, color="black", lw=1, ls=":", label="reference")
+    for side, label in ((-d.half_travel, "end stops"), (d.half_travel, None)):
         ax_x.axhline(side, color="tab:red", lw=1, ls="--", label=label)
     ax_x.set_ylabel("cart x [m]")
-    theta = wrap(trace.state[:, 1])
-    ax_th.plot(t, theta, color="tab:orange", label="θ", zorder=3)
-    ax_th.plot(t, wrap(trace.measured[:, 1]), color="gold", lw=0.7, label="θ measured", zorder=2)
+    ax_th.plot(t, d.theta, color="tab:orange", label="θ", zorder=3)
+    ax_th.plot(t, d.theta_measured, color="gold", lw=0.7, label="θ measured", zorder=2)
     if band is not None and math.isfinite(band):
         ax_th.axhspan(-band, band, color="tab:green", alpha=0.15, label=f"±{band:g} rad band")
     ax_th.set_ylabel("pendulum θ [rad]")
@@ -92,18 +157,18 @@ def scope_figure(trace: Trace, *, title: str = "", verdict: str | None = None, b
         tp, xp = prediction
         ax_x.plot(tp, xp[:, 0], color="black", ls="--", lw=0.9, label="linear prediction", zorder=4)
         ax_th.plot(tp, xp[:, 1], color="black", ls="--", lw=0.9, label="linear prediction", zorder=4)
-    ax_u.plot(t, trace.u_commanded, color="tab:gray", lw=0.8, label="commanded")
-    ax_u.plot(t, trace.u_applied, color="tab:purple", label="applied")
-    for side, label in ((-trace.input_limit, "input limit"), (trace.input_limit, None)):
+    ax_u.plot(t, d.u_commanded, color="tab:gray", lw=0.8, label="commanded")
+    ax_u.plot(t, d.u_applied, color="tab:purple", label="applied")
+    for side, label in ((-d.input_limit, "input limit"), (d.input_limit, None)):
         ax_u.axhline(side, color="tab:red", lw=1, ls="--", label=label)
-    ax_u.set_ylabel(f"input u [{unit_u}]")
+    ax_u.set_ylabel(f"input u [{d.input_unit}]")
     ax_u.set_xlabel("time t [s]")
     for ax in (ax_x, ax_th, ax_u):
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
     head = " — ".join(s for s in (title, verdict) if s)
-    if trace.stop_reason:
-        head += f"\nstopped at t = {t[-1]:.3f} s: {trace.stop_reason}" if len(t) else f"\n{trace.stop_reason}"
+    if d.stop_reason:
+        head += f"\nstopped at t = {t[-1]:.3f} s: {d.stop_reason}" if len(t) else f"\n{d.stop_reason}"
     fig.suptitle(head or "run")
     return fig
 
