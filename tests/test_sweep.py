@@ -1,6 +1,8 @@
 """Sweeps: sampling, the same results on a process pool and on Dask, the files written."""
 
 import csv
+
+import numpy as np
 import os
 import socket
 import tempfile
@@ -89,7 +91,37 @@ def test_cli_writes_results_summary_scatter_and_worst(tmp_path, capsys):
     assert (out / "scatter.png").stat().st_size > 1000 and (out / "worst.rrd").stat().st_size > 1000
     summary = summarise([{**r, "passed": r["passed"] == "True", "pendulum.mass": float(r["pendulum.mass"])}
                          for r in rows], ["pendulum.mass"])
-    assert summary["influence"][0][0] == "pendulum.mass" and summary["influence"][0][1] > 0
+    assert summary["influence"][0][0] == "pendulum.mass" and summary["influence"][0][1] == 1.0  # 0 % → 100 %
+    assert "worst sample #0: pendulum.mass = 0.04; failed: hit the end stop" in text
+
+
+def _rows(grid, passes):
+    return [{"index": i, **point, "passed": passes(point), "valid": True, "margin": 0.0, "failed_on": "",
+             "stop_reason": ""} for i, point in enumerate(grid)]
+
+
+def test_the_influence_sees_failure_at_both_ends_of_a_range():
+    """A 1-D grid failing at its lightest and heaviest ends (a correlation reads ~0 there) and a 2-D grid where
+    only the first parameter matters: the summary names the parameter that decides, with its pass rates."""
+    masses = np.linspace(0.05, 0.6, 12)
+    one = summarise(_rows([{"pendulum.mass": m} for m in masses], lambda p: 0.15 < p["pendulum.mass"] < 0.5),
+                    ["pendulum.mass"])
+    assert one["influence"][0][0] == "pendulum.mass" and one["influence"][0][1] == 1.0
+    rates = one["influence"][0][2]
+    assert rates[0] < 1 and rates[-1] < 1 and rates.max() == 1.0  # failing at both ends, passing between
+    grid = [{"pendulum.mass": m, "cart.viscous_friction": c} for m in masses for c in np.linspace(0, 5, 6)]
+    two = summarise(_rows(grid, lambda p: 0.15 < p["pendulum.mass"] < 0.5), ["cart.viscous_friction", "pendulum.mass"])
+    assert [f for f, *_ in two["influence"]] == ["pendulum.mass", "cart.viscous_friction"]
+    assert two["influence"][1][1] == 0.0  # friction: the same pass rate everywhere
+
+
+def test_the_worst_sample_is_the_one_with_the_smallest_spec_margin():
+    rows = [{"index": 0, "passed": True, "valid": True, "margin": 0.4, "final_theta": 1e-12},
+            {"index": 1, "passed": True, "valid": True, "margin": 0.01, "final_theta": 1e-3},
+            {"index": 2, "passed": True, "valid": True, "margin": 0.2, "final_theta": 1e-10}]
+    assert summarise(rows, [])["worst"]["index"] == 1
+    rows.append({"index": 3, "passed": False, "valid": True, "margin": -0.1, "final_theta": 1e-12})
+    assert summarise(rows, [])["worst"]["index"] == 3
 
 
 def test_cli_bad_input_exits_2(capsys):

@@ -239,6 +239,7 @@ def _cmd_sweep(args) -> int:
         scenario_for_samples,
         write_rows,
     )
+    from invpend.metrics import FIGURES
     from invpend.sweep_stats import is_valid, summarise
 
     scenario = load_scenario(args.scenario)
@@ -298,8 +299,11 @@ def _cmd_sweep(args) -> int:
         stale.unlink(missing_ok=True)
     print("\n".join(lines))
     if rows:
-        top = [f for f, _ in summary["influence"][:2]] or fields[:2]
-        scatter_png(rows, top[0], top[1] if len(top) > 1 else None, out / "scatter.png")
+        top = [item[0] for item in summary["influence"][:2]] or fields[:2]
+        bounded = {row.name: (row.limit, row.at_least) for row in scenario.spec.check(dict.fromkeys(FIGURES, 0.0))
+                   if row.limit is not None}
+        scatter_png(rows, top[0], top[1] if len(top) > 1 else None, out / "scatter.png",
+                    nominal={f: nominal.value(f) for f in fields}, limits=bounded, title=lines[0])
     if failure is not None:
         raise InvpendError(f"{failure}; the sweep stopped, {len(rows)} finished sample{'s' if len(rows) != 1 else ''} "
                            f"written to {out / 'results.csv'}")

@@ -45,14 +45,18 @@ def sweep_summary_lines(name: str, nominal, s: dict, stopped: bool, planned: int
     if stopped:
         lines.append(f"stopped: {s['samples'] + s['invalid']} of {planned} samples finished (written)")
     if s["influence"]:
-        lines.append("pass/fail correlates with: " + ", ".join(f"{f} ({c:+.2f})" for f, c in s["influence"]))
+        lines.append("pass rate across each parameter's range (5 bins, low to high), the most telling first: "
+                     + "; ".join(f"{f} " + " ".join(f"{100 * r:.0f}%" for r in rates) for f, _, rates in s["influence"]))
     for key, (lo_v, med, hi_v) in s["spread"].items():
         lines.append(f"  {key:<20} min {lo_v:.4g}  median {med:.4g}  max {hi_v:.4g}")
     if s["worst"] is not None:
         w = s["worst"]
         params = ", ".join(f"{k} = {v:.4g}" for k, v in w.items() if "." in k)
+        why = w["stop_reason"] or (f"on {w['failed_on']}" if w.get("failed_on") else "")
+        margin = w.get("margin")
+        closest = f" (smallest spec margin {100 * margin:+.0f} %)" if isinstance(margin, float) and math.isfinite(margin) else ""
         lines.append(f"worst sample #{w['index']}: {params}; "
-                     f"{'passed' if w['passed'] else 'failed'}{': ' + w['stop_reason'] if w['stop_reason'] else ''}")
+                     f"{'passed' if w['passed'] else 'failed'}{': ' + why if why else ''}{closest}")
     return lines
 
 

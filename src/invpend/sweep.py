@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import functools
+import math
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import replace
 from pathlib import Path
@@ -85,11 +86,24 @@ def invalid_row(sample: Sample, reason: str) -> dict:
             "invalid_reason": reason, "stop_reason": ""}
 
 
+def spec_margin(row) -> float:
+    """How far a judged row is inside its limit, relative to the limit [-]: > 0 passes, < 0 fails (−inf: unmeasured)."""
+    value, limit = row.value, row.limit
+    if not math.isfinite(value):
+        return -math.inf
+    scale = abs(limit) if limit else 1.0
+    return (value - limit) / scale if row.at_least else (limit - value) / scale
+
+
 def judged_row(sc, sample: Sample, trace) -> dict:
-    """The row of a sample that ran: its trace judged with the scenario's spec (every figure)."""
+    """The row of a sample that ran: its trace judged with the scenario's spec (every figure), its smallest
+    spec margin (:func:`spec_margin`) and the rows it fails."""
     values, rows = judge(sc, trace)
+    bounded = [r for r in rows if r.limit is not None]
+    margin = min((spec_margin(r) for r in bounded), default=math.inf)
     return {"index": sample.index, "seed": sample.seed, **sample.values, "passed": all(r.passed for r in rows),
-            "valid": True, "invalid_reason": "", "stop_reason": trace.stop_reason or "", **values}
+            "valid": True, "invalid_reason": "", "stop_reason": trace.stop_reason or "", "margin": margin,
+            "failed_on": " ".join(r.name for r in bounded if not r.passed), **values}
 
 
 @functools.lru_cache(maxsize=1)

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-__all__ = ["is_valid", "summarise", "wilson"]
+__all__ = ["is_valid", "pass_rate_by_bins", "summarise", "wilson"]
 
 
 def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -23,11 +23,22 @@ def is_valid(row: dict) -> bool:
     return row.get("valid", True) not in (False, "False")
 
 
-def summarise(rows: list[dict], fields: list[str], worst_by: str = "final_theta") -> dict:
-    """Success rate and its interval, the worst sample, the metrics' spread, and the parameters
-    failures correlate with (|correlation| between pass and each parameter), strongest first.
+def pass_rate_by_bins(x: np.ndarray, passed: np.ndarray, bins: int = 5) -> np.ndarray:
+    """The pass rate in each of up to ``bins`` bins of x, from low x to high: x's distinct values split into
+    ``bins`` runs of (nearly) equal length, so that samples with the same value (a grid's) share a bin."""
+    values, which = np.unique(x, return_inverse=True)
+    groups = np.array_split(np.arange(len(values)), min(bins, len(values)))
+    return np.array([passed[np.isin(which, g)].mean() for g in groups])
 
-    Invalid samples (outside the physical range) are counted in ``invalid`` and left out of
+
+def summarise(rows: list[dict], fields: list[str], worst_by: str = "margin") -> dict:
+    """Success rate and its interval, the worst sample, the metrics' spread, and the parameters the pass rate
+    depends on, strongest first.
+
+    ``influence``: ``(field, spread, rates)`` with the pass rate in five bins across each parameter's range
+    (:func:`pass_rate_by_bins`) and its spread, max − min: unlike a correlation it sees a failure at both
+    ends of a range. The worst sample is the one with the smallest ``worst_by`` (the spec margin, failures
+    first). Invalid samples (outside the physical range) are counted in ``invalid`` and left out of
     everything else: the rate is over the valid samples.
     """
     invalid = sum(not is_valid(r) for r in rows)
@@ -39,13 +50,14 @@ def summarise(rows: list[dict], fields: list[str], worst_by: str = "final_theta"
     influence = []
     for f in fields:
         x = np.array([r[f] for r in rows], float)
-        c = float(np.corrcoef(x, passed)[0, 1]) if n > 2 and np.ptp(x) > 0 and np.ptp(passed) > 0 else 0.0
-        influence.append((f, c))
-    influence.sort(key=lambda fc: -abs(fc[1]))
+        rates = pass_rate_by_bins(x, passed) if n else np.array([])
+        influence.append((f, float(np.ptp(rates)) if rates.size else 0.0, rates))
+    influence.sort(key=lambda item: -item[1])
 
     def badness(r):
         v = r.get(worst_by, math.nan)
-        return (not r["passed"], v if isinstance(v, float) and math.isfinite(v) else math.inf)
+        v = float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan
+        return (not r["passed"], -v if math.isfinite(v) else math.inf)
 
     worst = max(rows, key=badness) if rows else None
     spread = {}
