@@ -125,6 +125,13 @@ def read_scope_data(path: str | Path) -> tuple[ScopeData, str, str | None]:
     return data, title, found.group(1) if found else None
 
 
+def _broken(theta: np.ndarray) -> np.ndarray:
+    """θ wrapped to [−π, π) with a gap (NaN) where it wraps, so that a turn is not drawn as a vertical line."""
+    out = np.array(theta, float)
+    out[1:][np.abs(np.diff(out)) > np.pi] = np.nan
+    return out
+
+
 def scope_figure(run: Trace | ScopeData, *, title: str = "", verdict: str | None = None, band: float | None = None,
                  prediction: tuple[np.ndarray, np.ndarray] | None = None):
     """The scope picture of a run (a :class:`matplotlib.figure.Figure`; nothing is shown or saved).
@@ -148,8 +155,8 @@ def scope_figure(run: Trace | ScopeData, *, title: str = "", verdict: str | None
     for side, label in ((-d.half_travel, "end stops"), (d.half_travel, None)):
         ax_x.axhline(side, color="tab:red", lw=1, ls="--", label=label)
     ax_x.set_ylabel("cart x [m]")
-    ax_th.plot(t, d.theta, color="tab:orange", label="θ", zorder=3)
-    ax_th.plot(t, d.theta_measured, color="gold", lw=0.7, label="θ measured", zorder=2)
+    ax_th.plot(t, _broken(d.theta), color="tab:orange", label="θ", zorder=3)
+    ax_th.plot(t, _broken(d.theta_measured), color="gold", lw=0.7, label="θ measured", zorder=2)
     if band is not None and math.isfinite(band):
         ax_th.axhspan(-band, band, color="tab:green", alpha=0.15, label=f"±{band:g} rad band")
     ax_th.set_ylabel("pendulum θ [rad]")
