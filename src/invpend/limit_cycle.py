@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from invpend.metrics import Row
 from invpend.model import linearize
 from invpend.params import Plant
 
@@ -135,9 +136,7 @@ class LimitCycleCheck:
             out.append((r.label, measured, predicted))
         return out
 
-    def __call__(self, plant: Plant, runs) -> list:
-        from invpend.metrics import Row
-
+    def __call__(self, plant: Plant, runs) -> list[Row]:
         (label, measured, predicted), *others = self.cycles(plant, runs)
         name = f"{label}: " if label else ""
         rows = [Row.info(f"{name}amplitude_measured", measured.amplitude, "m"),

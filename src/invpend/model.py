@@ -134,7 +134,7 @@ def friction_force(plant: Plant, Minv: np.ndarray, acc: np.ndarray, v: np.ndarra
 
 
 def dynamics(plant: Plant, x, u: float) -> np.ndarray:
-    """Time derivative of the state, ``ẋ = f(x, u)`` (eqs. 1-3).
+    """Time derivative of the state, ``ẋ = f(x, u)`` (eqs. 1-3), with dry friction by :func:`friction_force`.
 
     Args:
         plant: the rig.
