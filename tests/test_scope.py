@@ -111,3 +111,29 @@ def test_plot_of_a_recording_draws_what_run_plot_draws(tmp_path, capsys):
             np.testing.assert_allclose(la.get_ydata(), lb.get_ydata(), rtol=0, atol=1e-12)
     assert main(["plot", str(tmp_path / "pp.svg"), "--out", str(tmp_path / "x.png")]) == 2
     assert "not a readable Rerun recording" in capsys.readouterr().err
+
+
+def test_json_of_every_command_parses_and_carries_numbers(tmp_path, capsys):
+    """--json [PATH] on validate, identify motor, run and sweep: to stdout with no PATH or '-', to a file (its
+    path printed) with one; gains and poles as numbers."""
+    import json
+
+
+    assert main(["validate", "quanser_ip01", "--json", str(tmp_path / "v.json")]) == 0
+    assert f"wrote {tmp_path / 'v.json'}" in capsys.readouterr().out
+    report = json.loads((tmp_path / "v.json").read_text())
+    assert isinstance(report["max_rel_error"], float) and isinstance(report["A_analytic"][2][1], float)
+    assert main(["identify", "motor", "examples/seed001_quadro1.csv", "--json"]) == 0
+    motor = json.loads(capsys.readouterr().out)
+    assert isinstance(motor["back_emf_constant"]["value"], float) and motor["toml"].startswith("[motor]")
+    assert main(["run", "tracking_integral", "--duration", "1", "--json"]) == 0
+    run = json.loads(capsys.readouterr().out)
+    gains = run["runs"][0]["controller"]
+    assert len(gains["K"]) == 4 and all(isinstance(k, float) for k in gains["K"]) and len(gains["ki"]) == 1
+    assert all(len(z) == 2 and isinstance(z[0], float) for z in gains["poles"])
+    assert all(isinstance(m["value"], (float, int, str)) and "unit" in m for m in run["metrics"])
+    assert main(["sweep", "pole_placement", "--grid", "pendulum.mass=0.04..0.3:3", "--duration", "3",
+                 "--out", str(tmp_path / "sw"), "--json", "-"]) == 1
+    sweep = json.loads(capsys.readouterr().out)
+    assert sweep["samples"] == 3 and isinstance(sweep["rate"], float)
+    assert sweep["influence"][0]["field"] == "pendulum.mass" and sweep["influence"][0]["pass_rates"][0] == 0.0

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import warnings
@@ -36,6 +37,34 @@ def _parse_set(items: list[str]) -> dict[str, float]:
     return changes
 
 
+def _json_option(parser) -> None:
+    """``--json [PATH]``: the command's result as JSON, to PATH or (no PATH, or '-') to standard output."""
+    from invpend.argtypes import output_path
+
+    parser.add_argument("--json", nargs="?", const="-", metavar="PATH", type=output_path,
+                        help="write the result as JSON to PATH ('-' or no PATH: standard output, instead of the text)")
+
+
+def _write_json(target: str, data) -> None:
+    """The JSON to standard output ('-') or to the file (then its path is printed)."""
+    from pathlib import Path
+
+    text = json.dumps(data, indent=2)
+    if target == "-":
+        print(text)
+        return
+    try:
+        Path(target).write_text(text + "\n", encoding="utf-8")
+    except OSError as exc:  # checked before the work; the disk may still be full
+        raise InvpendError(f"--json {target}: cannot be written ({exc.strerror or exc})") from None
+    print(f"wrote {target}")
+
+
+def _check_json(args) -> None:
+    if args.json and args.json != "-":
+        check_output("--json", args.json, overwrite=getattr(args, "force", False))
+
+
 def _cmd_validate(args) -> int:
     """Exit 0 when the models agree and the plant is controllable, 1 when either fails, 2 on bad input."""
     from invpend.sim import steps_in
@@ -60,11 +89,12 @@ def _cmd_validate(args) -> int:
             except InvpendError as exc:
                 raise InvpendError(f"{args.against}: plant: {exc}") from None
         plant = plant.with_values(_parse_set(args.set))
+        _check_json(args)
         comparison = compare(published, plant)
-        if args.json:
-            print(json.dumps(comparison.to_json(), indent=2))
-        else:
+        if args.json != "-":
             print_comparison(comparison)
+        if args.json:
+            _write_json(args.json, comparison.to_json())
         return 0 if comparison.agree else 1
     if args.all == bool(args.plant):
         raise InvpendError("validate: give one PLANT or --all")
@@ -80,36 +110,40 @@ def _cmd_validate(args) -> int:
     names = plant_names() if args.all else [args.plant]
     changes = _parse_set(args.set)
     plants: list[Plant] = [load_plant(name).with_values(changes) for name in names]
+    _check_json(args)
     reports = []
     for i, plant in enumerate(plants):
         report = validate(plant, about, timestep=timestep, duration=duration, nonlinear_timestep=nonlinear_timestep)
         reports.append(report)
-        if not args.json:
+        if args.json != "-":
             if i:
                 print("\n" + "-" * 72 + "\n")
             print_validation(report)
     if args.json:
         data = [r.to_json() for r in reports]
-        print(json.dumps(data if args.all else data[0], indent=2))
+        _write_json(args.json, data if args.all else data[0])
     return 0 if all(r.ok for r in reports) else 1
 
 
 def _cmd_identify_motor(args) -> int:
     from invpend.identify import fit_motor, read_bench_csv
 
+    _check_json(args)
     fit = fit_motor(read_bench_csv(args.data), spin_down_tau=args.spin_down_tau, spin_down_from=args.spin_down_from,
                     inductance=args.inductance)
     if args.json:
         def est(e):
             return {"value": e.value, "stderr": e.stderr, "ci95": [e.low, e.high], "unit": e.unit}
 
-        print(json.dumps({"rows": fit.rows, "resistance": est(fit.resistance),
-                          "back_emf_constant": est(fit.back_emf_constant), "coulomb_friction": est(fit.coulomb),
-                          "viscous_friction": est(fit.viscous), "rotor_inertia": fit.inertia,
-                          "inductance": fit.inductance, "condition": fit.condition, "correlation": fit.correlation,
-                          "residual_rms": fit.residual_rms, "physical": fit.physical, "warnings": fit.warnings},
-                         indent=2))
-        return 0 if fit.physical else 1
+        _write_json(args.json, {
+            "rows": fit.rows, "resistance": est(fit.resistance), "back_emf_constant": est(fit.back_emf_constant),
+            "coulomb_friction": est(fit.coulomb), "viscous_friction": est(fit.viscous), "rotor_inertia": fit.inertia,
+            "inductance": fit.inductance, "condition": fit.condition, "correlation": fit.correlation,
+            "residual_rms": fit.residual_rms, "physical": fit.physical, "warnings": fit.warnings,
+            "toml": fit.toml(gear_ratio=args.gear_ratio, pinion_radius=args.pinion_radius,
+                             voltage_limit=args.voltage_limit)})
+        if args.json == "-":
+            return 0 if fit.physical else 1
     print(f"{args.data}: {fit.rows} rows; V = R·i + Ke·ω, residual RMS {fit.residual_rms:.3g} V, "
           f"condition {fit.condition:.3g}, corr(i, ω) = {fit.correlation:.2f}")
     print(f"  R  (resistance)        {fit.resistance.text()}")
@@ -158,6 +192,7 @@ def _cmd_identify_plant(args) -> int:
                 why = str(exc).rpartition(f"{field}: ")[2] or str(exc)
                 raise InvpendError(f"--fit {item!r}: the starting value {why}") from None
     plant = plant.with_values(starts)
+    _check_json(args)
     out = Path(args.out) if args.out else Path(f"{Path(plant.path).stem}-fitted.toml")
     if out.is_dir():
         raise InvpendError(f"--out {out}: is a folder; give the path of the plant file to write")
@@ -178,13 +213,14 @@ def _cmd_identify_plant(args) -> int:
     if write:
         write_fitted_plant(fit, Path(plant.path), out, args.recording)
     if args.json:
-        print(json.dumps({"fields": {f: {"start": s0, "value": v, "ci95": [lo, hi]} for f, s0, v, lo, hi in
-                                     zip(fit.fields, fit.start, fit.value, fit.low, fit.high)},
-                          "residual_before": fit.residual_before, "residual_after": fit.residual_after,
-                          "rms_x": fit.rms_x, "rms_theta": fit.rms_theta, "converged": fit.converged,
-                          "problems": list(fit.problems), "intervals": INTERVALS,
-                          "written": str(out) if write else None}, indent=2))
-        return 0 if write else 1
+        _write_json(args.json, {
+            "fields": {f: {"start": s0, "value": v, "ci95": [lo, hi]} for f, s0, v, lo, hi in
+                       zip(fit.fields, fit.start, fit.value, fit.low, fit.high)},
+            "residual_before": fit.residual_before, "residual_after": fit.residual_after, "rms_x": fit.rms_x,
+            "rms_theta": fit.rms_theta, "converged": fit.converged, "problems": list(fit.problems),
+            "intervals": INTERVALS, "written": str(out) if write else None})
+        if args.json == "-":
+            return 0 if write else 1
     print(f"{args.recording}: {len(recording.t)} samples over {recording.t[-1]:g} s; fitting {', '.join(fields)} "
           f"of {plant.name} by MuJoCo rollouts")
     print(f"{'field':<28}{'start':>12}{'fitted':>12}   95 % interval")
@@ -202,6 +238,21 @@ def _cmd_identify_plant(args) -> int:
         return 1
     print(f"wrote {out}")
     return 0
+
+
+def sweep_json(name: str, nominal: Plant, s: dict, files: list[str]) -> dict:
+    """A sweep's summary as JSON: numbers as numbers."""
+    def number(v):
+        return v if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
+
+    worst = s["worst"]
+    return {"scenario": name, "plant": nominal.name, "samples": s["samples"], "passed": s["passed"],
+            "rate": number(s["rate"]), "rate_ci95": [number(v) for v in s["rate_ci95"]], "invalid": s["invalid"],
+            "influence": [{"field": f, "pass_rate_spread": spread, "pass_rates": [float(r) for r in rates]}
+                          for f, spread, rates in s["influence"]],
+            "spread": {k: {"min": a, "median": b, "max": c} for k, (a, b, c) in s["spread"].items()},
+            "worst": None if worst is None else {k: (number(v) if isinstance(v, float) else v) for k, v in worst.items()},
+            "files": files}
 
 
 def _cmd_sweep(args) -> int:
@@ -257,6 +308,7 @@ def _cmd_sweep(args) -> int:
         samples, fields = samples_for(dims, args.samples, args.seed), [d.field for d in dims]
     out = Path(args.out or f"sweep-{args.scenario}")
     check_out_folder(out, args.force)
+    _check_json(args)
     scenario_for_samples(args.scenario, args.duration)  # bad scenario input fails here, before any worker starts
 
     # Batched in this process (rollout threads, compiled callback) when the scenario is linear; else a pool or Dask.
@@ -297,7 +349,10 @@ def _cmd_sweep(args) -> int:
     (out / "summary.txt").write_text("\n".join(lines) + "\n", encoding="utf-8")
     for stale in set(out / f for f in OUTPUTS) - set(written):  # left by an earlier sweep (--force)
         stale.unlink(missing_ok=True)
-    print("\n".join(lines))
+    if args.json != "-":
+        print("\n".join(lines))
+    if args.json:
+        _write_json(args.json, sweep_json(args.scenario, nominal, summary, [str(f) for f in written]))
     if rows:
         top = [item[0] for item in summary["influence"][:2]] or fields[:2]
         bounded = {row.name: (row.limit, row.at_least) for row in scenario.spec.check(dict.fromkeys(FIGURES, 0.0))
@@ -333,8 +388,9 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=positive_float,
                         help="simulated time [s], a whole number of control periods (for every variant)")
     parser.add_argument("--seed", type=nonneg_int, help="seed of the sensor noise (a whole number >= 0)")
-    parser.add_argument("--json", metavar="PATH", type=output_path,
-                        help="also write the verdict as JSON ('-' for stdout)")
+    parser.add_argument("--json", nargs="?", const="-", metavar="PATH", type=output_path,
+                        help="also write the verdict as JSON to PATH ('-' or no PATH: standard output, instead of "
+                             "the table)")
     parser.add_argument("--rrd", metavar="PATH", type=output_path,
                         help="record the run to a Rerun .rrd file (one file per variant: PATH-LABEL.rrd)")
     parser.add_argument("--plot", metavar="PATH", type=output_path,
@@ -457,7 +513,6 @@ def run_from_args(scenario, args) -> int:
     """
     from contextlib import ExitStack
     from dataclasses import replace
-    from pathlib import Path
 
     from invpend.reports import print_result
     from invpend.runner import run_scenario
@@ -478,8 +533,7 @@ def run_from_args(scenario, args) -> int:
                 check_length(sc.duration, sc.control_period)
             except InvpendError as exc:  # its messages begin with "duration"
                 raise InvpendError(f"--{exc}" + (f" (variant {v.label!r})" if v.label else "")) from None
-    if args.json and args.json != "-":
-        check_output("--json", args.json, overwrite=args.force)
+    _check_json(args)
     rrd_paths = {}
     if args.rrd:
         rrd_paths = {label: check_output("--rrd", _rrd_path(args.rrd, label, len(labels) == 1), overwrite=args.force)
@@ -515,10 +569,7 @@ def run_from_args(scenario, args) -> int:
             print_result(result)
             _write_pictures(result, figures, tables)
             if args.json:
-                try:
-                    Path(args.json).write_text(json.dumps(result.to_json(), indent=2) + "\n", encoding="utf-8")
-                except OSError as exc:  # checked before the run; the disk may still be full
-                    raise InvpendError(f"--json {args.json}: cannot be written ({exc.strerror or exc})") from None
+                _write_json(args.json, result.to_json())
     except (KeyboardInterrupt, Interrupted) as exc:
         raise _interrupted(exc, made) from None
     return 0 if result.passed else 1
@@ -679,7 +730,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("plant", nargs="?", help="shipped plant name or path to a plant .toml")
     p.add_argument("--all", action="store_true", help="every shipped plant")
     p.add_argument("--about", choices=("upright", "hanging"), help="operating point (default upright)")
-    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    _json_option(p)
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a plant value, e.g. motor.inductance=0.00018 (repeatable)")
     p.add_argument("--timestep", type=physics_step, metavar="S",
@@ -739,6 +790,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="folder for results.csv, summary.txt, scatter.png, worst.rrd (default sweep-SCENARIO); "
                         "a folder holding an earlier sweep's results is refused unless --force")
     p.add_argument("--force", action="store_true", help="overwrite an earlier sweep's results in the --out folder")
+    _json_option(p)
     p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("identify", help="identify parameters from measurements")
@@ -753,7 +805,7 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--gear-ratio", type=positive_float, default=1.0, help="for the [motor] block, > 0")
     m.add_argument("--pinion-radius", type=positive_float, help="for the [motor] block [m], > 0")
     m.add_argument("--voltage-limit", type=positive_float, help="for the [motor] block [V], > 0")
-    m.add_argument("--json", action="store_true")
+    _json_option(m)
     m.set_defaults(func=_cmd_identify_motor)
     q = kinds.add_parser("plant", help="fit plant fields so MuJoCo reproduces a recorded trajectory",
                          epilog="The fit has not converged when scipy's least_squares stops without meeting its "
@@ -769,7 +821,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="budget of misfit evaluations of least_squares (max_nfev; default 100 per fitted field)")
     q.add_argument("--force", action="store_true",
                    help="overwrite --out, and write the fitted file even when the fit has not converged")
-    q.add_argument("--json", action="store_true")
+    _json_option(q)
     q.set_defaults(func=_cmd_identify_plant)
 
     p = sub.add_parser("plants", help="list the shipped plant files")

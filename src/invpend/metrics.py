@@ -74,7 +74,7 @@ def step_info(y: np.ndarray, t: np.ndarray, final: float) -> dict[str, float]:
     y, t = np.asarray(y, float), np.asarray(t, float)
     out = {"RiseTime": math.nan, "SettlingTime": math.nan, "Overshoot": math.nan}
     final = float(final) if final else float(y[-1])  # as step_info: a final value of 0 means "the last sample"
-    if not math.isfinite(final):
+    if not math.isfinite(final) or final == 0:  # no step to measure (a run ending on it, at 0)
         return out
     sign = np.sign(final)
     lower = np.nonzero(sign * (y - 0.1 * final) >= 0)[0]

@@ -49,6 +49,21 @@ class VariantRun:
     informative: bool = False
 
 
+def gain_json(controller) -> dict | None:
+    """A linear controller's gains and achieved poles as numbers (``[re, im]`` per pole; z-plane when ``dt`` is
+    set), or None for another controller (a swing-up, an open loop)."""
+    from invpend.controllers import IntegralTracking, StateFeedbackControl
+
+    if not isinstance(controller, (StateFeedbackControl, IntegralTracking)):
+        return None
+    gain = controller.gain
+    out = {"K": np.ravel(gain.K).tolist(), "poles": [[float(z.real), float(z.imag)] for z in np.ravel(gain.poles)],
+           "dt": gain.dt}
+    if isinstance(controller, IntegralTracking):
+        out["ki"] = np.ravel(gain.ki).tolist()
+    return out
+
+
 @dataclass
 class ScenarioResult:
     """What a scenario produced.
@@ -89,7 +104,8 @@ class ScenarioResult:
             "plant_file": str(self.plant.path) if self.plant.path else None,
             "duration": self.scenario.duration,
             "seed": self.scenario.seed,
-            "runs": [{"label": r.label, "stop_reason": r.trace.stop_reason, "design": r.design} for r in self.runs],
+            "runs": [{"label": r.label, "stop_reason": r.trace.stop_reason, "design": r.design,
+                      "controller": gain_json(r.controller)} for r in self.runs],
             "expect_fail": list(self.scenario.expect_fail),
             "verdict": "pass" if self.passed else "fail",
             "metrics": [row.to_json() for row in self.rows],
