@@ -37,12 +37,15 @@ def _parse_set(items: list[str]) -> dict[str, float]:
     return changes
 
 
-def _json_option(parser) -> None:
-    """``--json [PATH]``: the command's result as JSON, to PATH or (no PATH, or '-') to standard output."""
+def _json_option(parser, *, force: bool = False) -> None:
+    """``--json [PATH]``: the command's result as JSON, to PATH or (no PATH, or '-') to standard output;
+    with ``force``, also the command's ``--force`` (overwrite an existing --json file)."""
     from invpend.argtypes import output_path
 
     parser.add_argument("--json", nargs="?", const="-", metavar="PATH", type=output_path,
                         help="write the result as JSON to PATH ('-' or no PATH: standard output, instead of the text)")
+    if force:
+        parser.add_argument("--force", action="store_true", help="overwrite an existing --json file")
 
 
 def _write_json(target: str, data) -> None:
@@ -61,8 +64,9 @@ def _write_json(target: str, data) -> None:
 
 
 def _check_json(args) -> None:
+    """Refuse a --json PATH that cannot be written (or exists, unless --force), before the work."""
     if args.json and args.json != "-":
-        check_output("--json", args.json, overwrite=getattr(args, "force", False))
+        check_output("--json", args.json, overwrite=args.force)
 
 
 def _cmd_validate(args) -> int:
@@ -730,7 +734,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("plant", nargs="?", help="shipped plant name or path to a plant .toml")
     p.add_argument("--all", action="store_true", help="every shipped plant")
     p.add_argument("--about", choices=("upright", "hanging"), help="operating point (default upright)")
-    _json_option(p)
+    _json_option(p, force=True)
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a plant value, e.g. motor.inductance=0.00018 (repeatable)")
     p.add_argument("--timestep", type=physics_step, metavar="S",
@@ -805,7 +809,7 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--gear-ratio", type=positive_float, default=1.0, help="for the [motor] block, > 0")
     m.add_argument("--pinion-radius", type=positive_float, help="for the [motor] block [m], > 0")
     m.add_argument("--voltage-limit", type=positive_float, help="for the [motor] block [V], > 0")
-    _json_option(m)
+    _json_option(m, force=True)
     m.set_defaults(func=_cmd_identify_motor)
     q = kinds.add_parser("plant", help="fit plant fields so MuJoCo reproduces a recorded trajectory",
                          epilog="The fit has not converged when scipy's least_squares stops without meeting its "
