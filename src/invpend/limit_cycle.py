@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from invpend.metrics import Row
-from invpend.model import linearize
+from invpend.model import linearize, mass_matrix
 from invpend.params import Plant
 
 __all__ = ["Cycle", "LimitCycleCheck", "force_to_velocity", "measure_cycle", "predict_cycle"]
@@ -72,9 +72,7 @@ def force_to_velocity(plant: Plant, K, tau: float):
     import control
 
     A, B = linearize(plant, "upright")
-    m, l = plant.pendulum.mass, plant.pendulum.com_distance
-    M0 = np.array([[plant.cart_mass_total + m, m * l], [m * l, plant.pendulum.inertia + m * l * l]])
-    force = np.r_[0.0, 0.0, np.linalg.inv(M0)[:, 0]][:, None]
+    force = np.r_[0.0, 0.0, np.linalg.inv(mass_matrix(plant))[:, 0]][:, None]
     K = np.ravel(K)
     P = control.ss(A[:4, :4], np.hstack([B[:4], force]), np.eye(4)[:3], 0, inputs=["u", "f"],
                    outputs=["x", "th", "xd"], name="plant")

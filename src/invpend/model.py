@@ -47,7 +47,7 @@ import numpy as np
 from invpend.errors import InvpendError
 from invpend.params import Plant
 
-__all__ = ["FRICTION_IMPEDANCE", "FRICTION_TIME_CONSTANT", "dynamics", "energy", "friction_force", "linearize", "linearize_discrete", "operating_point", "pendulum_energy", "wrap"]
+__all__ = ["FRICTION_IMPEDANCE", "FRICTION_TIME_CONSTANT", "dynamics", "energy", "friction_force", "mass_matrix", "linearize", "linearize_discrete", "operating_point", "pendulum_energy", "wrap"]
 
 _ABOUT = {"upright": 0.0, "hanging": np.pi}
 
@@ -66,6 +66,13 @@ def _drive(plant: Plant, x_dot: float, u: float, current: float | None) -> float
     if current is None:
         current = (u - mot.back_emf_constant * G * x_dot) / mot.resistance
     return mot.torque_constant * G * current
+
+
+def mass_matrix(plant: Plant, theta: float = 0.0) -> np.ndarray:
+    """The mass matrix of eqs. 1-2 at angle θ [rad]: ``[[M + m, m·l·cos θ], [m·l·cos θ, J + m·l²]]`` [kg, kg·m, kg·m²]."""
+    m, l = plant.pendulum.mass, plant.pendulum.com_distance
+    c = m * l * np.cos(theta)
+    return np.array([[plant.cart_mass_total + m, c], [c, plant.pendulum.inertia + m * l * l]])
 
 
 FRICTION_TIME_CONSTANT = 0.01
@@ -105,11 +112,9 @@ def friction_force(plant: Plant, Minv: np.ndarray, acc: np.ndarray, v: np.ndarra
         v: the velocities [m/s, rad/s].
     """
     eta = np.asarray(plant.coulomb_limits, float)
-    m, l = plant.pendulum.mass, plant.pendulum.com_distance
-    M0 = np.array([[plant.cart_mass_total + m, m * l], [m * l, plant.pendulum.inertia + m * l * l]])
     d, tau = FRICTION_IMPEDANCE, FRICTION_TIME_CONSTANT
     on = eta > 0
-    H = (Minv + np.diag((1 - d) / d * np.diag(np.linalg.inv(M0))))[np.ix_(on, on)]
+    H = (Minv + np.diag((1 - d) / d * np.diag(np.linalg.inv(mass_matrix(plant)))))[np.ix_(on, on)]
     c = (acc + 2 / (d * tau) * v)[on]
     limits = eta[on]
     best = None
@@ -255,11 +260,7 @@ def linearize_discrete(plant: Plant, timestep: float, about: str = "upright") ->
     A, B = linearize(plant, about)
     n = A.shape[0]
     # Work in force coordinates: M0 · [ẍ, θ̈] = stiffness·q + damping·v + drive.
-    sigma = np.cos(operating_point(plant, about)[1])
-    m, l = plant.pendulum.mass, plant.pendulum.com_distance
-    M0 = np.array(
-        [[plant.cart_mass_total + m, m * l * sigma], [m * l * sigma, plant.pendulum.inertia + m * l * l]]
-    )
+    M0 = mass_matrix(plant, operating_point(plant, about)[1])
     forces = M0 @ A[2:4, :]  # rows: generalised force per state entry
     force_u = M0 @ B[2:4, 0]
     if plant.has_current_state:
