@@ -59,6 +59,7 @@ compiled without it.
 from __future__ import annotations
 
 import ctypes
+import functools
 import math
 import os
 import sys
@@ -528,6 +529,16 @@ def _compile(cache: bool):
         setattr(module, name, njit(cache=cache, inline="always", error_model="numpy")(_PY[name]))
     _kernel = njit(cache=cache, inline="always", error_model="numpy")(_PY["_physics_step"])
     return cfunc(types.void(types.voidptr, types.voidptr), cache=cache)(_PY["_callback"])
+
+
+@functools.lru_cache(maxsize=1)
+def preload() -> None:
+    """Load numba and the compiled callback now, once per process, when many runs follow (a sweep, a campaign);
+    without it (no numba, a failed compile) they take the Python path, with the loop's own warning."""
+    try:
+        callback()
+    except Unavailable:
+        pass
 
 
 def callback():

@@ -153,10 +153,7 @@ def _outcomes(campaign: EstimatorCampaign, plant: Plant, box: tuple, scenarios: 
     from invpend import compiled
     from invpend.runner import simulate
 
-    try:
-        compiled.callback()  # hundreds of runs: the compiled loop pays for its load
-    except compiled.Unavailable:
-        pass
+    compiled.preload()  # hundreds of runs: the compiled loop pays for its load
     draws = samples_for(dimensions(plant), campaign.samples, campaign.seed)
     found = {}
     for label, sc in scenarios:

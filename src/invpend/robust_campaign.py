@@ -226,10 +226,7 @@ def _outcomes(campaign: RobustCampaign, plant: Plant, box: tuple, scenario) -> l
 
     if not plant.uncertainty:
         raise InvpendError(f"{plant.name}: {scenario.name} needs the plant's [uncertainty] table (or --uncertain)")
-    try:
-        compiled.callback()  # hundreds of runs: the compiled loop pays for its load
-    except compiled.Unavailable:
-        pass
+    compiled.preload()  # hundreds of runs: the compiled loop pays for its load
     draws = samples_for(dimensions(plant), campaign.samples, campaign.seed)
     return [_outcome(campaign, plant, scenario, method, draws) for method in campaign.methods]
 

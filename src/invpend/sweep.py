@@ -65,7 +65,9 @@ def evaluate(scenario: str, plant: str, sample: Sample, duration: float | None =
     ``valid = False`` and the reason. The loop takes the compiled path when it can (numba is loaded
     once per process for it): the same trace as the Python path, about three times faster.
     """
-    _load_compiled()
+    from invpend import compiled
+
+    compiled.preload()  # every sample's loop can then take it
     return evaluate_on(scenario_for_samples(scenario, duration), _plant(plant), sample)
 
 
@@ -104,17 +106,6 @@ def judged_row(sc, sample: Sample, trace) -> dict:
     return {"index": sample.index, "seed": sample.seed, **sample.values, "passed": all(r.passed for r in rows),
             "valid": True, "invalid_reason": "", "stop_reason": trace.stop_reason or "", "margin": margin,
             "failed_on": " ".join(r.name for r in bounded if not r.passed), **values}
-
-
-@functools.lru_cache(maxsize=1)
-def _load_compiled() -> None:
-    """Load numba and the compiled callback once per process, so that every sample's loop can take it."""
-    from invpend import compiled
-
-    try:
-        compiled.callback()
-    except compiled.Unavailable:
-        pass  # the Python path, with the loop's own warning if that is surprising
 
 
 def run_sweep(scenario: str, plant: str, samples: list[Sample], executor: Executor, *, duration: float | None = None,
