@@ -236,20 +236,20 @@ class LyapunovCatch:
             step = expm((np.asarray(A) - np.asarray(B).reshape(n, -1) @ K[:, :n]) * self.STEP)
             self._flow = np.array([np.linalg.matrix_power(step, k)[0] for k in range(1, round(horizon / self.STEP) + 1)])
 
-    def fits(self, x) -> bool:
-        """The linear balance from x keeps |x| within the room over the horizon (always, without ``track``)."""
-        if self._flow is None:
-            return True
+    def _error(self, x) -> np.ndarray:
+        """The balancer's state error e: x with θ wrapped (in a buffer reused from call to call)."""
         e = self._e
         e[:] = x[: len(e)]
         e[1] = wrap(e[1])
-        return bool(np.abs(self._flow @ e).max() <= self.room)
+        return e
+
+    def fits(self, x) -> bool:
+        """The linear balance from x keeps |x| within the room over the horizon (always, without ``track``)."""
+        return self._flow is None or bool(np.abs(self._flow @ self._error(x)).max() <= self.room)
 
     def value(self, x) -> float:
         """V = eᵀ·P·e with θ wrapped."""
-        e = self._e
-        e[:] = x[: len(e)]
-        e[1] = wrap(e[1])
+        e = self._error(x)
         return float(e @ self.P @ e)
 
     def __call__(self, t: float, x, mode: str) -> str:
