@@ -407,7 +407,8 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
                         help="record every N-th sample (thinning)")
 
 
-def _rrd_path(path: str, label: str, single: bool):
+def _variant_path(path: str, label: str, single: bool):
+    """PATH itself for a single run, else PATH-LABEL.SUFFIX with the label's :func:`slug`."""
     from pathlib import Path
 
     p = Path(path)
@@ -423,15 +424,16 @@ def slug(label: str) -> str:
     return re.sub(r"[^0-9A-Za-z_.]+", "-", label.replace("°", "deg")).strip("-") or "variant"
 
 
-def _variant_outputs(option: str, path, labels: list[str], overwrite: bool, suffixes: tuple[str, ...]) -> dict:
-    """One checked output path per variant label for ``option`` (empty without the option)."""
+def _variant_outputs(option: str, path, labels: list[str], overwrite: bool, suffixes: tuple[str, ...] = ()) -> dict:
+    """One checked output path per variant label for ``option`` (empty without the option); with ``suffixes``,
+    the file must end in one of them."""
     if not path:
         return {}
     from pathlib import Path
 
-    if Path(path).suffix.lower() not in suffixes:
+    if suffixes and Path(path).suffix.lower() not in suffixes:
         raise InvpendError(f"{option} {path}: the file must end in {' or '.join(suffixes)}")
-    return {label: check_output(option, _rrd_path(path, label, len(labels) == 1), overwrite=overwrite)
+    return {label: check_output(option, _variant_path(path, label, len(labels) == 1), overwrite=overwrite)
             for label in labels}
 
 
@@ -538,10 +540,7 @@ def run_from_args(scenario, args) -> int:
             except InvpendError as exc:  # its messages begin with "duration"
                 raise InvpendError(f"--{exc}" + (f" (variant {v.label!r})" if v.label else "")) from None
     _check_json(args)
-    rrd_paths = {}
-    if args.rrd:
-        rrd_paths = {label: check_output("--rrd", _rrd_path(args.rrd, label, len(labels) == 1), overwrite=args.force)
-                     for label in labels}
+    rrd_paths = _variant_outputs("--rrd", args.rrd, labels, args.force)
     figures = _variant_outputs("--plot", args.plot, labels, args.force, (".png", ".svg", ".pdf"))
     tables = _variant_outputs("--csv", args.csv, labels, args.force, (".csv",))
     plant = load_plant(args.plant) if args.plant else None

@@ -86,9 +86,8 @@ class EstimatorCampaign:
         if not plant.uncertainty:
             raise InvpendError(f"{plant.name}: {runs[0].scenario.name} needs the plant's [uncertainty] table "
                                "(or --uncertain)")
-        box = tuple((u.field, u.low, u.high) for u in plant.uncertainty)
         scenarios = tuple((r.label, replace(r.scenario, checks=None, findings=None, report=None, variants=())) for r in runs)
-        return _outcomes(self, plant, box, scenarios)
+        return _outcomes(self, plant, plant.uncertainty_box, scenarios)
 
     def __call__(self, plant: Plant, runs) -> list[Row]:
         found = self.outcomes(plant, runs)

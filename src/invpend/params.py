@@ -267,6 +267,12 @@ class Plant:
         return self.cart.viscous_friction + extra
 
     @property
+    def uncertainty_box(self) -> tuple[tuple[str, float, float], ...]:
+        """The uncertain ranges as plain data, ``((field, low, high), ...)``: a Plant's equality and hash leave
+        :attr:`uncertainty` out, so a cache keyed on a plant adds this."""
+        return tuple((u.field, u.low, u.high) for u in self.uncertainty)
+
+    @property
     def coulomb_limits(self) -> tuple[float, float]:
         """Dry friction's limits on the cart and the pendulum: ``(F_c + τ_m·Kg/r, τ_p)`` [N, N·m]."""
         extra = self.motor.coulomb_friction * self.motor.transmission if self.motor is not None else 0.0

@@ -153,7 +153,7 @@ class Robust:
         from invpend import robust
 
         believed = design_plant(plant, self.model)
-        box = {"uncertainty": [[u.field, u.low, u.high] for u in believed.uncertainty]}
+        box = {"uncertainty": believed.uncertainty_box}
         tracked = measured_outputs()[:1] if self.integral else None
         gain = _designed(self, plant, dt, lambda design, A, B: robust.design_for(
             self.method, believed, dt, np.diag(self.q) * dt, np.atleast_2d(self.r * dt), integral_of=tracked),
@@ -261,7 +261,7 @@ class RobustKalman(Kalman):
     def __call__(self, plant: Plant, dt: float) -> LinearObserver:
         believed = design_plant(plant, self.model)
         G, Qn, Rn = self.noise_model(plant, dt)
-        box = {"uncertainty": [[u.field, u.low, u.high] for u in believed.uncertainty]}
+        box = {"uncertainty": believed.uncertainty_box}
 
         def compute(design, A, B):
             from invpend import robust, uncertainty

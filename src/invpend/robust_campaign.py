@@ -209,8 +209,7 @@ class RobustCampaign:
 
     def outcomes(self, plant: Plant, scenario) -> list[Outcome]:
         """Each design's outcome (computed once per plant and scenario)."""
-        box = tuple((u.field, u.low, u.high) for u in plant.uncertainty)  # a Plant's equality leaves it out
-        return _outcomes(self, plant, box, replace(scenario, checks=None, findings=None, report=None))
+        return _outcomes(self, plant, plant.uncertainty_box, replace(scenario, checks=None, findings=None, report=None))
 
 
 @dataclass(frozen=True)
