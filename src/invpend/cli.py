@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import warnings
@@ -245,17 +244,18 @@ def _cmd_identify_plant(args) -> int:
 
 
 def sweep_json(name: str, nominal: Plant, s: dict, files: list[str]) -> dict:
-    """A sweep's summary as JSON: numbers as numbers."""
-    def number(v):
-        return v if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
+    """A sweep's summary as JSON: numbers as numbers (not finite: as text, as a run's metrics are)."""
+    from invpend.metrics import json_number
 
     worst = s["worst"]
     return {"scenario": name, "plant": nominal.name, "samples": s["samples"], "passed": s["passed"],
-            "rate": number(s["rate"]), "rate_ci95": [number(v) for v in s["rate_ci95"]], "invalid": s["invalid"],
+            "rate": json_number(s["rate"]), "rate_ci95": [json_number(v) for v in s["rate_ci95"]],
+            "invalid": s["invalid"],
             "influence": [{"field": f, "pass_rate_spread": spread, "pass_rates": [float(r) for r in rates]}
                           for f, spread, rates in s["influence"]],
             "spread": {k: {"min": a, "median": b, "max": c} for k, (a, b, c) in s["spread"].items()},
-            "worst": None if worst is None else {k: (number(v) if isinstance(v, float) else v) for k, v in worst.items()},
+            "worst": None if worst is None else {k: (json_number(v) if isinstance(v, float) else v)
+                                                 for k, v in worst.items()},
             "files": files}
 
 

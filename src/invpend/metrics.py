@@ -195,11 +195,12 @@ class Row:
         return cls(name, float(value), None, unit, True)
 
     def to_json(self) -> dict:
-        return {"metric": self.name, "value": _json_number(self.value), "limit": self.limit,
+        return {"metric": self.name, "value": json_number(self.value), "limit": self.limit,
                 "unit": self.unit, "pass": self.passed}
 
 
-def _json_number(v: float):
+def json_number(v: float):
+    """A number for JSON: itself when finite, else its text ("nan", "inf", "-inf"), which JSON has no number for."""
     return v if math.isfinite(v) else str(v)
 
 
