@@ -441,6 +441,7 @@ def _write_pictures(result, figures: dict, tables: dict) -> None:
     """The scope figure and the CSV of each variant, where asked for; each path printed."""
     from invpend.controllers import StateFeedbackControl
     from invpend.recipes import design_model
+    from invpend.reports import run_title
     from invpend.scope import linear_prediction
 
     verdict = "PASS" if result.passed else "FAIL"
@@ -451,7 +452,7 @@ def _write_pictures(result, figures: dict, tables: dict) -> None:
                 A, B = design_model(result.plant.with_values(dict(run.scenario.plant_changes)))
                 prediction = linear_prediction(run.trace, A, B, run.controller.gain.K)
             band = run.scenario.pendulum_band_floor or None
-            fig = run.trace.plot(title=f"{result.scenario.name} {run.label}".strip(), verdict=verdict, band=band,
+            fig = run.trace.plot(title=run_title(result.scenario.name, run.label), verdict=verdict, band=band,
                                  prediction=prediction)
             fig.savefig(figures[run.label])
             print(f"wrote {figures[run.label]}")

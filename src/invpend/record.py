@@ -57,7 +57,8 @@ from invpend.errors import Interrupted, InvpendError
 from invpend.model import pendulum_energy
 from invpend.params import Plant
 
-__all__ = ["Recorder", "SERIES", "Series", "TIMELINE", "read_named_series", "read_series", "recorded_series"]
+__all__ = ["Recorder", "SERIES", "Series", "TIMELINE", "read_labels", "read_named_series", "read_series", "read_summary",
+           "recorded_series"]
 
 TIMELINE = "sim_time"
 """The timeline every sample is on: simulated time [s]."""
@@ -476,18 +477,24 @@ def read_series(path: str | os.PathLike) -> dict[str, tuple[np.ndarray, np.ndarr
     return out
 
 
+def read_labels(path: str | os.PathLike) -> dict[str, list[str]]:
+    """Each series entity's labels as the recording styles them, units included: ``{"input/voltage":
+    ["u commanded [V]", ...]}``."""
+    labels: dict[str, list[str]] = {}
+    for chunk in rr.chunk.RrdReader(str(path)).stream():
+        batch = chunk.to_record_batch()
+        if chunk.is_static and "SeriesLines:names" in batch.schema.names:
+            labels[chunk.entity_path.lstrip("/")] = batch.column("SeriesLines:names").to_pylist()[-1]
+    return labels
+
+
 def read_named_series(path: str | os.PathLike) -> dict[tuple[str, str], tuple[np.ndarray, np.ndarray]]:
     """The scalar series of an ``.rrd`` file by name: ``(entity, name) -> (times [s], values)``.
 
     Names are those of :data:`SERIES` (e.g. ``("cart/position", "x measured")``), read from the
     recording's own series styles, so a reader never decodes a column by its position.
     """
-    names: dict[str, list[str]] = {}
-    for chunk in rr.chunk.RrdReader(str(path)).stream():
-        batch = chunk.to_record_batch()
-        if chunk.is_static and "SeriesLines:names" in batch.schema.names:
-            labels = batch.column("SeriesLines:names").to_pylist()[-1]
-            names[chunk.entity_path.lstrip("/")] = [label.rsplit(" [", 1)[0] for label in labels]
+    names = {entity: [label.rsplit(" [", 1)[0] for label in labels] for entity, labels in read_labels(path).items()}
     out = {}
     for entity, (t, values) in read_series(path).items():
         for k, name in enumerate(names.get(entity.lstrip("/"), [])[: values.shape[1]]):

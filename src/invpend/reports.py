@@ -78,10 +78,14 @@ def format_limit(row: Row) -> str:
     return f"{'≥' if row.at_least else '≤'} {row.limit:g} {row.unit}".strip()
 
 
+def run_title(name: str, label: str = "") -> str:
+    """A run's title, as its recording and its scope figure show it: "lqr_balance — 10°"."""
+    return f"{name} — {label}" if label else name
+
+
 def about_markdown(sc: Scenario, plant: Plant, limit: float, design: list[str], label: str = "") -> str:
     """What ran: the scenario, the plant file, the loop and the design."""
-    title = f"{sc.name} — {label}" if label else sc.name
-    lines = [f"# {title}", "", sc.summary, "",
+    lines = [f"# {run_title(sc.name, label)}", "", sc.summary, "",
              f"- plant: {plant.name}" + (f" (`{plant.path}`)" if plant.path else ""),
              f"- run: {sc.duration:g} s at {1 / sc.control_period:g} Hz, |u| ≤ {limit:g}, seed {sc.seed}"]
     if design:

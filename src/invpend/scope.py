@@ -99,11 +99,12 @@ def read_scope_data(path: str | Path) -> tuple[ScopeData, str, str | None]:
     Raises:
         InvpendError: not a recording invpend wrote (the message names the file and what is missing).
     """
-    from invpend.record import read_named_series, read_summary
+    from invpend.record import read_labels, read_named_series, read_summary
 
     try:
         series = read_named_series(path)
         summary = read_summary(path)
+        labels = read_labels(path)
     except Exception as exc:  # rerun raises RuntimeError for a damaged file; any failure here is the file's
         raise InvpendError(f"{path}: not a readable Rerun recording ({' '.join(str(exc).split())})") from None
     names = {"x": ("cart/position", "x true"), "x_measured": ("cart/position", "x measured"),
@@ -121,7 +122,7 @@ def read_scope_data(path: str | Path) -> tuple[ScopeData, str, str | None]:
     data = ScopeData(t, values["x"], values["x_measured"], values["reference"], wrap(values["theta"]),
                      wrap(values["theta_measured"]), values["u_commanded"], values["u_applied"],
                      float(values["half_travel"][0]), float(values["input_limit"][0]),
-                     "V" if "| motor.voltage_limit |" in summary else "command")
+                     "V" if "u applied [V]" in labels.get("input/voltage", []) else "command")
     return data, title, found.group(1) if found else None
 
 
