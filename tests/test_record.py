@@ -11,7 +11,9 @@ import rerun as rr
 
 from invpend import InvpendError, load_plant
 from invpend.cli import main
-from invpend.record import Recorder, read_named_series, read_series, recorded_series
+from invpend.record import (PANELS, SERIES, Recorder, camera_pose, ground_height, read_named_series, read_series,
+                            read_summary, recorded_series)
+from invpend.rigs import random_rig
 from invpend.recipes import LQR, Observer
 from invpend.sensors import Sensors, adc
 from invpend.sim import run
@@ -65,25 +67,24 @@ def test_ten_seconds_at_1khz_every_sample_equal_to_the_trace(plant, tmp_path):
         if chunk.entity_path.startswith("/rig/") and not chunk.is_static:
             rig_rows[chunk.entity_path] = rig_rows.get(chunk.entity_path, 0) + chunk.num_rows
     assert rig_rows == {"/rig/cart": 1001, "/rig/cart/pendulum": 1001, "/rig/cart/force": 1001}
-    for entity in ("/cart/position", "/pendulum/angle", "/rates", "/input/voltage", "/motor/current", "/estimation_error"):
-        t, _ = data[entity]
+    entities = {s.entity for s in recorded_series(plant, estimated=True)}
+    assert {"pendulum/rate", "cart/velocity", "motor/current", "estimation_error/theta"} <= entities
+    for entity in entities:
+        t, _ = data["/" + entity]
         assert len(t) == 10_001 and np.allclose(t, trace.t, atol=1e-9), entity
-    t, pos = data["/cart/position"]
-    assert np.array_equal(pos[:, 0], trace.state[:, 0])      # x true
-    assert np.array_equal(pos[:, 1], trace.estimate[:, 0])   # x estimated
-    assert np.array_equal(pos[:, 2], trace.measured[:, 0])   # x measured
-    assert np.all(pos[:, 5] == plant.cart.travel / 2)        # the track end, a constant series
-    _, angle = data["/pendulum/angle"]
-    assert np.array_equal(angle[:, 0], trace.state[:, 1]) and np.array_equal(angle[:, 2], trace.measured[:, 1])
-    _, u = data["/input/voltage"]
-    assert np.array_equal(u[:, 0], trace.u_commanded) and np.all(u[:, 3] == plant.input_limit)
-    _, err = data["/estimation_error"]
-    assert np.allclose(err[:, 1], trace.estimate[:, 1] - trace.state[:, 1])
     # By name, as the one table of series names them (what fit_plant reads).
     named = read_named_series(path)
+    assert np.array_equal(named[("cart/position", "x true")][1], trace.state[:, 0])
+    assert np.array_equal(named[("cart/position", "x estimated")][1], trace.estimate[:, 0])
     assert np.array_equal(named[("cart/position", "x measured")][1], trace.measured[:, 0])
+    assert np.all(named[("cart/position", "track end +")][1] == plant.cart.travel / 2)  # a constant series
+    assert np.array_equal(named[("pendulum/angle", "θ true")][1], trace.state[:, 1])
+    assert np.array_equal(named[("pendulum/angle", "θ measured")][1], trace.measured[:, 1])
+    assert np.array_equal(named[("input/voltage", "u commanded")][1], trace.u_commanded)
+    assert np.all(named[("input/voltage", "+limit")][1] == plant.input_limit)
     assert np.array_equal(named[("input/voltage", "u applied")][1], trace.u_applied)
-    assert np.array_equal(named[("rates", "dθ/dt estimated")][1], trace.estimate[:, 3])
+    assert np.allclose(named[("estimation_error/theta", "θ error")][1], trace.estimate[:, 1] - trace.state[:, 1])
+    assert np.array_equal(named[("pendulum/rate", "dθ/dt estimated")][1], trace.estimate[:, 3])
     assert {entity for entity, _ in named} == {s.entity for s in recorded_series(plant, estimated=True)}
 
 
@@ -91,9 +92,8 @@ def test_thinning_keeps_every_nth_sample(plant, tmp_path):
     path = tmp_path / "thin.rrd"
     with Recorder(path, every=10) as recorder:
         trace = _observer_run(plant, recorder, duration=2.0)
-    data, _ = read_rrd(path)
-    t, pos = data["/cart/position"]
-    assert len(t) == 201 and np.array_equal(pos[:, 0], trace.state[::10, 0])
+    t, x = read_named_series(path)[("cart/position", "x true")]
+    assert len(t) == 201 and np.array_equal(x, trace.state[::10, 0])
 
 
 class FailsAt(Controller):
@@ -136,7 +136,7 @@ def test_early_stop_and_saturation_are_events(plant, tmp_path):
     assert trace.stop_reason and len(data["/cart/position"][0]) == len(trace)
     texts = [text for _, _, text in events]
     assert texts[0].startswith("saturation") and texts[-1].startswith("stop: ")
-    assert "/estimation_error" not in data  # full state: no estimate recorded
+    assert not any(entity.startswith("/estimation_error") for entity in data)  # full state: no estimate recorded
 
 
 def test_refuses_to_overwrite_without_force(tmp_path):
@@ -203,11 +203,54 @@ def test_swingup_recording_shows_modes_and_energy(tmp_path):
         result = run_scenario(scenario=scenario, recorders=lambda label: recorder)
     verify(path)
     data, events = read_rrd(path)
-    t, energy = data["/pendulum/energy"]
+    t, energy = read_named_series(path)[("pendulum/energy", "E true")]
     p = result.plant.pendulum
-    assert energy[0, 0] == pytest.approx(-2 * p.mass * result.plant.gravity * p.com_distance)
-    assert abs(energy[-1, 0]) < 0.01 and len(t) == len(result.trace)
+    assert energy[0] == pytest.approx(-2 * p.mass * result.plant.gravity * p.com_distance)
+    assert abs(energy[-1]) < 0.01 and len(t) == len(result.trace)
     assert [text for _, _, text in events if text.startswith("mode:")] == ["mode: swing -> balance"]
+    # The summary keeps every row of the verdict, the scenario's own checks too, and every plant value's unit.
+    summary = read_summary(path)
+    assert len(result.rows) > len(result.runs[0].rows)
+    for row in result.rows:
+        assert f"| {row.name.replace('|', chr(92) + '|')} |" in summary, row.name
+    assert "| pendulum.mass | 0.21 kg |" in summary and "| motor.resistance | 2.6 Ω |" in summary
+
+
+def test_layout_one_unit_per_panel_truth_drawn_last_every_entity_shown():
+    """Each entity is one quantity in one unit (a panel of its own), the truth is its last series (drawn
+    on top of the measurement), and every entity a motor plant with an estimator records has a panel."""
+    units = {}
+    for s in SERIES:
+        units.setdefault(s.entity, set()).add(s.unit)
+    assert all(len(u) == 1 for u in units.values()), units
+    for entity in units:
+        names = [s.name for s in SERIES if s.entity == entity]
+        if any(name.endswith(" true") for name in names):
+            assert names[-1].endswith(" true"), entity
+    panels = {entity for entity, _ in PANELS}
+    assert {s.entity for s in recorded_series(load_plant("quanser_ip01"), estimated=True)} == panels
+    assert "motor/current" not in {s.entity for s in recorded_series(load_plant("usp_lasi"), estimated=False)}
+
+
+@pytest.mark.parametrize("rig", [load_plant(n) for n in ("quanser_ip01", "usp_lasi", "ifam_lqr")]
+                         + [random_rig(seed) for seed in range(10)], ids=lambda p: p.name)
+def test_camera_frames_the_whole_track_and_the_pendulum_up_and_down(rig):
+    """Seen from the fixed eye, the end stops, the upright tip and the hanging tip all lie inside the
+    view with a margin (Rerun's 3D view: vertical field of 55°, measured on a screenshot; the layout's panel
+    about 1.3 times wider than tall),
+    and the floor grid is below the hanging pendulum."""
+    eye, target = (np.array(v) for v in camera_pose(rig))
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(forward, [0, 0, 1])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    half, reach = rig.cart.travel / 2 + 0.06, 2 * rig.pendulum.com_distance
+    for point in ([-half, 0, 0], [half, 0, 0], [0, 0, reach], [0, 0, -reach], [half, 0, reach], [-half, 0, -reach]):
+        d = np.array(point) - eye
+        depth = d @ forward
+        assert abs(d @ up) / depth < np.tan(np.radians(27.5)) * 0.95, point
+        assert abs(d @ right) / depth < 1.3 * np.tan(np.radians(27.5)) * 0.95, point
+    assert ground_height(rig) < -reach
 
 
 def test_ctrl_c_in_the_loop_keeps_a_valid_file_and_the_samples(plant, tmp_path):

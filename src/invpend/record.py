@@ -6,32 +6,43 @@ path, it sends the new samples as column chunks on the ``sim_time``
 timeline, in seconds (``send_record_batch``: ``send_columns`` for several
 entities in one call) — never one ``log`` call per sample.
 
-What a recording holds (entity paths; every series carries its name and unit):
+What a recording holds (entity paths; every series carries its name and unit,
+one quantity and one unit per entity):
 
-=====================  =========================================================
-``cart/position``      x true, estimated, measured, reference, and the track
-                       ends ±travel/2 as constant series [m]
-``pendulum/angle``     θ true, estimated, measured [rad]
-``rates``              dx/dt true, estimated [m/s]; dθ/dt true, estimated [rad/s]
-``input/voltage``      u commanded, applied, and the limits ±limit [V]
-``motor/current``      i [A] (motor plants)
-``pendulum/energy``    E = ½·Jp·θ̇² + m·g·l·(cos θ − 1), true and estimated [J]
-                       (0 upright at rest, −2·m·g·l hanging at rest)
-``estimation_error``   estimate − true: x [m], θ [rad], dx/dt [m/s], dθ/dt [rad/s]
-``events``             text log: mode switches, saturation, disturbances, stops, errors
-``rig/...``            3D scene at ``display_rate``: track and end stops, cart,
-                       pendulum, force arrow
-``run/summary``        markdown: what ran, the plant's parameters, the design,
-                       and (at the end) the verdict table
-=====================  =========================================================
+===============================  ===============================================
+``cart/position``                the track ends ±travel/2 as constant series,
+                                 x reference, measured, estimated, true [m]
+``pendulum/angle``               θ measured, estimated, true [rad]
+``input/voltage``                the limits ±limit, u commanded, applied [V]
+``motor/current``                i [A] (motor plants)
+``cart/velocity``                dx/dt estimated, true [m/s]
+``pendulum/rate``                dθ/dt estimated, true [rad/s]
+``pendulum/energy``              E = ½·Jp·θ̇² + m·g·l·(cos θ − 1), estimated and true [J]
+                                 (0 upright at rest, −2·m·g·l hanging at rest)
+``estimation_error/x``, ``/theta``, ``/x_rate``, ``/theta_rate``
+                                 estimate − true [m], [rad], [m/s], [rad/s]
+``events``                       text log: mode switches, saturation, disturbances, stops, errors
+``rig/...``                      3D scene at ``display_rate``: track and end stops, cart,
+                                 pendulum, force arrow
+``run/summary``                  markdown: what ran, the plant's parameters with their units,
+                                 the design, and (at the end) every row of the verdict
+===============================  ===============================================
 
-Signals that measure the same quantity share an entity (one row, several
+Signals that measure the same quantity share an entity (one panel, several
 series), so one plot shows the truth next to the estimate, the measurement
-and the limit. The estimate and its error are recorded only when the
-controller used an estimator (otherwise the estimate is the true state).
-The file's default blueprint puts the 3D view beside time-series panels
-for the pendulum angle, the cart position, the voltage and the estimation
-error.
+and the limit; the truth is sent last, so the viewer draws it on top. The
+estimate and its error are recorded only when the controller used an
+estimator (otherwise the estimate is the true state).
+
+The file's default layout (:data:`PANELS`): on the right, the pendulum angle,
+the cart position and the input, stacked on one time axis; on the left, the
+3D rig seen from a fixed eye that frames the whole track and the pendulum up
+and down, over a floor below the hanging pendulum (:func:`camera_pose`,
+:func:`ground_height`), and below it tabs for the event log, the summary and
+one panel per remaining quantity (motor current, estimation errors, rates,
+energy). Legends sit in the top-right corner, away from the transient; each
+y axis is fitted to its data when the file is closed; a run that stopped
+early opens on its event log.
 
 What it costs is Rerun's, mostly per call: each chunk of the run goes out as
 one record batch for all the scalar entities and one for the 3D scene, and the
@@ -55,7 +66,7 @@ import rerun.blueprint as rrb
 
 from invpend.errors import Interrupted, InvpendError
 from invpend.model import pendulum_energy
-from invpend.params import Plant
+from invpend.params import Plant, field_spec
 
 __all__ = ["Recorder", "SERIES", "Series", "TIMELINE", "read_labels", "read_named_series", "read_series", "read_summary",
            "recorded_series"]
@@ -145,33 +156,46 @@ def _energy(r: _Rows, source: str) -> np.ndarray:
 
 
 SERIES: tuple[Series, ...] = (
-    Series("cart/position", "x true", "m", _TRUE, lambda r: r.state(0)),
-    Series("cart/position", "x estimated", "m", _EST, lambda r: r.estimate(0), "estimate"),
-    Series("cart/position", "x measured", "m", _MEAS, lambda r: r.trace.measured[r.rows, 0]),
-    Series("cart/position", "x reference", "m", _REF, lambda r: r.trace.reference[r.rows]),
     Series("cart/position", "track end −", "m", _LIMIT, lambda r: -r.half),
     Series("cart/position", "track end +", "m", _LIMIT, lambda r: r.half),
-    Series("pendulum/angle", "θ true", "rad", _TRUE, lambda r: r.state(1)),
-    Series("pendulum/angle", "θ estimated", "rad", _EST, lambda r: r.estimate(1), "estimate"),
+    Series("cart/position", "x reference", "m", _REF, lambda r: r.trace.reference[r.rows]),
+    Series("cart/position", "x measured", "m", _MEAS, lambda r: r.trace.measured[r.rows, 0]),
+    Series("cart/position", "x estimated", "m", _EST, lambda r: r.estimate(0), "estimate"),
+    Series("cart/position", "x true", "m", _TRUE, lambda r: r.state(0)),
     Series("pendulum/angle", "θ measured", "rad", _MEAS, lambda r: r.trace.measured[r.rows, 1]),
-    Series("rates", "dx/dt true", "m/s", _TRUE, lambda r: r.state(2)),
-    Series("rates", "dx/dt estimated", "m/s", _EST, lambda r: r.estimate(2), "estimate"),
-    Series("rates", "dθ/dt true", "rad/s", _MEAS, lambda r: r.state(3)),
-    Series("rates", "dθ/dt estimated", "rad/s", _REF, lambda r: r.estimate(3), "estimate"),
-    Series("input/voltage", "u commanded", "u", _EST, lambda r: r.trace.u_commanded[r.rows]),
-    Series("input/voltage", "u applied", "u", _TRUE, lambda r: r.trace.u_applied[r.rows]),
+    Series("pendulum/angle", "θ estimated", "rad", _EST, lambda r: r.estimate(1), "estimate"),
+    Series("pendulum/angle", "θ true", "rad", _TRUE, lambda r: r.state(1)),
     Series("input/voltage", "−limit", "u", _LIMIT, lambda r: -r.limit),
     Series("input/voltage", "+limit", "u", _LIMIT, lambda r: r.limit),
+    Series("input/voltage", "u commanded", "u", _EST, lambda r: r.trace.u_commanded[r.rows]),
+    Series("input/voltage", "u applied", "u", _TRUE, lambda r: r.trace.u_applied[r.rows]),
     Series("motor/current", "i", "A", _TRUE, lambda r: r.trace.current[r.rows], "motor"),
-    Series("pendulum/energy", "E true", "J", _TRUE, lambda r: _energy(r, "true")),
+    Series("cart/velocity", "dx/dt estimated", "m/s", _EST, lambda r: r.estimate(2), "estimate"),
+    Series("cart/velocity", "dx/dt true", "m/s", _TRUE, lambda r: r.state(2)),
+    Series("pendulum/rate", "dθ/dt estimated", "rad/s", _EST, lambda r: r.estimate(3), "estimate"),
+    Series("pendulum/rate", "dθ/dt true", "rad/s", _TRUE, lambda r: r.state(3)),
     Series("pendulum/energy", "E estimated", "J", _EST, lambda r: _energy(r, "estimated"), "estimate"),
-    Series("estimation_error", "x error", "m", _TRUE, lambda r: r.estimate(0) - r.state(0), "estimate"),
-    Series("estimation_error", "θ error", "rad", _EST, lambda r: r.estimate(1) - r.state(1), "estimate"),
-    Series("estimation_error", "dx/dt error", "m/s", _MEAS, lambda r: r.estimate(2) - r.state(2), "estimate"),
-    Series("estimation_error", "dθ/dt error", "rad/s", _REF, lambda r: r.estimate(3) - r.state(3), "estimate"),
+    Series("pendulum/energy", "E true", "J", _TRUE, lambda r: _energy(r, "true")),
+    Series("estimation_error/x", "x error", "m", _EST, lambda r: r.estimate(0) - r.state(0), "estimate"),
+    Series("estimation_error/theta", "θ error", "rad", _EST, lambda r: r.estimate(1) - r.state(1), "estimate"),
+    Series("estimation_error/x_rate", "dx/dt error", "m/s", _EST, lambda r: r.estimate(2) - r.state(2),
+           "estimate"),
+    Series("estimation_error/theta_rate", "dθ/dt error", "rad/s", _EST, lambda r: r.estimate(3) - r.state(3),
+           "estimate"),
 )
 """Every scalar series a recording holds, in the order sent: the one table the recorder
-writes and readers (:func:`read_named_series`, :mod:`invpend.fit_plant`) read by name."""
+writes and readers (:func:`read_named_series`, :mod:`invpend.fit_plant`) read by name.
+Each entity holds one quantity in one unit (one panel); within it the truth comes last,
+so the viewer draws it above the estimate and the measurement."""
+
+PANELS: tuple[tuple[str, str], ...] = (
+    ("pendulum/angle", "pendulum angle"), ("cart/position", "cart position"), ("input/voltage", "input"),
+    ("motor/current", "motor current"), ("estimation_error/theta", "θ estimation error"),
+    ("estimation_error/x", "x estimation error"), ("estimation_error/theta_rate", "dθ/dt estimation error"),
+    ("estimation_error/x_rate", "dx/dt estimation error"), ("pendulum/rate", "pendulum rate"),
+    ("cart/velocity", "cart velocity"), ("pendulum/energy", "pendulum energy"),
+)
+"""The time-series panels of the layout, in order: the first three stacked, the rest as tabs below them."""
 
 
 def recorded_series(plant: Plant, estimated: bool) -> list[Series]:
@@ -181,23 +205,52 @@ def recorded_series(plant: Plant, estimated: bool) -> list[Series]:
     return [replace(s, unit=unit) if s.unit == "u" else s for s in chosen]
 
 
-def _blueprint(estimated: bool) -> rrb.Blueprint:
-    def series(name, entity):
-        return rrb.TimeSeriesView(origin="/", contents=[entity], name=name)
+def _padded(low: float, high: float) -> tuple[float, float]:
+    """A y range that shows [low, high] with a margin (and a small one around a constant)."""
+    pad = 0.08 * (high - low) or 0.05 * max(abs(low), 1e-3)
+    return low - pad, high + pad
 
-    panels = rrb.Vertical(
-        series("pendulum angle", "pendulum/angle"),
-        series("cart position", "cart/position"),
-        series("voltage", "input/voltage"),
-        series("estimation error", "estimation_error") if estimated else series("rates", "rates"),
-        series("pendulum energy", "pendulum/energy"),
-    )
-    left = rrb.Vertical(
-        rrb.Spatial3DView(origin="rig", name="rig"),
-        rrb.Tabs(rrb.TextLogView(origin="events", name="events"), rrb.TextDocumentView(origin="run", name="summary")),
-        row_shares=[3, 2],
-    )
-    return rrb.Blueprint(rrb.Horizontal(left, panels, column_shares=[2, 3]), collapse_panels=True)
+
+def camera_pose(plant: Plant) -> tuple[list[float], list[float]]:
+    """The 3D view's fixed eye and the point it looks at [m]: in front of the rig, framing the
+    whole track with its end stops and the pendulum both upright and hanging."""
+    half, reach = plant.cart.travel / 2 + 0.07, 2 * plant.pendulum.com_distance
+    distance = max(1.8 * half, 2.3 * reach)  # the track across the view's width, ±reach within its height
+    return [0.1 * distance, -distance, 0.15 * distance], [0.0, 0.0, 0.0]
+
+
+def ground_height(plant: Plant) -> float:
+    """Where the 3D view's floor grid lies: below the hanging pendulum's lowest point [m]."""
+    return -2 * plant.pendulum.com_distance - 0.05
+
+
+def _blueprint(plant: Plant, estimated: bool, ranges: dict[str, tuple[float, float]] | None = None,
+               stopped: bool = False) -> rrb.Blueprint:
+    """The file's default layout.
+
+    With ``ranges`` (entity -> data min, max), each panel's y axis fits its data;
+    with ``stopped`` (the run ended early), the event log is the tab shown.
+    """
+    entities = {s.entity for s in recorded_series(plant, estimated)}
+
+    def series(entity, name):
+        span = (ranges or {}).get(entity)
+        axis = rrb.ScalarAxis(range=_padded(*span)) if span else None
+        return rrb.TimeSeriesView(origin="/", contents=[entity], name=name, axis_y=axis,
+                                  plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightTop))
+
+    views = [series(entity, name) for entity, name in PANELS if entity in entities]
+    eye, target = camera_pose(plant)
+    rig = rrb.Spatial3DView(origin="rig", name="rig", eye_controls=rrb.EyeControls3D(
+        kind=rrb.Eye3DKind.Orbital, position=eye, look_target=target, eye_up=[0, 0, 1]), line_grid=rrb.LineGrid3D(
+        plane=rr.components.Plane3D([0, 0, 1], ground_height(plant)), spacing=0.1))
+    events = rrb.TextLogView(origin="events", name="events", columns=rrb.archetypes.TextLogColumns(
+        text_log_columns=[rrb.encodings.TextLogColumn(kind, visible=kind != "EntityPath")
+                          for kind in ("LogLevel", "Body", "EntityPath")]))
+    summary = rrb.TextDocumentView(origin="run", name="summary")
+    more = rrb.Tabs(events, summary, *views[3:], active_tab=0 if stopped else 2)
+    left = rrb.Vertical(rig, more, row_shares=[1, 1])
+    return rrb.Blueprint(rrb.Horizontal(left, rrb.Vertical(*views[:3]), column_shares=[2, 3]), collapse_panels=True)
 
 
 def _send_batch(rec: rr.RecordingStream, entities: dict[str, list], times: np.ndarray | None = None) -> None:
@@ -231,7 +284,9 @@ def _plant_table(plant: Plant) -> list[str]:
     for section in ("cart", "pendulum", "motor", "force"):
         part = getattr(plant, section)
         if part is not None:
-            lines += [f"| {section}.{key} | {value:g} |" for key, value in vars(part).items()]
+            for key, value in vars(part).items():
+                unit = field_spec(f"{section}.{key}").unit
+                lines.append(f"| {section}.{key} | {value:g} {unit} |" if unit else f"| {section}.{key} | {value:g} |")
     return lines
 
 
@@ -286,6 +341,7 @@ class Recorder:
         self._events_sent = 0
         self._t_end = 0.0  # time of the last sample sent [s]
         self._interrupted = False  # an "interrupted" event has been sent
+        self._stopped = False  # a stop, error or "interrupted" event has been sent
         self.created = False  # by begin: the file exists and is this recording
 
     @property
@@ -318,6 +374,7 @@ class Recorder:
                 doc = [self._about, "", "## plant", "", f"{self._plant.name}", "", *_plant_table(self._plant), "",
                        self._verdict]
                 rec.log("run/summary", rr.TextDocument("\n".join(doc), media_type=rr.MediaType.MARKDOWN), static=True)
+                rec.send_blueprint(_blueprint(self._plant, self._estimated, self._ranges, self._stopped))
                 if held.caught:
                     self._mark_interrupted()
             finally:
@@ -349,7 +406,8 @@ class Recorder:
         self._plant = plant
         self._half, self._limit = plant.cart.travel / 2, input_limit
         self._about, self._verdict = about, ""
-        self._series = recorded_series(plant, estimated)
+        self._series, self._estimated = recorded_series(plant, estimated), estimated
+        self._ranges: dict[str, tuple[float, float]] = {}  # entity -> (min, max) of what was sent
         entities = dict.fromkeys(s.entity for s in self._series)
         styles = {e: rr.SeriesLines(names=[s.label for s in self._series if s.entity == e],
                                     colors=[s.colour for s in self._series if s.entity == e]) for e in entities}
@@ -361,7 +419,7 @@ class Recorder:
                 raise InvpendError(f"{self.path}: cannot be written ({exc})") from None
             self._rec, self.created = rec, True
             rec.send_recording_name(title)
-            rec.send_blueprint(_blueprint(estimated))  # cheaper than save(default_blueprint=...) in rerun 0.41
+            rec.send_blueprint(_blueprint(plant, estimated))  # cheaper than save(default_blueprint=...) in rerun 0.41
             _send_batch(rec, {**styles, **_rig(plant)})
         held.release()
 
@@ -401,6 +459,12 @@ class Recorder:
         for one in self._series:
             columns.setdefault(one.entity, []).append(one.value(view))
         series = {entity: scalars(*values) for entity, values in columns.items()}
+        for entity, values in columns.items():
+            finite = np.concatenate(values)
+            finite = finite[np.isfinite(finite)]
+            if finite.size:
+                low, high = self._ranges.get(entity, (np.inf, -np.inf))
+                self._ranges[entity] = (min(low, float(finite.min())), max(high, float(finite.max())))
         _send_batch(self._rec, series, trace.t[rows])
         self._send_scene(trace, rows)
 
@@ -432,6 +496,7 @@ class Recorder:
         if not events:
             return
         self._interrupted |= any(kind == "interrupted" for _, kind, _ in events)
+        self._stopped |= any(kind in ("stop", "error", "interrupted") for _, kind, _ in events)
         times, kinds, texts = zip(*events)
         _send_batch(self._rec, {"events": rr.TextLog.columns(text=[f"{k}: {t}" for k, t in zip(kinds, texts)],
                                                              level=[_LEVEL.get(k, "INFO") for k in kinds])},

@@ -93,16 +93,22 @@ def about_markdown(sc: Scenario, plant: Plant, limit: float, design: list[str], 
     return "\n".join(lines)
 
 
+def rows_markdown(rows: list[Row]) -> list[str]:
+    """Verdict rows as the lines of a markdown table."""
+    lines = ["| metric | value | limit | result |", "|---|---|---|---|"]
+    for row in rows:
+        verdict = "info" if row.limit is None else ("pass" if row.passed else "FAIL")
+        cells = (row.name, format_value(row), format_limit(row), verdict)
+        lines.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")  # |θ| is not a column
+    return lines
+
+
 def verdict_markdown(rows: list[Row], trace: Trace) -> str:
     """A run's rows as a markdown table, for its recording's summary."""
     lines = []
     if trace.stop_reason:
         lines += [f"**stopped early** at t = {trace.t[-1]:.3f} s: {trace.stop_reason}", ""]
-    lines += ["## metrics", "", "| metric | value | limit | result |", "|---|---|---|---|"]
-    for row in rows:
-        verdict = "info" if row.limit is None else ("pass" if row.passed else "FAIL")
-        lines.append(f"| {row.name} | {format_value(row)} | {format_limit(row)} | {verdict} |")
-    return "\n".join(lines)
+    return "\n".join(lines + ["## metrics", ""] + rows_markdown(rows))
 
 
 def print_result(result: ScenarioResult, out=None) -> None:

@@ -15,7 +15,7 @@ import numpy as np
 from invpend.errors import InvpendError
 from invpend.metrics import Row, figures
 from invpend.params import Plant, load_plant
-from invpend.reports import about_markdown, verdict_markdown
+from invpend.reports import about_markdown, rows_markdown, verdict_markdown
 from invpend.scenario import Scenario, Variant
 from invpend.sim import RunInterrupted, run as run_loop
 from invpend.trace import Trace
@@ -188,9 +188,10 @@ def run_scenario(*, scenario: Scenario, plant: Plant | None = None,
             opened.append((recorder, runs[-1]))
     rows = [row for r in runs for row in r.rows]
     try:
-        rows += scenario.checks(plant, runs) if scenario.checks is not None else []
+        checked = scenario.checks(plant, runs) if scenario.checks is not None else []
     except RunInterrupted:  # in a check's own runs (a swing-up campaign): their time is not the scenario's
         raise KeyboardInterrupt from None
+    rows += checked
     expected = set(scenario.expect_fail)
     unknown = expected - {r.name for r in rows}
     if unknown:
@@ -200,5 +201,7 @@ def run_scenario(*, scenario: Scenario, plant: Plant | None = None,
     report = scenario.report(plant, runs) if scenario.report else []
     for recorder, r in opened:  # now that the whole scenario is judged
         tail = [f"## scenario verdict: {'PASS' if passed else 'FAIL'}", ""] + [f"- {s}" for s in findings]
+        if checked:
+            tail += ["", "## scenario checks", "", *rows_markdown(checked)]
         recorder.summary(verdict_markdown(r.rows, r.trace) + "\n\n" + "\n".join(tail))
     return ScenarioResult(scenario, plant, runs, rows, passed, findings, report)
