@@ -54,8 +54,9 @@ def test_validate_json_has_the_documented_keys(capsys):
 def test_validate_all_covers_every_shipped_plant(capsys):
     assert main(["validate", "--all", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert {d["plant_file"].rsplit("/", 1)[-1] for d in data} >= {"quanser_ip01.toml", "ifam_lqr.toml", "usp_lasi.toml"}
-    assert all(d["agree"] and d["controllable"] and d["ok"] for d in data)
+    assert data["command"] == "validate" and data["verdict"] == "pass"
+    assert {d["plant_file"].rsplit("/", 1)[-1] for d in data["plants"]} >= {"quanser_ip01.toml", "ifam_lqr.toml", "usp_lasi.toml"}
+    assert all(d["agree"] and d["controllable"] and d["ok"] for d in data["plants"])
 
 
 def test_disagreement_exits_1_and_says_which_verdict_failed(capsys):

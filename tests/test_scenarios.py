@@ -39,6 +39,28 @@ def test_every_scenario_passes_its_verdict(results):
     assert not failed
 
 
+def test_plot_draws_one_figure_per_variant_of_every_scenario_with_units_and_the_verdict(results):
+    """What `run NAME --plot` saves, read back from the figure objects: one per variant, units on every
+    axis, the verdict in the title; the linear prediction drawn for the linear state feedbacks."""
+    import matplotlib.pyplot as plt
+
+    from invpend.scope import run_figures
+
+    for name, result in results.items():
+        figures = run_figures(result)
+        assert list(figures) == [r.label for r in result.runs], name
+        for label, fig in figures.items():
+            axes = fig.axes
+            assert len(axes) == 3 and all(ax.get_ylabel().endswith("]") for ax in axes), (name, label)
+            assert axes[-1].get_xlabel() == "time t [s]"
+            heading = fig._suptitle.get_text().splitlines()[0]  # a second line says why a run stopped early
+            assert heading.endswith("PASS" if result.passed else "FAIL"), (name, label)
+            plt.close(fig)
+    lines = {line.get_label() for line in run_figures(results["tracking_integral"])["integral"].axes[0].get_lines()}
+    assert any("linear" in line for line in lines), lines
+    plt.close("all")
+
+
 def test_open_loop_directions_and_model_agreement(results):
     step = results["open_loop_step"]
     x, th = step.trace.state[-1, 0], step.trace.state[-1, 1]

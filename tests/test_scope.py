@@ -113,27 +113,105 @@ def test_plot_of_a_recording_draws_what_run_plot_draws(tmp_path, capsys):
     assert "not a readable Rerun recording" in capsys.readouterr().err
 
 
-def test_json_of_every_command_parses_and_carries_numbers(tmp_path, capsys):
-    """--json [PATH] on validate, identify motor, run and sweep: to stdout with no PATH or '-', to a file (its
-    path printed) with one; gains and poles as numbers."""
+def _document(capsys, command):
+    """The --json document on standard output, checked for the shape every command shares."""
     import json
 
+    data = json.loads(capsys.readouterr().out)
+    assert data["command"] == command and data["version"] == version("invpend")
+    assert data["verdict"] in ("pass", "fail", None) and isinstance(data["files"], list)
+    return data
+
+
+def test_json_of_every_command_parses_has_one_shape_and_carries_numbers(tmp_path, capsys):
+    """--json [PATH] on every command: to stdout with no PATH or '-', to a file (its path printed) with one;
+    one top-level shape (command, version, verdict, files); gains, poles and metrics as numbers."""
+    import json
 
     assert main(["validate", "quanser_ip01", "--json", str(tmp_path / "v.json")]) == 0
     assert f"wrote {tmp_path / 'v.json'}" in capsys.readouterr().out
     report = json.loads((tmp_path / "v.json").read_text())
+    assert report["command"] == "validate" and report["verdict"] == "pass"
     assert isinstance(report["max_rel_error"], float) and isinstance(report["A_analytic"][2][1], float)
     assert main(["identify", "motor", "examples/seed001_quadro1.csv", "--json"]) == 0
-    motor = json.loads(capsys.readouterr().out)
+    motor = _document(capsys, "identify motor")
     assert isinstance(motor["back_emf_constant"]["value"], float) and motor["toml"].startswith("[motor]")
-    assert main(["run", "tracking_integral", "--duration", "1", "--json"]) == 0
-    run = json.loads(capsys.readouterr().out)
+    assert motor["verdict"] == "pass"
+    out = tmp_path / "fitted.toml"
+    assert main(["identify", "plant", "examples/rig_trajectory.csv", "--plant", "quanser_ip01", "--fit",
+                 "cart.viscous_friction=1.0", "--out", str(out), "--json", "-"]) == 0
+    fit = _document(capsys, "identify plant")
+    assert fit["files"] == [str(out)] and isinstance(fit["fields"]["cart.viscous_friction"]["value"], float)
+    rrd = tmp_path / "ti.rrd"
+    assert main(["run", "tracking_integral", "--duration", "1", "--rrd", str(rrd), "--json"]) == 0
+    run = _document(capsys, "run")
+    assert run["verdict"] == "pass" and run["files"] == [str(tmp_path / "ti-integral.rrd"),
+                                                         str(tmp_path / "ti-no-integral.rrd")]
     gains = run["runs"][0]["controller"]
     assert len(gains["K"]) == 4 and all(isinstance(k, float) for k in gains["K"]) and len(gains["ki"]) == 1
     assert all(len(z) == 2 and isinstance(z[0], float) for z in gains["poles"])
     assert all(isinstance(m["value"], (float, int, str)) and "unit" in m for m in run["metrics"])
+    assert main(["plot", run["files"][0], "--out", str(tmp_path / "ti.png"), "--json"]) == 0
+    assert _document(capsys, "plot")["files"] == [str(tmp_path / "ti.png")]
     assert main(["sweep", "pole_placement", "--grid", "pendulum.mass=0.04..0.3:3", "--duration", "3",
                  "--out", str(tmp_path / "sw"), "--json", "-"]) == 1
-    sweep = json.loads(capsys.readouterr().out)
+    sweep = _document(capsys, "sweep")
+    assert sweep["verdict"] == "fail" and str(tmp_path / "sw" / "results.csv") in sweep["files"]
     assert sweep["samples"] == 3 and isinstance(sweep["rate"], float)
     assert sweep["influence"][0]["field"] == "pendulum.mass" and sweep["influence"][0]["pass_rates"][0] == 0.0
+    assert main(["list", "--json"]) == 0
+    assert "pole_placement" in {sc["name"] for sc in _document(capsys, "list")["scenarios"]}
+    assert main(["plants", "--json"]) == 0
+    assert "quanser_ip01" in {p["name"] for p in _document(capsys, "plants")["plants"]}
+    assert main(["show", "quanser_ip01", "--json"]) == 0
+    show = _document(capsys, "show")
+    assert show["fields"]["pendulum.mass"] == {"value": 0.21, "unit": "kg", "low": 1e-4, "high": 1e4}
+    assert all(len(z) == 2 and isinstance(z[0], float) for z in show["open_loop_poles_upright"])
+
+
+def test_quiet_prints_only_the_verdict_and_the_files_verbose_says_which_loop_ran(tmp_path, capsys):
+    assert main(["-q", "run", "pole_placement", "--rrd", str(tmp_path / "pp.rrd")]) == 0
+    assert capsys.readouterr().out.splitlines() == ["verdict: PASS", f"wrote {tmp_path / 'pp.rrd'}"]
+    assert main(["run", "pole_placement", "--duration", "1", "-q"]) == 1  # after the sub-command too
+    assert capsys.readouterr().out.splitlines() == ["verdict: FAIL"]
+    assert main(["validate", "quanser_ip01", "-q"]) == 0
+    assert capsys.readouterr().out.startswith("verdict: analytic model and MuJoCo agree")
+    assert main(["-v", "run", "pole_placement", "--duration", "1"]) == 1
+    captured = capsys.readouterr()
+    assert "verdict: FAIL" in captured.out
+    assert "invpend: 1 s simulated in" in captured.err and " loop" in captured.err
+    with pytest.raises(SystemExit) as refused:  # one or the other
+        main(["-q", "-v", "list"])
+    assert refused.value.code == 2
+
+
+def test_every_command_and_option_has_help_and_every_command_its_exit_codes():
+    import argparse
+
+    from invpend.cli import _parser
+
+    def commands(parser, prefix=""):
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for name, sub in action.choices.items():
+                    yield from commands(sub, f"{prefix}{name} ")
+        yield prefix.strip() or "invpend", parser
+
+    for name, parser in commands(_parser()):
+        parser.format_help()  # adds a sub-command's lazily built options
+        has_kinds = any(isinstance(a, argparse._SubParsersAction) for a in parser._actions)
+        assert has_kinds or "Exit codes" in (parser.epilog or ""), name
+        for action in parser._actions:
+            if action.option_strings:
+                assert action.help, f"{name} {action.option_strings[0]}"
+
+
+def test_sweep_takes_set_as_run_does(tmp_path):
+    """--set changes the nominal plant the sweep designs on and perturbs: a relative range is around it."""
+    import csv
+
+    assert main(["sweep", "pole_placement", "--set", "pendulum.mass=0.25", "--vary", "pendulum.mass=0.9x..1.1x",
+                 "--samples", "4", "--duration", "3", "--out", str(tmp_path / "sw"), "-q"]) in (0, 1)
+    with open(tmp_path / "sw" / "results.csv") as f:
+        masses = [float(row["pendulum.mass"]) for row in csv.DictReader(f)]
+    assert len(masses) == 4 and all(0.225 <= m <= 0.275 for m in masses)

@@ -75,8 +75,24 @@ def output_path(text: str) -> str:
     return text
 
 
+class HelpFormatter(argparse.HelpFormatter):
+    """Help that states each option's default (when it has one and its text does not say it already)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if (action.option_strings and "default" not in text and action.default not in (None, False, [])
+                and action.default is not argparse.SUPPRESS and action.nargs != 0):
+            text += " (default: %(default)s)"
+        return text
+
+
 class Parser(argparse.ArgumentParser):
-    """An ``ArgumentParser`` whose errors are one line on stderr, exit 2 (sub-parsers inherit it)."""
+    """An ``ArgumentParser`` whose errors are one line on stderr, exit 2 (sub-parsers inherit it), and whose
+    help states the defaults (:class:`HelpFormatter`)."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # noqa: D401 - argparse's hook
         hint = f" (see {self.prog} --help)" if "the following arguments are required" in message else ""

@@ -326,7 +326,7 @@ def _wait(future) -> None:
         raise KeyboardInterrupt
 
 
-def batched_sweep(scenario: str, plant_ref: str, duration: float | None, threads: int | None = None) \
+def batched_sweep(scenario: str, plant_ref: str | Plant, duration: float | None, threads: int | None = None) \
         -> BatchedSweep | str:
     """The batched runner of the named scenario's samples (its first variant), or why they cannot run batched.
 

@@ -47,11 +47,19 @@ def _json_option(parser, *, force: bool = False) -> None:
         parser.add_argument("--force", action="store_true", help="overwrite an existing --json file")
 
 
-def _write_json(target: str, data) -> None:
-    """The JSON to standard output ('-') or to the file (then its path is printed)."""
+def _write_json(target: str, command: str, data: dict, *, verdict: str | None = None, files=()) -> None:
+    """The command's JSON to standard output ('-') or to the file (then its path is printed).
+
+    Every command's JSON has one top-level shape: an object with ``command``, ``version`` (invpend's),
+    ``verdict`` ("pass", "fail" or null when the command judges nothing) and ``files`` (the paths it
+    wrote, besides the JSON itself), then the command's own fields.
+    """
     from pathlib import Path
 
-    text = json.dumps(data, indent=2)
+    import invpend
+
+    text = json.dumps({"command": command, "version": invpend.__version__, "verdict": verdict,
+                       "files": [str(f) for f in files], **data}, indent=2)
     if target == "-":
         print(text)
         return
@@ -60,6 +68,60 @@ def _write_json(target: str, data) -> None:
     except OSError as exc:  # checked before the work; the disk may still be full
         raise InvpendError(f"--json {target}: cannot be written ({exc.strerror or exc})") from None
     print(f"wrote {target}")
+
+
+def add_verbosity(parser: argparse.ArgumentParser, *, top: bool = False) -> None:
+    """``-q``/``-v``, before or after the sub-command (``invpend -q run …`` or ``invpend run … -q``)."""
+    group = parser.add_mutually_exclusive_group()
+    default = False if top else argparse.SUPPRESS  # a sub-command's own flag does not reset the top level's
+    group.add_argument("-q", "--quiet", action="store_true", default=default,
+                       help="print only the verdict and the files written (no tables, no progress bar)")
+    group.add_argument("-v", "--verbose", action="store_true", default=default,
+                       help="also say, on standard error, how each run went: which loop ran it (compiled or "
+                            "Python, and why) and its wall time")
+
+
+class _OnlyResults:
+    """Standard output under ``-q``: only the lines that carry a result ("verdict: …", "wrote …")."""
+
+    KEPT = ("verdict:", "wrote ")
+
+    def __init__(self, out):
+        self.out, self._partial = out, ""
+
+    def write(self, text: str) -> int:
+        self._partial += text
+        *lines, self._partial = self._partial.split("\n")
+        for line in lines:
+            if line.startswith(self.KEPT):
+                self.out.write(line + "\n")
+        return len(text)
+
+    def flush(self) -> None:
+        self.out.flush()
+
+
+def _with_verbosity(args, command):
+    """Run ``command()`` under the output level asked for: ``-q`` filters standard output (not a
+    ``--json -`` document), ``-v`` shows invpend's log (logger "invpend", level INFO) on standard error."""
+    import contextlib
+    import logging
+
+    log = logging.getLogger("invpend")
+    with contextlib.ExitStack() as stack:
+        if getattr(args, "verbose", False):
+            handler = logging.StreamHandler(sys.stderr)
+            handler.setFormatter(logging.Formatter("invpend: %(message)s"))
+            log.addHandler(handler)
+            log.setLevel(logging.INFO)
+            stack.callback(log.removeHandler, handler)
+        if getattr(args, "quiet", False) and getattr(args, "json", None) != "-":
+            stack.enter_context(contextlib.redirect_stdout(_OnlyResults(sys.stdout)))
+        return command()
+
+
+def _verdict(ok: bool) -> str:
+    return "pass" if ok else "fail"
 
 
 def _check_json(args) -> None:
@@ -97,7 +159,7 @@ def _cmd_validate(args) -> int:
         if args.json != "-":
             print_comparison(comparison)
         if args.json:
-            _write_json(args.json, comparison.to_json())
+            _write_json(args.json, "validate", comparison.to_json(), verdict=_verdict(comparison.agree))
         return 0 if comparison.agree else 1
     if args.all == bool(args.plant):
         raise InvpendError("validate: give one PLANT or --all")
@@ -122,10 +184,11 @@ def _cmd_validate(args) -> int:
             if i:
                 print("\n" + "-" * 72 + "\n")
             print_validation(report)
+    ok = all(r.ok for r in reports)
     if args.json:
-        data = [r.to_json() for r in reports]
-        _write_json(args.json, data if args.all else data[0])
-    return 0 if all(r.ok for r in reports) else 1
+        data = {"plants": [r.to_json() for r in reports]} if args.all else reports[0].to_json()
+        _write_json(args.json, "validate", data, verdict=_verdict(ok))
+    return 0 if ok else 1
 
 
 def _cmd_identify_motor(args) -> int:
@@ -138,13 +201,13 @@ def _cmd_identify_motor(args) -> int:
         def est(e):
             return {"value": e.value, "stderr": e.stderr, "ci95": [e.low, e.high], "unit": e.unit}
 
-        _write_json(args.json, {
+        _write_json(args.json, "identify motor", {
             "rows": fit.rows, "resistance": est(fit.resistance), "back_emf_constant": est(fit.back_emf_constant),
             "coulomb_friction": est(fit.coulomb), "viscous_friction": est(fit.viscous), "rotor_inertia": fit.inertia,
             "inductance": fit.inductance, "condition": fit.condition, "correlation": fit.correlation,
             "residual_rms": fit.residual_rms, "physical": fit.physical, "warnings": fit.warnings,
             "toml": fit.toml(gear_ratio=args.gear_ratio, pinion_radius=args.pinion_radius,
-                             voltage_limit=args.voltage_limit)})
+                             voltage_limit=args.voltage_limit)}, verdict=_verdict(fit.physical))
         if args.json == "-":
             return 0 if fit.physical else 1
     print(f"{args.data}: {fit.rows} rows; V = R·i + Ke·ω, residual RMS {fit.residual_rms:.3g} V, "
@@ -216,12 +279,13 @@ def _cmd_identify_plant(args) -> int:
     if write:
         write_fitted_plant(fit, Path(plant.path), out, args.recording)
     if args.json:
-        _write_json(args.json, {
+        _write_json(args.json, "identify plant", {
             "fields": {f: {"start": s0, "value": v, "ci95": [lo, hi]} for f, s0, v, lo, hi in
                        zip(fit.fields, fit.start, fit.value, fit.low, fit.high)},
             "residual_before": fit.residual_before, "residual_after": fit.residual_after, "rms_x": fit.rms_x,
             "rms_theta": fit.rms_theta, "converged": fit.converged, "problems": list(fit.problems),
-            "intervals": INTERVALS, "written": str(out) if write else None})
+            "intervals": INTERVALS, "written": str(out) if write else None},
+            verdict=_verdict(fit.converged), files=[out] if write else [])
         if args.json == "-":
             return 0 if write else 1
     print(f"{args.recording}: {len(recording.t)} samples over {recording.t[-1]:g} s; fitting {', '.join(fields)} "
@@ -243,7 +307,7 @@ def _cmd_identify_plant(args) -> int:
     return 0
 
 
-def sweep_json(name: str, nominal: Plant, s: dict, files: list[str]) -> dict:
+def sweep_json(name: str, nominal: Plant, s: dict) -> dict:
     """A sweep's summary as JSON: numbers as numbers (not finite: as text, as a run's metrics are)."""
     from invpend.metrics import json_number
 
@@ -255,8 +319,7 @@ def sweep_json(name: str, nominal: Plant, s: dict, files: list[str]) -> dict:
                           for f, spread, rates in s["influence"]],
             "spread": {k: {"min": a, "median": b, "max": c} for k, (a, b, c) in s["spread"].items()},
             "worst": None if worst is None else {k: (json_number(v) if isinstance(v, float) else v)
-                                                 for k, v in worst.items()},
-            "files": files}
+                                                 for k, v in worst.items()}}
 
 
 def _cmd_sweep(args) -> int:
@@ -300,7 +363,10 @@ def _cmd_sweep(args) -> int:
     scenario = load_scenario(args.scenario)
     plant_ref = args.plant or scenario.plant
     nominal = load_plant(plant_ref)
-    plant_ref = str(nominal.path) if nominal.path else plant_ref
+    if args.set:  # the changed plant itself goes to the workers: its file no longer says what it is
+        plant_ref = nominal = nominal.with_values(_parse_set(args.set))
+    elif nominal.path:
+        plant_ref = str(nominal.path)
     refuse_repeated_fields(args.vary, args.grid)
     if bool(args.vary) == bool(args.grid):
         raise InvpendError("sweep: give --vary FIELD=SPEC ... (random samples) or --grid FIELD=a..b:n (a grid)")
@@ -328,7 +394,7 @@ def _cmd_sweep(args) -> int:
     rows, interrupted, failure = [], False, None
     try:
         make_out_folder(out)
-        with tqdm(total=len(samples), desc=desc, unit="sample") as bar:
+        with tqdm(total=len(samples), desc=desc, unit="sample", disable=args.quiet) as bar:
             if isinstance(batched, str):
                 rows, interrupted = run_sweep(args.scenario, plant_ref, samples, executor, duration=args.duration,
                                               progress=bar)
@@ -353,10 +419,13 @@ def _cmd_sweep(args) -> int:
     (out / "summary.txt").write_text("\n".join(lines) + "\n", encoding="utf-8")
     for stale in set(out / f for f in OUTPUTS) - set(written):  # left by an earlier sweep (--force)
         stale.unlink(missing_ok=True)
+    passed = bool(rows) and summary["passed"] == len(rows)
     if args.json != "-":
-        print("\n".join(lines))
+        print("\n".join(lines[:-1]))  # the files are said as they are written, below
+        print(f"verdict: {'PASS' if passed else 'FAIL'} ({summary['passed']} of {len(rows)} samples pass)")
     if args.json:
-        _write_json(args.json, sweep_json(args.scenario, nominal, summary, [str(f) for f in written]))
+        _write_json(args.json, "sweep", sweep_json(args.scenario, nominal, summary), files=written,
+                    verdict=_verdict(passed))
     if rows:
         top = [item[0] for item in summary["influence"][:2]] or fields[:2]
         bounded = {row.name: (row.limit, row.at_least) for row in scenario.spec.check(dict.fromkeys(FIGURES, 0.0))
@@ -370,7 +439,10 @@ def _cmd_sweep(args) -> int:
         raise Interrupted(f"interrupted: {len(rows)} of {len(samples)} samples finished, written to {out / 'results.csv'}")
     if record:
         record_worst(args.scenario, args.duration, plant_ref, summary["worst"], out / "worst.rrd")
-    return 0 if rows and summary["passed"] == len(rows) else 1
+    if args.json != "-":
+        for path in written:
+            print(f"wrote {path}")
+    return 0 if passed else 1
 
 
 def _cmd_run(args) -> int:
@@ -390,8 +462,10 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
                         help="declare a field of the plant uncertain over a range, replacing the plant file's "
                              "(e.g. force.gain=0.2x..1.2x; repeatable): what robust_balance designs for")
     parser.add_argument("--duration", type=positive_float,
-                        help="simulated time [s], a whole number of control periods (for every variant)")
-    parser.add_argument("--seed", type=nonneg_int, help="seed of the sensor noise (a whole number >= 0)")
+                        help="simulated time [s], a whole number of control periods (for every variant; default: the "
+                             "scenario's)")
+    parser.add_argument("--seed", type=nonneg_int,
+                        help="seed of the sensor noise (a whole number >= 0; default: the scenario's)")
     parser.add_argument("--json", nargs="?", const="-", metavar="PATH", type=output_path,
                         help="also write the verdict as JSON to PATH ('-' or no PATH: standard output, instead of "
                              "the table)")
@@ -437,27 +511,19 @@ def _variant_outputs(option: str, path, labels: list[str], overwrite: bool, suff
             for label in labels}
 
 
-def _write_pictures(result, figures: dict, tables: dict) -> None:
-    """The scope figure and the CSV of each variant, where asked for; each path printed."""
-    from invpend.controllers import StateFeedbackControl
-    from invpend.recipes import design_model
-    from invpend.reports import run_title
-    from invpend.scope import linear_prediction
+def _write_pictures(result, figures: dict, tables: dict) -> list:
+    """The scope figure and the CSV of each variant, where asked for; the paths written."""
+    written = []
+    if figures:
+        from invpend.scope import run_figures
 
-    verdict = "PASS" if result.passed else "FAIL"
+        for label, fig in run_figures(result).items():
+            fig.savefig(figures[label])
+            written.append(figures[label])
     for run in result.runs:
-        if run.label in figures:
-            prediction = None
-            if isinstance(run.controller, StateFeedbackControl) and len(run.trace):
-                A, B = design_model(result.plant.with_values(dict(run.scenario.plant_changes)))
-                prediction = linear_prediction(run.trace, A, B, run.controller.gain.K)
-            band = run.scenario.pendulum_band_floor or None
-            fig = run.trace.plot(title=run_title(result.scenario.name, run.label), verdict=verdict, band=band,
-                                 prediction=prediction)
-            fig.savefig(figures[run.label])
-            print(f"wrote {figures[run.label]}")
         if run.label in tables:
-            print(f"wrote {run.trace.to_csv(tables[run.label])}")
+            written.append(run.trace.to_csv(tables[run.label]))
+    return written
 
 
 def check_output(option: str, path, *, overwrite: bool = True):
@@ -567,13 +633,13 @@ def run_from_args(scenario, args) -> int:
                     return stack.enter_context(made[label])
 
             result = run_scenario(scenario=scenario, plant=plant, recorders=recorders)
-        if args.json == "-":
-            print(json.dumps(result.to_json(), indent=2))
-        else:
+        if args.json != "-":
             print_result(result)
-            _write_pictures(result, figures, tables)
-            if args.json:
-                _write_json(args.json, result.to_json())
+            for path in (*(str(r.path) for r in made.values()), *_write_pictures(result, figures, tables)):
+                print(f"wrote {path}")
+        if args.json:
+            files = [*(r.path for r in made.values()), *figures.values(), *tables.values()]
+            _write_json(args.json, "run", result.to_json(), verdict=_verdict(result.passed), files=files)
     except (KeyboardInterrupt, Interrupted) as exc:
         raise _interrupted(exc, made) from None
     return 0 if result.passed else 1
@@ -587,8 +653,9 @@ def scenario_script(scenario, argv: list[str] | None = None) -> int:
     parser = Parser(prog=f"{scenario.name}.py", description=scenario.summary,
                     epilog="Exit codes: 0 pass, 1 fail, 2 bad input, 130 interrupted (Ctrl-C).")
     add_run_options(parser)
+    add_verbosity(parser, top=True)
     args = parser.parse_args(argv)
-    return _exit_code(parser.prog, lambda: run_from_args(scenario, args))
+    return _exit_code(parser.prog, lambda: _with_verbosity(args, lambda: run_from_args(scenario, args)))
 
 
 def _cmd_plot(args) -> int:
@@ -596,9 +663,13 @@ def _cmd_plot(args) -> int:
     from invpend.scope import read_scope_data, scope_figure
 
     out = _variant_outputs("--out", args.out, [""], args.force, (".png", ".svg", ".pdf"))[""]
+    _check_json(args)
     data, title, verdict = read_scope_data(args.recording)
     scope_figure(data, title=title, verdict=verdict).savefig(out)
-    print(f"wrote {out}")
+    if args.json != "-":
+        print(f"wrote {out}")
+    if args.json:
+        _write_json(args.json, "plot", {"recording": args.recording, "title": title}, files=[out])
     return 0
 
 
@@ -607,15 +678,25 @@ def _cmd_list(args) -> int:
         summaries,  # read from the scripts' text: none of them runs
     )
 
-    for name, summary in summaries().items():
-        print(f"{name:<24} {summary}")
+    _check_json(args)
+    scenarios = summaries()
+    if args.json != "-":
+        for name, summary in scenarios.items():
+            print(f"{name:<24} {summary}")
+    if args.json:
+        _write_json(args.json, "list", {"scenarios": [{"name": n, "summary": s} for n, s in scenarios.items()]})
     return 0
 
 
 def _cmd_plants(args) -> int:
-    for name in plant_names():
-        plant = load_plant(name)
-        print(f"{name:<16} {plant.name}")
+    _check_json(args)
+    plants = {name: load_plant(name) for name in plant_names()}
+    if args.json != "-":
+        for name, plant in plants.items():
+            print(f"{name:<16} {plant.name}")
+    if args.json:
+        _write_json(args.json, "plants", {"plants": [{"name": n, "title": p.name, "path": str(p.path)}
+                                                     for n, p in plants.items()]})
     return 0
 
 
@@ -628,52 +709,73 @@ def _cmd_show(args) -> int:
     from invpend.params import field_names, field_spec, with_uncertainty
 
     plant = with_uncertainty(load_plant(args.plant).with_values(_parse_set(args.set)), args.uncertain)
-    print(f"{plant.name}" + (f"  [{plant.path}]" if plant.path else ""))
-    print(f"source: {plant.source}")
-    print(f"{'field':<28}{'value':>12}  {'unit':<16}plausible range")
+    _check_json(args)
+    say = print if args.json != "-" else (lambda *_a, **_k: None)
+    data: dict = {"plant": plant.name, "plant_file": str(plant.path) if plant.path else None, "source": plant.source,
+                  "fields": {}, "uncertainty": [], "derived": {}}
+    say(f"{plant.name}" + (f"  [{plant.path}]" if plant.path else ""))
+    say(f"source: {plant.source}")
+    say(f"{'field':<28}{'value':>12}  {'unit':<16}plausible range")
     for dotted in field_names():
         section = dotted.rpartition(".")[0]
         if section and getattr(plant, section) is None:
             continue
         spec = field_spec(dotted)
-        print(f"{dotted:<28}{plant.value(dotted):>12.6g}  {spec.unit:<16}{spec.text()}")
+        data["fields"][dotted] = {"value": plant.value(dotted), "unit": spec.unit, "low": spec.low, "high": spec.high}
+        say(f"{dotted:<28}{plant.value(dotted):>12.6g}  {spec.unit:<16}{spec.text()}")
     if plant.uncertainty:
         from invpend.uncertainty import covers, norm_bounded, polytope
 
-        print("uncertainty ([uncertainty] table and --uncertain; the true value lies in [low, high])")
-        print(f"{'field':<28}{'nominal':>12}{'low':>12}{'high':>12}  unit")
+        say("uncertainty ([uncertainty] table and --uncertain; the true value lies in [low, high])")
+        say(f"{'field':<28}{'nominal':>12}{'low':>12}{'high':>12}  unit")
         for r in plant.uncertainty:
-            print(f"{r.field:<28}{plant.value(r.field):>12.6g}{r.low:>12.6g}{r.high:>12.6g}  {r.unit}")
+            data["uncertainty"].append({"field": r.field, "nominal": plant.value(r.field), "low": r.low,
+                                        "high": r.high, "unit": r.unit})
+            say(f"{r.field:<28}{plant.value(r.field):>12.6g}{r.low:>12.6g}{r.high:>12.6g}  {r.unit}")
         poly = polytope(plant, 1e-3)
         model = norm_bounded(poly)
         cover = covers(model, poly)
-        print(f"  {len(poly.vertices)} vertices; norm-bounded model at h = 1 ms, upright: H {model.H.shape[0]}×"
-              f"{model.H.shape[1]}, E {model.E.shape[0]}×{model.E.shape[1]}, "
-              f"{'covers' if cover.covered else 'does NOT cover'} every vertex "
-              f"(largest ‖Δ‖ = {cover.largest_delta:.6g}, residual {cover.largest_residual:.1e})")
+        data["norm_bounded"] = {"vertices": len(poly.vertices), "covered": cover.covered,
+                                "largest_delta": cover.largest_delta}
+        say(f"  {len(poly.vertices)} vertices; norm-bounded model at h = 1 ms, upright: H {model.H.shape[0]}×"
+            f"{model.H.shape[1]}, E {model.E.shape[0]}×{model.E.shape[1]}, "
+            f"{'covers' if cover.covered else 'does NOT cover'} every vertex "
+            f"(largest ‖Δ‖ = {cover.largest_delta:.6g}, residual {cover.largest_residual:.1e})")
     else:
-        print("uncertainty: none declared (no [uncertainty] table, no --uncertain)")
-    print("derived")
+        say("uncertainty: none declared (no [uncertainty] table, no --uncertain)")
+    derived = data["derived"]
     if plant.motor is not None:
         mot = plant.motor
-        print(f"  transmission Kg/r          {mot.transmission:.6g} rad/m")
-        print(f"  reflected rotor inertia    {mot.reflected_mass:.6g} kg (Jm·(Kg/r)²)")
-        print(f"  stall force at the limit   {mot.torque_constant * mot.transmission * mot.voltage_limit / mot.resistance:.6g} N")
-        print(f"  back-EMF damping           {mot.torque_constant * mot.back_emf_constant * mot.transmission**2 / mot.resistance:.6g} N·s/m")
-        print(f"  no-load speed at the limit {mot.voltage_limit / (mot.back_emf_constant * mot.transmission):.6g} m/s")
+        derived.update({
+            ("transmission Kg/r", "rad/m"): mot.transmission,
+            ("reflected rotor inertia", "kg"): mot.reflected_mass,
+            ("stall force at the limit", "N"): mot.torque_constant * mot.transmission * mot.voltage_limit / mot.resistance,
+            ("back-EMF damping", "N·s/m"): mot.torque_constant * mot.back_emf_constant * mot.transmission**2
+            / mot.resistance,
+            ("no-load speed at the limit", "m/s"): mot.voltage_limit / (mot.back_emf_constant * mot.transmission)})
     else:
-        print(f"  largest force              {plant.force.limit:.6g} N (|u| ≤ {plant.input_limit:.6g})")
-    print(f"  cart mass with rotor       {plant.cart_mass_total:.6g} kg")
-    print(f"  input limit                {plant.input_limit:.6g} ({plant.input_name})")
-    print(f"  state                      [{', '.join(plant.state_names)}]")
-    print(f"  open-loop poles, upright   {poles_line(np.sort_complex(np.linalg.eigvals(linearize(plant, 'upright')[0])))}")
+        derived[("largest force", "N")] = plant.force.limit
+    derived[("cart mass with rotor", "kg")] = plant.cart_mass_total
+    derived[("input limit", plant.input_name)] = plant.input_limit
+    say("derived")
+    for (name, unit), value in derived.items():
+        say(f"  {name:<27}{value:.6g} {unit}")
+    data["derived"] = {name: {"value": value, "unit": unit} for (name, unit), value in derived.items()}
+    poles = np.sort_complex(np.linalg.eigvals(linearize(plant, "upright")[0]))
+    data["state"], data["open_loop_poles_upright"] = list(plant.state_names), [[p.real, p.imag] for p in poles]
+    say(f"  {'state':<27}[{', '.join(plant.state_names)}]")
+    say(f"  {'open-loop poles, upright':<27}{poles_line(poles)}")
     try:
         model = build_model(plant)
     except ValueError as exc:  # MuJoCo's compiler refuses the model
         why = " ".join(str(exc).split())
         raise InvpendError(f"{plant.path or plant.name}: MuJoCo cannot compile this plant: {why}") from None
-    print(f"  MuJoCo model               compiled: {model.nq} positions, {model.na} actuator states, "
-          f"timestep {model.opt.timestep:g} s, MuJoCo {mujoco.__version__}")
+    data["mujoco"] = {"positions": model.nq, "actuator_states": model.na, "timestep": model.opt.timestep,
+                      "version": mujoco.__version__}
+    say(f"  {'MuJoCo model':<27}compiled: {model.nq} positions, {model.na} actuator states, "
+        f"timestep {model.opt.timestep:g} s, MuJoCo {mujoco.__version__}")
+    if args.json:
+        _write_json(args.json, "show", data)
     return 0
 
 
@@ -709,6 +811,7 @@ class _Subcommand(Parser):
 
 def _run_options(parser: argparse.ArgumentParser) -> None:
     add_run_options(parser)
+    add_verbosity(parser)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -717,6 +820,7 @@ def _parser() -> argparse.ArgumentParser:
     import invpend
 
     parser.add_argument("--version", action="version", version=f"invpend {invpend.__version__}")
+    add_verbosity(parser, top=True)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Subcommand)
 
     from invpend.argtypes import positive_float
@@ -743,13 +847,18 @@ def _parser() -> argparse.ArgumentParser:
                    help="physics step of the 1 s nonlinear run [s], 1e-6 to 0.01, dividing 1 s (default 0.0001)")
     p.add_argument("--against", metavar="FILE.toml",
                    help="compare matrices someone published (A, B, eigenvalues, K) with the tool's, entry by entry")
+    add_verbosity(p)
     p.set_defaults(func=_cmd_validate)
 
-    p = sub.add_parser("run", help="run a scenario and print its verdict", options=_run_options)
+    p = sub.add_parser("run", help="run a scenario and print its verdict", options=_run_options,
+                       epilog="Exit codes: 0 the scenario's verdict is PASS, 1 FAIL, 2 bad input (one line; nothing "
+                              "runs), 130 interrupted (Ctrl-C; the recordings are kept, complete up to the stop).")
     p.add_argument("name", help="scenario name (see `invpend list`)")
     p.set_defaults(func=_cmd_run)
 
-    p = sub.add_parser("list", help="list the scenarios")
+    p = sub.add_parser("list", help="list the scenarios", epilog="Exit codes: 0 listed, 2 bad input.")
+    _json_option(p, force=True)
+    add_verbosity(p)
     p.set_defaults(func=_cmd_list)
 
     from invpend.argtypes import output_path as _output_path
@@ -758,7 +867,10 @@ def _parser() -> argparse.ArgumentParser:
                        epilog="Exit codes: 0 written, 2 bad input (one line).")
     p.add_argument("recording", help="an .rrd file written by `invpend run --rrd`")
     p.add_argument("--out", required=True, metavar="PATH", type=_output_path, help="the figure (.png, .svg or .pdf)")
-    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out or --json file")
+    p.add_argument("--json", nargs="?", const="-", metavar="PATH", type=_output_path,
+                   help="write the result as JSON to PATH ('-' or no PATH: standard output, instead of the text)")
+    add_verbosity(p)
     p.set_defaults(func=_cmd_plot)
 
     from invpend.argtypes import nonneg_float, nonneg_int, output_path, positive_int
@@ -770,7 +882,7 @@ def _parser() -> argparse.ArgumentParser:
                               "--workers threads (mujoco.rollout with the compiled control callback), when the "
                               "scenario's controller and estimator are linear (they have a program) and neither "
                               "--dask nor --no-batch is given; otherwise, and with INVPEND_PYTHON_LOOP=1, one by one "
-                              "on a local process pool or on Dask. Both give the same rows. Exit 0 when every sample "
+                              "on a local process pool or on Dask. Both give the same rows. Exit codes: 0 every sample "
                               "is valid and passes, 1 otherwise, 2 on bad input, 130 on Ctrl-C (the finished samples "
                               "are written).")
     p.add_argument("scenario", help="scenario name (see `invpend list`)")
@@ -782,7 +894,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=positive_int, default=100, help="random samples (Latin hypercube; default 100)")
     p.add_argument("--seed", type=nonneg_int, default=0, help="seed (>= 0) of the samples and of their noise")
     p.add_argument("--plant", help="the nominal plant the controller is designed on (default: the scenario's)")
-    p.add_argument("--duration", type=positive_float, help="simulated time per sample [s]")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="change a value of the nominal plant (designed on and perturbed), in SI units, e.g. "
+                        "pendulum.mass=0.25 (repeatable)")
+    p.add_argument("--duration", type=positive_float, help="simulated time per sample [s] (default: the scenario's)")
     p.add_argument("--workers", type=positive_int,
                    help="threads of a batched sweep, or local processes (default: one per core)")
     p.add_argument("--no-batch", action="store_true",
@@ -795,11 +910,16 @@ def _parser() -> argparse.ArgumentParser:
                         "a folder holding an earlier sweep's results is refused unless --force")
     p.add_argument("--force", action="store_true", help="overwrite an earlier sweep's results in the --out folder")
     _json_option(p)
+    add_verbosity(p)
     p.set_defaults(func=_cmd_sweep)
 
-    p = sub.add_parser("identify", help="identify parameters from measurements")
+    p = sub.add_parser("identify", help="identify parameters from measurements",
+                       epilog="Kinds: motor (bench rows), plant (a recorded trajectory); see `invpend identify KIND "
+                              "--help`.")
     kinds = p.add_subparsers(dest="kind", required=True)
-    m = kinds.add_parser("motor", help="DC motor from steady-state bench rows (CSV: voltage, current, speed)")
+    m = kinds.add_parser("motor", help="DC motor from steady-state bench rows (CSV: voltage, current, speed)",
+                         epilog="Exit codes: 0 a physical fit (R > 0, Ke > 0), 1 not physical (the data's verdict), "
+                                "2 bad input.")
     m.add_argument("data", help="CSV file with columns voltage [V], current [A], speed [rad/s]")
     m.add_argument("--spin-down-tau", type=positive_float, metavar="S",
                    help="spin-down time to 36.8 %% of the speed [s], > 0")
@@ -810,12 +930,14 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--pinion-radius", type=positive_float, help="for the [motor] block [m], > 0")
     m.add_argument("--voltage-limit", type=positive_float, help="for the [motor] block [V], > 0")
     _json_option(m, force=True)
+    add_verbosity(m)
     m.set_defaults(func=_cmd_identify_motor)
     q = kinds.add_parser("plant", help="fit plant fields so MuJoCo reproduces a recorded trajectory",
                          epilog="The fit has not converged when scipy's least_squares stops without meeting its "
                                 "tolerances (evaluation budget spent, status 0) or a fitted value ends on its bound "
                                 "(a factor 1000 from its start either way): the tool then says so, writes nothing "
-                                "and exits 1, unless --force (write anyway, exit 0).")
+                                "and exits 1, unless --force (write anyway, exit 0). Exit codes: 0 fitted and written, "
+                                "1 not converged, 2 bad input, 130 interrupted.")
     q.add_argument("recording", help="CSV (t, voltage, x, theta) or an .rrd written by invpend")
     q.add_argument("--plant", required=True, help="the starting plant (shipped name or .toml)")
     q.add_argument("--fit", action="append", required=True, metavar="FIELD[=START]",
@@ -826,18 +948,25 @@ def _parser() -> argparse.ArgumentParser:
     q.add_argument("--force", action="store_true",
                    help="overwrite --out, and write the fitted file even when the fit has not converged")
     _json_option(q)
+    add_verbosity(q)
     q.set_defaults(func=_cmd_identify_plant)
 
-    p = sub.add_parser("plants", help="list the shipped plant files")
+    p = sub.add_parser("plants", help="list the shipped plant files", epilog="Exit codes: 0 listed, 2 bad input.")
+    _json_option(p, force=True)
+    add_verbosity(p)
     p.set_defaults(func=_cmd_plants)
 
-    p = sub.add_parser("show", help="a plant's values with units and ranges, what follows from them, its MuJoCo model")
+    p = sub.add_parser("show", help="a plant's values with units and ranges, what follows from them, its MuJoCo model",
+                       epilog="Exit codes: 0 shown, 2 bad input (a bad plant file or value, or a model MuJoCo "
+                              "cannot compile).")
     p.add_argument("plant", help="shipped plant name or path to a plant .toml")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a plant value, e.g. motor.inductance=0.00018 (repeatable)")
     p.add_argument("--uncertain", action="append", default=[], metavar="FIELD=RANGE",
                    help="declare a field uncertain over a range, replacing the plant file's, e.g. "
                         "pendulum.mass=0.7x..1.5x or cart.viscous_friction=0..5 (repeatable, each field once)")
+    _json_option(p, force=True)
+    add_verbosity(p)
     p.set_defaults(func=_cmd_show)
     return parser
 
@@ -849,7 +978,7 @@ def _one_line_warning(message, category, *_args, **_kwargs) -> str:
 def main(argv: list[str] | None = None) -> int:
     warnings.formatwarning = _one_line_warning  # e.g. MuJoCo's (invpend.errors.MujocoWarning), as one line
     args = _parser().parse_args(argv)
-    return _exit_code("invpend", lambda: args.func(args))
+    return _exit_code("invpend", lambda: _with_verbosity(args, lambda: args.func(args)))
 
 
 def _exit_code(prog: str, command) -> int:

@@ -181,26 +181,55 @@ def scope_figure(run: Trace | ScopeData, *, title: str = "", verdict: str | None
     return fig
 
 
-def linear_prediction(trace: Trace, A: np.ndarray, B: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(t, states)``: the linear closed loop ``ẋ = A·x + B·u``, ``u = −K·(x − [r, 0, …])``, from the run's start.
+def linear_prediction(trace: Trace, A: np.ndarray, B: np.ndarray, K: np.ndarray,
+                      ki: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, states)``: the linear sampled-data loop the design believed in, from the run's start.
 
-    The model the design believed in, sampled at the run's control period (exact for the held reference),
-    without the input clamp or the sensors: where the run leaves it, the nonlinearity, the clamp or the
+    The plant ``ẋ = A·x + B·u`` with ``u`` held over each control period (exact
+    zero-order hold), and at each sample ``u = −K·(x − [r, 0, …])`` or, with an
+    integral gain ``ki``, ``u = −K·x + ki·ξ``, ``ξ += Ts·(r − x)`` (as
+    :class:`~invpend.controllers.IntegralTracking`); no clamp, no sensors, no
+    estimator: where the run leaves it, the nonlinearity, the clamp or the
     estimator is at work.
     """
-    from scipy.linalg import expm
+    from scipy.signal import cont2discrete
 
     n = A.shape[0]
-    K = np.atleast_2d(K)[:, :n]
-    Acl = A - B.reshape(n, -1) @ K
-    drive = (B.reshape(n, -1) @ K[:, :1]).ravel()  # per metre of reference
-    dt = trace.control_period
-    block = expm(np.block([[Acl, drive[:, None]], [np.zeros((1, n + 1))]]) * dt)
-    step, gain = block[:n, :n], block[:n, n]
+    K = np.atleast_2d(K)[0, :n]
+    Ad, Bd, *_ = cont2discrete((A, B.reshape(n, -1), np.eye(n), np.zeros((n, 1))), trace.control_period)
+    Bd = Bd.ravel()
     out = np.empty((len(trace.t), n))
     x = trace.state[0, :n].copy()
     x[1] = wrap(x[1])
+    xi = 0.0
     for k, r in enumerate(trace.reference):
         out[k] = x
-        x = step @ x + gain * r
+        if ki:
+            u = -K @ x + ki * xi
+            xi += trace.control_period * (r - x[0])
+        else:
+            u = -K @ x + K[0] * r
+        x = Ad @ x + Bd * u
     return trace.t, out
+
+
+def run_figures(result) -> dict:
+    """The scope figure of each run of a scenario's result, by variant label, as ``run --plot`` draws them:
+    the verdict in the title, the spec's bands, and the linear prediction for a linear state feedback
+    (with or without integral action)."""
+    from invpend.controllers import IntegralTracking, StateFeedbackControl
+    from invpend.recipes import design_model
+    from invpend.reports import run_title
+
+    verdict = "PASS" if result.passed else "FAIL"
+    figures = {}
+    for run in result.runs:
+        prediction = None
+        if isinstance(run.controller, (StateFeedbackControl, IntegralTracking)) and len(run.trace):
+            A, B = design_model(result.plant.with_values(dict(run.scenario.plant_changes)))
+            gain = run.controller.gain
+            ki = float(np.ravel(gain.ki)[0]) if isinstance(run.controller, IntegralTracking) else 0.0
+            prediction = linear_prediction(run.trace, A, B, gain.K, ki)
+        figures[run.label] = run.trace.plot(title=run_title(result.scenario.name, run.label), verdict=verdict,
+                                            band=run.scenario.pendulum_band_floor or None, prediction=prediction)
+    return figures

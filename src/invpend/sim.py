@@ -38,9 +38,11 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import logging
 import math
 import os
 import sys
+import time
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -57,6 +59,8 @@ from invpend.params import Plant
 from invpend.sensors import Readout, Sensors
 from invpend.state import StateMap
 from invpend.trace import INTERRUPTED, Trace, assemble
+
+_log = logging.getLogger("invpend")
 
 POLL_SECONDS = 0.5
 """Longest ``mj_step`` call on the compiled path [s of simulated time]: how soon a stop or Ctrl-C is seen."""
@@ -502,6 +506,7 @@ class ClosedLoop:
         an "interrupted" event, and :class:`RunInterrupted` carries them to
         the caller. Any other exception is recorded as an event and propagates.
         """
+        started = time.perf_counter()
         try:
             self._engine = self._compiled_run()  # None: the Python path
             if self._engine is None:
@@ -522,7 +527,10 @@ class ClosedLoop:
         finally:
             if self._engine is not None:
                 self._engine.detach()
-        return self._finish(sink)
+        trace = self._finish(sink)
+        _log.info("%.4g s simulated in %.3g s of wall time, %s loop%s", trace.t[-1] if len(trace) else 0.0,
+                  time.perf_counter() - started, self.path, f" ({self.path_note})" if self.path_note else "")
+        return trace
 
     def _step_through(self, sink: Sink | None) -> None:
         """Every physics step and the final sample, in ``mj_step`` chunks; the sink fed between them."""

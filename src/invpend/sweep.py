@@ -52,12 +52,17 @@ def scenario_for_samples(name: str, duration: float | None):
     return sc if duration is None else replace(sc, duration=duration)
 
 
+def _plant(plant: str | Plant) -> Plant:
+    """The nominal plant: given, or loaded from a shipped name or file (once per process)."""
+    return plant if isinstance(plant, Plant) else _load_plant(plant)
+
+
 @functools.lru_cache(maxsize=8)
-def _plant(name_or_path: str) -> Plant:
+def _load_plant(name_or_path: str) -> Plant:
     return load_plant(name_or_path)
 
 
-def evaluate(scenario: str, plant: str, sample: Sample, duration: float | None = None) -> dict:
+def evaluate(scenario: str, plant: str | Plant, sample: Sample, duration: float | None = None) -> dict:
     """Run one sample (in a worker): the scenario designed on the nominal plant, run on the perturbed one.
 
     Returns the sample's row: index, seed, the varied values, pass/fail, valid and why not, and every
@@ -108,7 +113,7 @@ def judged_row(sc, sample: Sample, trace) -> dict:
             "failed_on": " ".join(r.name for r in bounded if not r.passed), **values}
 
 
-def run_sweep(scenario: str, plant: str, samples: list[Sample], executor: Executor, *, duration: float | None = None,
+def run_sweep(scenario: str, plant: str | Plant, samples: list[Sample], executor: Executor, *, duration: float | None = None,
               progress=None) -> tuple[list[dict], bool]:
     """Run every sample on ``executor``; returns (rows in sample order, interrupted).
 
@@ -230,7 +235,7 @@ def dask_executor(address: str, timeout: float):
     return client.get_executor(), client.close
 
 
-def record_worst(scenario: str, duration: float | None, plant_ref: str, worst: dict, path: Path) -> None:
+def record_worst(scenario: str, duration: float | None, plant_ref: str | Plant, worst: dict, path: Path) -> None:
     """Re-run the worst sample here, recorded (the same seed gives the same run)."""
     from invpend.record import Recorder  # rerun is imported only here
 
