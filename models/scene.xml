@@ -1,5 +1,7 @@
-<!-- The cart-pole with a floor, light and camera, for viewing:
-     python -m mujoco.viewer models/scene.xml -->
+<!-- The cart-pole with a floor, light and camera. Its numbers are placeholders that invpend
+     replaces from a plant file; to see a plant's own model with a controller in the loop:
+         invpend view quanser_ip01 --scenario pole_placement
+     (the placeholder model alone: python -m mujoco.viewer --mjcf=models/scene.xml) -->
 <mujoco model="cartpole scene">
   <include file="cartpole.xml"/>
 

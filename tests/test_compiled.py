@@ -57,9 +57,9 @@ def paths(monkeypatch):
     seen = []
     execute = ClosedLoop.execute
 
-    def spy(self, sink=None):
+    def spy(self, sink=None, between=None):
         try:
-            return execute(self, sink)
+            return execute(self, sink, between)
         finally:
             seen.append((self.path, self.path_note))
 

@@ -289,3 +289,17 @@ def test_ctrl_c_in_the_loop_keeps_a_valid_file_and_the_samples(plant, tmp_path):
     assert {len(t) for t, _ in data.values()} == {1234}
     assert events[-1][2] == "interrupted: the run was stopped by Ctrl-C" and events[-1][0] == pytest.approx(1.233)
     assert sum("interrupted" in text for _, _, text in events) == 1
+
+
+def test_a_recorder_given_straight_to_run_begins_itself(plant, tmp_path):
+    """Python API: ``run(..., recorder=Recorder(path))`` with no begin() records the run, the estimate's
+    panels only when an estimator ran."""
+    controller = LQR(r=0.1)(plant, 1e-3, plant.input_limit)
+    with Recorder(tmp_path / "full.rrd") as recorder:
+        trace = run(plant, controller, x0=[0, 0.05, 0, 0], duration=1.0, recorder=recorder)
+    data = read_series(tmp_path / "full.rrd")
+    assert len(data["/pendulum/angle"][0]) == len(trace) and not any("estimation" in e for e in data)
+    with Recorder(tmp_path / "observed.rrd") as recorder:
+        run(plant, controller, x0=[0, 0.05, 0, 0], duration=1.0, recorder=recorder,
+            estimator=Observer((-20, -21, -22, -23))(plant, 1e-3))
+    assert "/estimation_error/theta" in read_series(tmp_path / "observed.rrd")

@@ -75,16 +75,17 @@ def add_verbosity(parser: argparse.ArgumentParser, *, top: bool = False) -> None
     group = parser.add_mutually_exclusive_group()
     default = False if top else argparse.SUPPRESS  # a sub-command's own flag does not reset the top level's
     group.add_argument("-q", "--quiet", action="store_true", default=default,
-                       help="print only the verdict and the files written (no tables, no progress bar)")
+                       help="print only the verdict, the files written and a web viewer's address (no tables, no "
+                           "progress bar)")
     group.add_argument("-v", "--verbose", action="store_true", default=default,
                        help="also say, on standard error, how each run went: which loop ran it (compiled or "
                             "Python, and why) and its wall time")
 
 
 class _OnlyResults:
-    """Standard output under ``-q``: only the lines that carry a result ("verdict: …", "wrote …")."""
+    """Standard output under ``-q``: only the lines that carry a result ("verdict: …", "wrote …", "serving …")."""
 
-    KEPT = ("verdict:", "wrote ")
+    KEPT = ("verdict:", "wrote ", "serving ")
 
     def __init__(self, out):
         self.out, self._partial = out, ""
@@ -479,6 +480,18 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--force", action="store_true", help="overwrite an existing --rrd, --json, --plot or --csv file")
     parser.add_argument("--rrd-every", type=positive_int, default=1, metavar="N",
                         help="record every N-th sample (thinning)")
+    live = parser.add_mutually_exclusive_group()
+    live.add_argument("--spawn", action="store_true",
+                      help="start a Rerun viewer and stream the run to it as it runs (with or without --rrd)")
+    live.add_argument("--connect", metavar="URL",
+                      help="stream the run to a Rerun viewer or server already running, e.g. "
+                           "rerun+http://127.0.0.1:9876/proxy")
+    live.add_argument("--serve", action="store_true",
+                      help="host a web viewer on localhost (gRPC on port 9876, the page on 9090), print its "
+                           "address, stream the run to it and keep serving until Ctrl-C")
+    parser.add_argument("--realtime", action="store_true",
+                        help="pace the simulation to the wall clock, to watch it at the rig's speed (the trace "
+                             "is the same)")
 
 
 def _variant_path(path: str, label: str, single: bool):
@@ -570,6 +583,7 @@ def _interrupted(exc: BaseException, recorders: dict) -> Interrupted:
     if isinstance(exc, RunInterrupted) or created:
         label, t = (exc.label, exc.t) if isinstance(exc, RunInterrupted) else (created[-1][0], created[-1][1].t_end)
         where += f" at t = {t:.3f} s" + (f" of variant {label!r}" if label else "")
+    created = [(label, r) for label, r in created if r.path is not None]  # a stream-only recorder keeps no file
     for what, paths in (("kept", [str(r.path) for _, r in created if r.interrupted]),
                         ("complete", [str(r.path) for _, r in created if not r.interrupted])):
         if paths:  # kept: cut short, ending with an "interrupted" event; complete: closed before the Ctrl-C
@@ -617,32 +631,63 @@ def run_from_args(scenario, args) -> int:
         from invpend.params import with_uncertainty
 
         plant = with_uncertainty(plant or load_plant(scenario.plant), args.uncertain)
-    made = {}
+    made, server = {}, None
     try:
         with ExitStack() as stack:
             recorders = None
-            if args.rrd:
+            stream, server = _live_target(args)
+            if args.rrd or stream:
                 from invpend.record import (
-                    Recorder,  # rerun is imported only when recording
+                    Recorder,  # rerun is imported only when recording or streaming
                 )
 
-                made = {label: Recorder(path, overwrite=args.force, every=args.rrd_every)
-                        for label, path in rrd_paths.items()}
+                made = {label: Recorder(rrd_paths.get(label), overwrite=args.force, every=args.rrd_every,
+                                        stream_to=stream, chunk_seconds=0.1 if stream else 5.0)
+                        for label in labels}
 
                 def recorders(label):
                     return stack.enter_context(made[label])
 
-            result = run_scenario(scenario=scenario, plant=plant, recorders=recorders)
+            result = run_scenario(scenario=scenario, plant=plant, recorders=recorders, realtime=args.realtime)
+        files = [*rrd_paths.values(), *figures.values(), *tables.values()]
         if args.json != "-":
             print_result(result)
-            for path in (*(str(r.path) for r in made.values()), *_write_pictures(result, figures, tables)):
+            for path in (*rrd_paths.values(), *_write_pictures(result, figures, tables)):
                 print(f"wrote {path}")
         if args.json:
-            files = [*(r.path for r in made.values()), *figures.values(), *tables.values()]
             _write_json(args.json, "run", result.to_json(), verdict=_verdict(result.passed), files=files)
     except (KeyboardInterrupt, Interrupted) as exc:
         raise _interrupted(exc, made) from None
+    if server is not None:
+        _serve_until_interrupted(server)
     return 0 if result.passed else 1
+
+
+def _live_target(args):
+    """``(URL to stream to, the web server hosting it)`` for --connect, --spawn or --serve; (None, None) without."""
+    if not (args.connect or args.spawn or args.serve):
+        return None, None
+    from invpend.record import WebViewerServer, check_listening, spawn_viewer
+
+    if args.connect:
+        return check_listening(args.connect), None
+    if args.spawn:
+        return spawn_viewer(), None
+    server = WebViewerServer()
+    print(f"serving a web viewer at {server.address}", flush=True)
+    return server.url, server
+
+
+def _serve_until_interrupted(server) -> None:
+    """Keep the web viewer's server up (the run is in it) until Ctrl-C, which then ends the command normally."""
+    import time
+
+    print("serving the run in the web viewer until Ctrl-C", flush=True)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        server.close()
 
 
 def scenario_script(scenario, argv: list[str] | None = None) -> int:
@@ -670,6 +715,36 @@ def _cmd_plot(args) -> int:
         print(f"wrote {out}")
     if args.json:
         _write_json(args.json, "plot", {"recording": args.recording, "title": title}, files=[out])
+    return 0
+
+
+def _cmd_view(args) -> int:
+    """``invpend view PLANT [--scenario NAME]``: MuJoCo's viewer with the controller in the loop, in real time."""
+    from contextlib import ExitStack
+
+    plant = load_plant(args.plant).with_values(_parse_set(args.set))
+    scenario = None
+    if args.scenario:
+        from invpend.catalogue import load_scenario
+
+        scenario = load_scenario(args.scenario)
+    path = _variant_outputs("--rrd", args.rrd, [""], args.force, (".rrd",)).get("")
+    from invpend.viewer import view
+
+    with ExitStack() as stack:
+        recorder = None
+        if path is not None:
+            from invpend.record import Recorder
+
+            recorder = stack.enter_context(Recorder(path, overwrite=args.force))
+        what = f"{args.scenario}'s controller" if scenario else "no controller (a free fall from 0.05 rad)"
+        print(f"viewing {plant.name} with {what}; double-click a body, then Ctrl + right-drag to push it; "
+              "close the window to stop", flush=True)
+        trace = view(plant, scenario, duration=args.duration, recorder=recorder)
+    t_end = float(trace.t[-1]) if len(trace) else 0.0
+    print(f"ran {t_end:.2f} s" + (f"; stopped: {trace.stop_reason}" if trace.stop_reason else ""))
+    if path is not None:
+        print(f"wrote {path}")
     return 0
 
 
@@ -950,6 +1025,22 @@ def _parser() -> argparse.ArgumentParser:
     _json_option(q)
     add_verbosity(q)
     q.set_defaults(func=_cmd_identify_plant)
+
+    p = sub.add_parser("view", help="MuJoCo's interactive viewer on a plant, a scenario's controller in the loop",
+                       epilog="The model is built from the plant file; the controller runs at its control rate, "
+                              "paced to the wall clock, and answers a push made with the mouse (double-click the "
+                              "pendulum, then Ctrl + right-drag). Closing the window ends the run. Exit codes: 0 "
+                              "viewed, 2 bad input.")
+    p.add_argument("plant", help="shipped plant name or path to a plant .toml")
+    p.add_argument("--scenario", metavar="NAME", help="whose controller runs (default: none, a free fall)")
+    p.add_argument("--duration", type=positive_float, metavar="S",
+                   help="simulated time [s] (default: the scenario's; 60 s for a free fall)")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="change a plant value, in SI units (repeatable)")
+    p.add_argument("--rrd", metavar="PATH", type=output_path, help="record the run to a Rerun .rrd file as well")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --rrd file")
+    add_verbosity(p)
+    p.set_defaults(func=_cmd_view)
 
     p = sub.add_parser("plants", help="list the shipped plant files", epilog="Exit codes: 0 listed, 2 bad input.")
     _json_option(p, force=True)

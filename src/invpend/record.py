@@ -68,8 +68,8 @@ from invpend.errors import Interrupted, InvpendError
 from invpend.model import pendulum_energy
 from invpend.params import Plant, field_spec
 
-__all__ = ["Recorder", "SERIES", "Series", "TIMELINE", "read_labels", "read_named_series", "read_series", "read_summary",
-           "recorded_series"]
+__all__ = ["Recorder", "SERIES", "Series", "TIMELINE", "WebViewerServer", "check_listening", "read_labels",
+           "read_named_series", "read_series", "read_summary", "recorded_series", "show_in_notebook", "spawn_viewer"]
 
 TIMELINE = "sim_time"
 """The timeline every sample is on: simulated time [s]."""
@@ -308,11 +308,14 @@ class Recorder:
     """Writes one run to an ``.rrd`` file.
 
     Args:
-        path: the file to write; it is created by :meth:`begin`.
+        path: the file to write; it is created by :meth:`begin`. None: no file (``stream_to`` only).
         overwrite: replace an existing file (otherwise refuse with an error).
         every: keep every N-th sample of the time series (thinning long runs).
         chunk_seconds: simulated time per column chunk sent while running [s].
         display_rate: rate of the 3D scene [Hz].
+        stream_to: also stream everything, as it is sent, to the Rerun viewer or gRPC server at this
+            URL (:func:`spawn_viewer`, :class:`WebViewerServer`, or one already running) — the same
+            entities, samples and blueprint as the file.
 
     Use as a context manager, or call :meth:`close`; the file is complete and
     readable after close, whatever happened in between. Its calls hold
@@ -322,14 +325,19 @@ class Recorder:
     ends the recording with an "interrupted" event.
     """
 
-    def __init__(self, path: str | os.PathLike, *, overwrite: bool = False, every: int = 1,
-                 chunk_seconds: float = 5.0, display_rate: float = 100.0):
-        self.path = Path(path)
-        if self.path.exists() and not overwrite:
+    def __init__(self, path: str | os.PathLike | None, *, overwrite: bool = False, every: int = 1,
+                 chunk_seconds: float = 5.0, display_rate: float = 100.0, stream_to: str | None = None):
+        if path is None and stream_to is None:
+            raise InvpendError("a recording needs a file to write or a viewer to stream to")
+        self.stream_to = stream_to
+        self.path = None if path is None else Path(path)
+        if self.path is None:
+            pass
+        elif self.path.exists() and not overwrite:
             raise InvpendError(f"{self.path}: exists; refusing to overwrite it (use --force)")
-        if self.path.parent.exists() and not self.path.parent.is_dir():
+        elif self.path.parent.exists() and not self.path.parent.is_dir():
             raise InvpendError(f"{self.path}: {self.path.parent} is a file, not a folder")
-        if not self.path.parent.is_dir():
+        elif not self.path.parent.is_dir():
             raise InvpendError(f"{self.path}: folder {self.path.parent} does not exist")
         if not (isinstance(every, int) and every >= 1):
             raise InvpendError(f"--rrd-every must be a whole number >= 1, got {every!r}")
@@ -413,8 +421,9 @@ class Recorder:
                                     colors=[s.colour for s in self._series if s.entity == e]) for e in entities}
         with _HeldSigint() as held:
             rec = rr.RecordingStream("invpend")
+            sinks = [] if self.stream_to is None else [rr.GrpcSink(self.stream_to)]
             try:
-                rec.save(str(self.path))
+                rec.set_sinks(*([rr.FileSink(str(self.path))] if self.path else []), *sinks)
             except RuntimeError as exc:  # the folder vanished or became unwritable since the check
                 raise InvpendError(f"{self.path}: cannot be written ({exc})") from None
             self._rec, self.created = rec, True
@@ -427,8 +436,14 @@ class Recorder:
         """Send the samples of ``trace`` not sent yet; with ``final``, also its events.
 
         Events wait for the final send because one still in progress (a
-        saturation span) may grow in a later chunk.
+        saturation span) may grow in a later chunk. A recorder not begun yet
+        (:func:`invpend.sim.run` called with it directly) begins here, titled
+        with the plant's name.
         """
+        if not self.created:  # full state: the "estimate" is the true state itself
+            n = trace.estimate.shape[1]
+            self.begin(trace.plant, title=trace.plant.name, input_limit=trace.input_limit,
+                       estimated=n > 0 and not np.array_equal(trace.estimate, trace.state[:, :n]))
         n = len(trace)
         first = -(-self._sent // self.every) * self.every  # the next multiple of `every`
         rows = slice(first, n, self.every)  # a slice: views of the trace's arrays, no copies
@@ -511,6 +526,66 @@ class Recorder:
     def summary(self, verdict_markdown: str) -> None:
         """The verdict for the run's summary document (written at close, after what ran and the plant)."""
         self._verdict = verdict_markdown
+
+
+def grpc_address(url: str) -> tuple[str, int]:
+    """``(host, port)`` of a Rerun gRPC URL such as ``rerun+http://127.0.0.1:9876/proxy``."""
+    from urllib.parse import urlparse
+
+    parsed = urlparse(url)
+    if not parsed.scheme.startswith("rerun") or not parsed.hostname or parsed.port is None:
+        raise InvpendError(f"--connect {url}: expected a Rerun gRPC URL such as rerun+http://127.0.0.1:9876/proxy")
+    return parsed.hostname, parsed.port
+
+
+def check_listening(url: str, timeout: float = 2.0) -> str:
+    """The URL, once a viewer or server answers at its address; else one line saying none does."""
+    import socket
+
+    host, port = grpc_address(url)
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except OSError as exc:
+        raise InvpendError(f"--connect {url}: no Rerun viewer or server is listening at {host}:{port} "
+                           f"({exc.strerror or exc}); start one with `rerun` or use --spawn") from None
+    return url
+
+
+def spawn_viewer(port: int = 9876) -> str:
+    """Start a native Rerun viewer in its own process, listening on ``port``; the URL to stream to."""
+    rr.spawn(port=port, connect=False, hide_welcome_screen=True)
+    return f"rerun+http://127.0.0.1:{port}/proxy"
+
+
+class WebViewerServer:
+    """A gRPC server in this process that keeps what it is sent, and a web viewer connected to it.
+
+    ``url`` is where recorders stream to; ``address`` the page to open in a browser. Both live as long
+    as this process (and this object) does: the caller keeps the process running until the user is done.
+    """
+
+    def __init__(self, grpc_port: int = 9876, web_port: int = 9090):
+        from urllib.parse import quote
+
+        self._host = rr.RecordingStream("invpend-server")  # owns the server: it stops when this is disconnected
+        self.url = rr.serve_grpc(grpc_port=grpc_port, recording=self._host)
+        rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=self.url)
+        self.address = f"http://localhost:{web_port}/?url={quote(self.url, safe='')}"
+
+    def close(self) -> None:
+        self._host.disconnect()
+
+
+def show_in_notebook(path: str | os.PathLike, *, width: int | None = None, height: int = 640):
+    """Show a recording written by invpend, with its layout, in the Rerun viewer inline in a Jupyter
+    notebook (``rerun-notebook``); returns the viewer widget, already displayed."""
+    import rerun.notebook
+
+    rec = rr.RecordingStream("invpend")
+    viewer = rerun.notebook.Viewer(width=width, height=height, recording=rec)
+    viewer.display()
+    rec.log_file_from_path(str(path))  # the file's chunks and its blueprint, replayed into the widget
+    return viewer
 
 
 def read_summary(path: str | os.PathLike) -> str:

@@ -17,7 +17,7 @@ from invpend.metrics import Row, figures
 from invpend.params import Plant, load_plant
 from invpend.reports import about_markdown, rows_markdown, verdict_markdown
 from invpend.scenario import Scenario, Variant
-from invpend.sim import RunInterrupted, run as run_loop
+from invpend.sim import RunInterrupted, paced, run as run_loop
 from invpend.trace import Trace
 
 __all__ = ["ScenarioResult", "VariantRun", "judge", "run_scenario", "simulate"]
@@ -114,12 +114,13 @@ class ScenarioResult:
         }
 
 
-def simulate(sc: Scenario, plant: Plant, *, design_plant: Plant | None = None, recorder=None, label: str = ""):
+def simulate(sc: Scenario, plant: Plant, *, design_plant: Plant | None = None, recorder=None, label: str = "",
+             between=None):
     """Run ``sc`` once on ``plant``: ``(trace, controller, estimator, design lines)``.
 
     The controller and estimator are designed on ``design_plant`` (default:
     the plant itself) — a sweep designs on the nominal plant and runs on
-    perturbed physics.
+    perturbed physics. ``between`` is the loop's hook (:func:`invpend.sim.run`), e.g. :func:`~invpend.sim.paced`.
     """
     design_for = plant if design_plant is None else design_plant
     if sc.plant_changes:
@@ -140,6 +141,7 @@ def simulate(sc: Scenario, plant: Plant, *, design_plant: Plant | None = None, r
         plant, controller, x0=x0, duration=sc.duration, estimator=estimator, sensors=sensors,
         reference=sc.reference, control_period=dt, timestep=sc.timestep, input_limit=limit,
         delay=sc.delay, disturbances=sc.disturbances, stop=sc.stop, seed=sc.seed, recorder=recorder,
+        between=between,
     )
     return trace, controller, estimator, design
 
@@ -150,8 +152,9 @@ def judge(sc: Scenario, trace: Trace) -> tuple[dict[str, float], list[Row]]:
     return values, sc.spec.check(values)
 
 
-def _run_one(sc: Scenario, plant: Plant, label: str, informative: bool, recorder) -> VariantRun:
-    trace, controller, estimator, design = simulate(sc, plant, recorder=recorder, label=label)
+def _run_one(sc: Scenario, plant: Plant, label: str, informative: bool, recorder, realtime: bool) -> VariantRun:
+    trace, controller, estimator, design = simulate(sc, plant, recorder=recorder, label=label,
+                                                    between=paced() if realtime else None)
     values, rows = judge(sc, trace)
     if plant.motor is None:  # a force drive's input is a command, not volts
         rows = [replace(r, unit="") if r.unit == "V" else r for r in rows]
@@ -163,7 +166,7 @@ def _run_one(sc: Scenario, plant: Plant, label: str, informative: bool, recorder
 
 
 def run_scenario(*, scenario: Scenario, plant: Plant | None = None,
-        recorders: Callable[[str], object] | None = None) -> ScenarioResult:
+        recorders: Callable[[str], object] | None = None, realtime: bool = False) -> ScenarioResult:
     """Design, simulate and judge a scenario (every variant).
 
     Args:
@@ -171,6 +174,8 @@ def run_scenario(*, scenario: Scenario, plant: Plant | None = None,
         plant: run on this plant instead of ``scenario.plant``.
         recorders: ``recorders(label) -> Recorder`` for each variant (open;
             the caller closes them, also when a run raises), or None.
+        realtime: pace each variant's run to the wall clock (the scenario's
+            own checks, such as a swing-up campaign, run unpaced).
     """
     plant = load_plant(scenario.plant) if plant is None else plant
     variants = scenario.variants or (Variant(""),)
@@ -179,7 +184,7 @@ def run_scenario(*, scenario: Scenario, plant: Plant | None = None,
         sc = replace(scenario, **dict(v.changes))
         recorder = None if recorders is None else recorders(v.label)
         try:
-            runs.append(_run_one(sc, plant, v.label, v.informative, recorder))
+            runs.append(_run_one(sc, plant, v.label, v.informative, recorder, realtime))
         except RunInterrupted as exc:
             exc.label = v.label
             raise

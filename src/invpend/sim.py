@@ -65,6 +65,28 @@ _log = logging.getLogger("invpend")
 POLL_SECONDS = 0.5
 """Longest ``mj_step`` call on the compiled path [s of simulated time]: how soon a stop or Ctrl-C is seen."""
 
+BETWEEN_SECONDS = 0.01
+"""Simulated time between two calls of a loop's ``between`` hook [s]: how often a paced run checks the
+wall clock, and a live viewer is refreshed (100 Hz)."""
+
+
+def paced(rate: float = 1.0) -> Callable[[mujoco.MjModel, mujoco.MjData], None]:
+    """A ``between`` hook (see :func:`run`) that holds the simulation to ``rate`` times the wall clock:
+    simulated time t is reached no sooner than t / rate seconds after the hook's first call (which comes
+    after the first :data:`BETWEEN_SECONDS`, computed in far less)."""
+    start = None
+
+    def wait(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        nonlocal start
+        t, now = float(data.time), time.perf_counter()
+        if start is None:
+            start = now
+        ahead = start + t / rate - now
+        if ahead > 0:
+            time.sleep(ahead)
+
+    return wait
+
 __all__ = [
     "PYTHON_LOOP",
     "ClosedLoop",
@@ -497,8 +519,10 @@ class ClosedLoop:
                         u_cmd, applied, taken, reason, s.control_period, s.timestep, s.limit, s.disturbances,
                         self.controller.mode_switches())
 
-    def execute(self, sink: Sink | None = None) -> Trace:
+    def execute(self, sink: Sink | None = None, between=None) -> Trace:
         """Step MuJoCo through the run with the callback installed; the trace, also sent to ``sink``.
+
+        ``between(model, data)``: see :func:`run`.
 
         Ctrl-C raises KeyboardInterrupt inside the Python callback, or between
         ``mj_step`` chunks (at most 0.5 s of simulated time each on the
@@ -512,7 +536,7 @@ class ClosedLoop:
             if self._engine is None:
                 self._ref = self.ref.tolist()
             with control_callback(self.callback if self._engine is None else self._engine.callback), profiler.off():
-                self._step_through(sink)
+                self._step_through(sink, between)
         except _Stop:
             pass
         except KeyboardInterrupt:
@@ -532,18 +556,35 @@ class ClosedLoop:
                   time.perf_counter() - started, self.path, f" ({self.path_note})" if self.path_note else "")
         return trace
 
-    def _step_through(self, sink: Sink | None) -> None:
-        """Every physics step and the final sample, in ``mj_step`` chunks; the sink fed between them."""
+    def _step_through(self, sink: Sink | None, between) -> None:
+        """Every physics step and the final sample, in ``mj_step`` chunks; the sink fed and ``between``
+        called between them."""
         s = self.settings
         poll = s.physics_steps if self._engine is None else max(1, round(POLL_SECONDS / s.timestep))
+        if between is not None:
+            poll = min(poll, max(1, round(BETWEEN_SECONDS / s.timestep)))
         send = s.physics_steps if sink is None else max(1, round(sink.chunk_seconds / s.timestep))
         for todo, feed in _chunks(s.physics_steps, send, poll):
             mujoco.mj_step(self.model, self.data, todo)
             self._pull(raise_stop=True)
             if feed and sink is not None:
                 sink.send(self.snapshot(), final=False)
+            if between is not None and (reason := self._call_between(between)) and self.reason is None:
+                self.reason = reason
+                raise _Stop
         mujoco.mj_forward(self.model, self.data)  # runs the callback once more: the final sample
         self._pull(raise_stop=True)
+
+    def _call_between(self, between) -> str | None:
+        """``between(model, data)`` with the control callback out of the way: a viewer's sync runs
+        ``mj_forward``, which must not take a sample, and may write ``ctrl``, which the held input keeps."""
+        callback, ctrl = mujoco.get_mjcb_control(), self.data.ctrl.copy()
+        mujoco.set_mjcb_control(None)
+        try:
+            return between(self.model, self.data)
+        finally:
+            mujoco.set_mjcb_control(callback)
+            self.data.ctrl[:] = ctrl
 
     def _compiled_run(self):
         """The compiled run of this loop (attached to its mjData), or None with ``path_note`` saying why."""
@@ -614,6 +655,7 @@ def run(
     seed: int = 0,
     recorder: Sink | None = None,
     compiled: bool | None = None,
+    between: Callable[[mujoco.MjModel, mujoco.MjData], str | None] | None = None,
 ) -> Trace:
     """Run a controller (and estimator) against the plant in MuJoCo.
 
@@ -634,16 +676,15 @@ def run(
         disturbances: pushes and taps.
         stop: early-stop rules.
         seed: seeds the sensor noise (``numpy.random.default_rng(seed)``).
-        recorder: a :class:`~invpend.interfaces.Sink` (an :class:`invpend.record.Recorder`,
-            begun) fed with the samples every ``recorder.chunk_seconds`` of simulated
-            time and at the end; also when the run stops early or the controller
-            raises, in which case the error is recorded as an event before it
-            propagates. None records nothing and costs nothing.
-        compiled: True runs the per-step work in the compiled callback when every piece has a
-            ``program()`` (:mod:`invpend.compiled`): the same trace, faster. None (the default) does so
-            when it pays (numba loaded already, or at least :data:`COMPILE_PAYS_STEPS` physics steps).
-            False, or ``INVPEND_PYTHON_LOOP=1`` in the environment, forces the Python path, to debug a
-            controller (breakpoints and prints in ``step``).
+        recorder: a :class:`~invpend.interfaces.Sink` (an :class:`invpend.record.Recorder`, begun) fed every
+            ``recorder.chunk_seconds`` of simulated time and at the end, also when the run stops early or the
+            controller raises (the error recorded as an event before it propagates). None costs nothing.
+        compiled: True runs the per-step work in the compiled callback when every piece has a ``program()``
+            (:mod:`invpend.compiled`): the same trace, faster. None (the default) does so when it pays (numba
+            loaded already, or at least :data:`COMPILE_PAYS_STEPS` physics steps). False, or
+            ``INVPEND_PYTHON_LOOP=1``, forces the Python path, to debug a controller (breakpoints in ``step``).
+        between: ``between(model, data)`` every :data:`BETWEEN_SECONDS` between ``mj_step`` calls (:func:`paced`:
+            the wall clock's speed); a string it returns stops the run with that reason. The trace is the same.
 
     Raises:
         InvpendError: an argument that is not usable (non-finite or out of range).
@@ -655,4 +696,4 @@ def run(
     with _borrowed_data(plant, settings.timestep) as data:
         loop = ClosedLoop(plant, controller, estimator, sensors, reference, settings, x0=x0, seed=seed,
                           compiled=compiled, data=data)
-        return loop.execute(recorder)
+        return loop.execute(recorder, between)
