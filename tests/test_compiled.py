@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from invpend import compiled, load_plant, sim
+from invpend.mpc import MPC
 from invpend.controllers import IntegralTracking, StateFeedbackControl
 from invpend.recipes import LQR, Integral, Observer, PolePlacement
 from invpend.catalogue import load_scenario, scenario_names
@@ -87,7 +88,7 @@ def test_every_scenario_runs_the_same_on_both_paths(name, label, paths, monkeypa
     slow = simulate(scenario, plant)[0]
     (path, note), (forced, _) = paths
     assert forced == "python"
-    if name in NONLINEAR:
+    if name in NONLINEAR or isinstance(scenario.controller, MPC):  # the MPC: a QP per sample, no program
         assert path == "python" and "not a linear piece" in note
         return
     assert path == "compiled", note

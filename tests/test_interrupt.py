@@ -220,7 +220,7 @@ def test_sigint_sent_at_points_spread_over_a_run(tmp_path):
 
     # Early (as the file appears), through the loop, to the end (judging, the final flush, closing), two
     # at a time, until 10 runs were cut short; the rest only if earlier points landed after the end.
-    fractions = [0, 0.05, 0.1, 0.2, 0.3, 0.45, 0.6, 0.75, 0.9, 1.0, 0.15, 0.4, 0.5, 0.65, 0.7, 0.8]
+    fractions = [0, 0.05, 0.1, 0.2, 0.3, 0.45, 0.6, 0.75, 0.9, 1.0, 0.15, 0.4, 0.5, 0.65, 0.7, 0.8, 0.25, 0.35, 0.55, 0.85]
     cut = complete = tried = 0
     with ThreadPoolExecutor(2) as pool:
         while cut < 10 and tried < len(fractions):

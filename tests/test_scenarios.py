@@ -16,7 +16,7 @@ CATALOGUE = {
     "open_loop_step", "open_loop_tilt", "pole_placement_slow", "pole_placement", "pole_placement_rig", "observer",
     "lqr_balance", "kalman_balance", "tracking_integral", "disturbance", "model_mismatch", "sampling_and_delay",
     "swingup", "swingup_observer", "robust_balance", "robust_tracking", "robust_filtering",
-    "limit_cycle",
+    "limit_cycle", "mpc_step", "mpc_tracking",
 }
 
 
@@ -197,6 +197,9 @@ ON_THE_TEST_RIG_FOR_2_S = {
     "robust_tracking": 1,  # the step at 1 s has not settled by 2 s on any plant of the set
     "robust_filtering": 0,
     "limit_cycle": 1,  # its cycle is measured after 10 s: nothing to measure in 2 s
+    "mpc_step": 1,  # 0.30 m: the pendulum not settled by 2 s; the 0.55 m step is for the IP01's 0.914 m track,
+    # on the test rig's 0.8 m one the MPC's soft limit (0.34 m) leaves too little room: it reaches the end stop
+    "mpc_tracking": 1,  # the cart not yet within 2 % of the first plateau at 2 s
 }
 
 

@@ -1,0 +1,104 @@
+"""Model-predictive control: the limits hold at every sample, the fallback, warm starts, a peer solver."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from invpend import load_plant
+from invpend.catalogue import load_scenario
+from invpend.mpc import MPC, MPCControl, mpc_design
+from invpend.recipes import Step
+from invpend.runner import run_scenario
+from invpend.sim import run
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return load_plant("quanser_ip01")
+
+
+@pytest.fixture(scope="module")
+def mpc_step():
+    return run_scenario(scenario=load_scenario("mpc_step"))
+
+
+def _design(plant, **changes):
+    settings = {"horizon": 30, "Q": np.diag([30, 10, 1, 0.1]), "R": 0.05, "u_max": 3.5, "x_max": 0.388,
+                "theta_max": 0.3, **changes}
+    return mpc_design(plant, 0.03, **settings)
+
+
+def test_the_mpc_plans_within_the_limits_at_every_sample(mpc_step, plant):
+    """Input hard: the MPC's own command is inside ±3.5 V at every sample (no clamp needed). State soft: the
+    cart stays inside its soft limit and out of the last 10 % of the track, with every plan's slack ~0."""
+    for label in ("0.3 m, full state", "0.3 m, observer", "0.55 m, MPC"):
+        run_ = next(r for r in mpc_step.runs if r.label == label)
+        assert np.all(np.abs(run_.trace.u_commanded) <= 3.5 + 1e-9), label
+        x_max = run_.controller.design.x_max
+        assert np.all(np.abs(run_.trace.state[:, 0]) <= x_max), label
+        assert run_.controller.slack_peak < 1e-6 and not run_.controller.fallbacks, label
+    assert mpc_step.passed
+
+
+def test_the_larger_step_is_completed_by_the_mpc_and_lost_by_the_clamped_designs(mpc_step, plant):
+    runs = {r.label: r for r in mpc_step.runs}
+    mpc = runs["0.55 m, MPC"]
+    assert mpc.trace.completed and all(row.passed for row in mpc.rows)
+    assert np.abs(mpc.trace.state[:, 0]).max() < 0.9 * plant.cart.travel / 2
+    for label in ("0.55 m, seed 000's poles clamped", "0.55 m, LQR with the MPC's weights clamped"):
+        assert not runs[label].trace.completed, label  # the end stop, or the pendulum falls
+
+
+def test_an_unfinished_solve_falls_back_to_the_clamped_lqr_and_says_so(plant):
+    controller = MPCControl(_design(plant), 1e-3, 3.5, max_iter=1)  # OSQP stops before it has solved
+    trace = run(plant, controller, x0=[0, 0.05, 0, 0], duration=1.0, input_limit=3.5)
+    assert len(controller.fallbacks) == len(controller.solve_times) == 34
+    assert trace.completed and abs(trace.state[-1, 1]) < 0.05  # the LQR holds it
+    modes = [text for _, kind, text in trace.events if kind == "mode"]
+    assert modes and "lqr fallback (OSQP: maximum iterations reached)" in modes[0]
+
+
+def test_a_warm_start_gives_the_cold_start_solution(plant):
+    controller = MPCControl(_design(plant), 1e-3, 3.5, eps=1e-8)
+    x = np.array([-0.2, 0.02, 0.1, 0.0])
+    first, _ = controller.plan(x, 0.25, 0.0)
+    controller._z = first  # as after a sample: the next solve starts from this plan shifted
+    x_next = controller.design.F @ x + controller.design.G.ravel() * first[4 * 31]
+    warm, status_warm = controller.plan(x_next, 0.25, first[4 * 31], warm=True)
+    cold, status_cold = MPCControl(_design(plant), 1e-3, 3.5, eps=1e-8).plan(x_next, 0.25, first[4 * 31],
+                                                                           warm=False)
+    assert status_warm == status_cold == "solved"
+    assert np.max(np.abs(warm - cold)) < 1e-5
+
+
+def test_the_first_input_agrees_with_python_controls_optimal_control(plant):
+    """The same finite-horizon problem (quadratic cost, dlqr terminal cost, input range) on one state,
+    solved by python-control's optimal.solve_ocp (scipy SLSQP): the first inputs agree to 1e-4."""
+    import control
+    import control.optimal as opt
+
+    design = _design(plant)
+    controller = MPCControl(design, 1e-3, 3.5, eps=1e-10, max_iter=100_000)
+    x, r = np.array([0.05, 0.03, 0.0, 0.0]), 0.2
+    z, status = controller.plan(x, r, 0.0, warm=False)
+    system = control.ss(design.F, design.G, np.eye(4), np.zeros((4, 1)), design.period)
+    target = np.array([r, 0.0, 0.0, 0.0])
+    result = opt.solve_ocp(system, np.arange(design.horizon + 1) * design.period, x,
+                           opt.quadratic_cost(system, design.Q, np.atleast_2d(design.R), x0=target),
+                           [opt.input_range_constraint(system, -3.5, 3.5)],
+                           terminal_cost=opt.quadratic_cost(system, design.P, None, x0=target),
+                           minimize_options={"ftol": 1e-12, "maxiter": 2000}, print_summary=False)
+    assert status == "solved" and result.success
+    assert abs(z[4 * (design.horizon + 1)] - result.inputs[0, 0]) < 1e-4
+
+
+def test_the_recipe_follows_the_plant_and_refuses_a_period_off_the_grid(plant):
+    controller = MPC()(plant, 1e-3, 3.5)
+    assert controller.design.x_max == pytest.approx(0.85 * plant.cart.travel / 2)
+    assert controller.design.u_max == 3.5 and controller.every == 90
+    with pytest.raises(Exception, match="whole number"):
+        replace(MPC(), period=0.0905)(plant, 1e-3, 3.5)
+    assert MPC()(plant, 1e-3, 3.5).step(0.0, np.zeros(4), 0.0) == pytest.approx(0.0, abs=1e-6)
+    sc = replace(load_scenario("mpc_step"), variants=(), duration=1.0, reference=Step(0.1))
+    assert run_scenario(scenario=sc).runs[0].trace.completed
