@@ -195,7 +195,8 @@ PANELS: tuple[tuple[str, str], ...] = (
     ("estimation_error/x_rate", "dx/dt estimation error"), ("pendulum/rate", "pendulum rate"),
     ("cart/velocity", "cart velocity"), ("pendulum/energy", "pendulum energy"),
 )
-"""The time-series panels of the layout, in order: the first three stacked, the rest as tabs below them."""
+"""The time-series panels of the layout, in order: the first three stacked on the right; the rest as tabs,
+after the event log and the summary, under the 3D view."""
 
 
 def recorded_series(plant: Plant, estimated: bool) -> list[Series]:
