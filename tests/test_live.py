@@ -1,6 +1,5 @@
 """Watching live: streaming to a running Rerun viewer or server, real-time pacing, MuJoCo's viewer."""
 
-import ctypes.util
 import json
 import os
 import shutil
@@ -113,7 +112,7 @@ def test_serve_hosts_a_web_viewer_until_ctrl_c():
 
 
 XVFB = shutil.which("Xvfb")
-EGL = ctypes.util.find_library("EGL")
+NO_XVFB = "needs Xvfb (Debian: xvfb libgl1-mesa-dri mesa-vulkan-drivers; .ci/run installs them)"
 
 VIEW_SCRIPT = textwrap.dedent("""
     import json, sys
@@ -153,8 +152,7 @@ VIEW_SCRIPT = textwrap.dedent("""
 """)
 
 
-@pytest.mark.skipif(XVFB is None or EGL is None,
-                    reason="needs Xvfb and EGL (Debian: xvfb libgl1-mesa-dri libegl1; .ci/run installs them)")
+@pytest.mark.skipif(XVFB is None, reason=NO_XVFB)
 def test_view_runs_the_controller_in_the_viewer_and_it_answers_a_push(tmp_path):
     """Under Xvfb: the viewer opens the plant file's model, the controller balances through a shove applied
     as the mouse's is (xfrc_applied), the viewer closes cleanly, and a screenshot shows the rig."""
@@ -167,9 +165,8 @@ def test_view_runs_the_controller_in_the_viewer_and_it_answers_a_push(tmp_path):
             time.sleep(0.1)
         script = tmp_path / "view.py"
         script.write_text(VIEW_SCRIPT)
-        # The screenshot's offscreen renderer on EGL: two GLFW contexts (it and the viewer's) crash at exit.
-        done = subprocess.run([sys.executable, str(script)], env={**QUIET, "DISPLAY": display, "MUJOCO_GL": "egl"},
-                              capture_output=True, text=True, timeout=120)
+        done = subprocess.run([sys.executable, str(script)], env={**QUIET, "DISPLAY": display}, capture_output=True,
+                              text=True, timeout=120)
     finally:
         xvfb.terminate()
         xvfb.wait(timeout=10)
@@ -203,3 +200,27 @@ def test_the_lab_notebook_runs_and_shows_a_figure_and_the_viewer(tmp_path):
     kinds = {kind for o in outputs for kind in o.get("data", {})}
     assert {"image/png", "application/vnd.jupyter.widget-view+json"} <= kinds
     assert (tmp_path / "lab.rrd").exists()
+
+
+@pytest.mark.skipif(XVFB is None, reason=NO_XVFB)
+def test_spawn_starts_a_viewer_and_streams_to_it(tmp_path):
+    """`run --spawn` starts the Rerun viewer (the one rerun-sdk installs beside this Python), which listens on
+    9876 and stays open, and the run ends as without it (what a stream carries is checked above against a
+    headless server)."""
+    if socket.socket().connect_ex(("127.0.0.1", 9876)) == 0:
+        pytest.skip("port 9876 is taken on this machine")
+    display = f":{100 + (os.getpid() + 1) % 800}"
+    xvfb = subprocess.Popen([XVFB, display, "-screen", "0", "1024x768x24"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(1)
+        out, err = tmp_path / "out.txt", tmp_path / "err.txt"
+        with open(out, "w") as stdout, open(err, "w") as stderr:  # files: the viewer inherits them and lives on
+            code = subprocess.Popen([INVPEND, "run", "pole_placement", "--duration", "1", "--spawn", "-q"],
+                                    env={**QUIET, "DISPLAY": display}, stdout=stdout, stderr=stderr).wait(60)
+        assert code == 1 and out.read_text() == "verdict: FAIL\n", err.read_text()
+        _wait_listening(9876)  # the viewer, still open for the user
+    finally:
+        subprocess.run(["pkill", "-f", "rerun --port=9876"], check=False)
+        xvfb.terminate()
+        xvfb.wait(timeout=10)

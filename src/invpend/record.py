@@ -554,7 +554,17 @@ def check_listening(url: str, timeout: float = 2.0) -> str:
 
 def spawn_viewer(port: int = 9876) -> str:
     """Start a native Rerun viewer in its own process, listening on ``port``; the URL to stream to."""
-    rr.spawn(port=port, connect=False, hide_welcome_screen=True)
+    import shutil
+    import sys
+
+    viewer = shutil.which("rerun", path=os.path.dirname(sys.executable)) or shutil.which("rerun")
+    if viewer is None:
+        raise InvpendError("--spawn: no Rerun viewer (`rerun`) beside this Python or on PATH; rerun-sdk installs it")
+    rr.init("invpend")  # rr.spawn does nothing ("Rerun is disabled") until the SDK is initialised
+    try:
+        rr.spawn(port=port, connect=False, hide_welcome_screen=True, executable_path=viewer)
+    except RuntimeError as exc:
+        raise InvpendError(f"--spawn: the Rerun viewer did not start ({str(exc).splitlines()[0]})") from None
     return f"rerun+http://127.0.0.1:{port}/proxy"
 
 

@@ -15,6 +15,7 @@ window ends the run.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from dataclasses import replace
 
@@ -54,7 +55,9 @@ class _Window:
 
     def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> str | None:
         if self.handle is None:
+            before = set(threading.enumerate())
             self.handle = self.launch(model, data, show_left_ui=False, show_right_ui=False)
+            self._threads = set(threading.enumerate()) - before  # the viewer's own (a daemon thread)
             self._frame_the_rig()
         if not self.handle.is_running():
             return VIEWER_CLOSED
@@ -85,8 +88,12 @@ class _Window:
                             np.array([r, 0.0, 0.0]), np.eye(3).ravel(), _REFERENCE_RGBA)
 
     def close(self) -> None:
+        """Close the window and wait for the viewer's thread: left running into the interpreter's exit, it
+        crashes the process (a segmentation fault, seen about two times in three)."""
         if self.handle is not None:
             self.handle.close()
+            for thread in self._threads:
+                thread.join(timeout=10)
 
 
 def view(plant: Plant, scenario: Scenario | None = None, *, duration: float | None = None, recorder=None,
