@@ -70,6 +70,11 @@ def _write_json(target: str, command: str, data: dict, *, verdict: str | None = 
     print(f"wrote {target}")
 
 
+def _set_option(parser, what: str = "change a plant value, in SI units, e.g. pendulum.mass=0.25") -> None:
+    """``--set FIELD=VALUE`` (repeatable), read by :func:`_parse_set`."""
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help=f"{what} (repeatable)")
+
+
 def add_verbosity(parser: argparse.ArgumentParser, *, top: bool = False) -> None:
     """``-q``/``-v``, before or after the sub-command (``invpend -q run …`` or ``invpend run … -q``)."""
     group = parser.add_mutually_exclusive_group()
@@ -457,8 +462,7 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     from invpend.argtypes import nonneg_int, output_path, positive_float, positive_int
 
     parser.add_argument("--plant", help="run on this plant (shipped name or path to a .toml)")
-    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                        help="change a plant value for this run, in SI units (e.g. pendulum.mass=0.25; repeatable)")
+    _set_option(parser, "change a plant value for this run, in SI units, e.g. pendulum.mass=0.25")
     parser.add_argument("--uncertain", action="append", default=[], metavar="FIELD=RANGE",
                         help="declare a field of the plant uncertain over a range, replacing the plant file's "
                              "(e.g. force.gain=0.2x..1.2x; repeatable): what robust_balance designs for")
@@ -467,9 +471,7 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
                              "scenario's)")
     parser.add_argument("--seed", type=nonneg_int,
                         help="seed of the sensor noise (a whole number >= 0; default: the scenario's)")
-    parser.add_argument("--json", nargs="?", const="-", metavar="PATH", type=output_path,
-                        help="also write the verdict as JSON to PATH ('-' or no PATH: standard output, instead of "
-                             "the table)")
+    _json_option(parser)
     parser.add_argument("--rrd", metavar="PATH", type=output_path,
                         help="record the run to a Rerun .rrd file (one file per variant: PATH-LABEL.rrd)")
     parser.add_argument("--plot", metavar="PATH", type=output_path,
@@ -865,6 +867,7 @@ class _Subcommand(Parser):
     def __init__(self, *args, options=None, **kwargs):
         super().__init__(*args, **kwargs)
         self._options = options
+        add_verbosity(self)  # every sub-command takes -q/-v after it too
 
     def _add_options(self) -> None:
         if self._options is not None:
@@ -886,7 +889,6 @@ class _Subcommand(Parser):
 
 def _run_options(parser: argparse.ArgumentParser) -> None:
     add_run_options(parser)
-    add_verbosity(parser)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -914,15 +916,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--all", action="store_true", help="every shipped plant")
     p.add_argument("--about", choices=("upright", "hanging"), help="operating point (default upright)")
     _json_option(p, force=True)
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="override a plant value, e.g. motor.inductance=0.00018 (repeatable)")
+    _set_option(p, "override a plant value, e.g. motor.inductance=0.00018")
     p.add_argument("--timestep", type=physics_step, metavar="S",
                    help="physics step of the discrete check [s], 1e-6 to 0.01 (default 0.001)")
     p.add_argument("--nonlinear-timestep", type=physics_step, metavar="S",
                    help="physics step of the 1 s nonlinear run [s], 1e-6 to 0.01, dividing 1 s (default 0.0001)")
     p.add_argument("--against", metavar="FILE.toml",
                    help="compare matrices someone published (A, B, eigenvalues, K) with the tool's, entry by entry")
-    add_verbosity(p)
     p.set_defaults(func=_cmd_validate)
 
     p = sub.add_parser("run", help="run a scenario and print its verdict", options=_run_options,
@@ -933,7 +933,6 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("list", help="list the scenarios", epilog="Exit codes: 0 listed, 2 bad input.")
     _json_option(p, force=True)
-    add_verbosity(p)
     p.set_defaults(func=_cmd_list)
 
     from invpend.argtypes import output_path as _output_path
@@ -943,9 +942,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("recording", help="an .rrd file written by `invpend run --rrd`")
     p.add_argument("--out", required=True, metavar="PATH", type=_output_path, help="the figure (.png, .svg or .pdf)")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out or --json file")
-    p.add_argument("--json", nargs="?", const="-", metavar="PATH", type=_output_path,
-                   help="write the result as JSON to PATH ('-' or no PATH: standard output, instead of the text)")
-    add_verbosity(p)
+    _json_option(p)
     p.set_defaults(func=_cmd_plot)
 
     from invpend.argtypes import nonneg_float, nonneg_int, output_path, positive_int
@@ -969,9 +966,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=positive_int, default=100, help="random samples (Latin hypercube; default 100)")
     p.add_argument("--seed", type=nonneg_int, default=0, help="seed (>= 0) of the samples and of their noise")
     p.add_argument("--plant", help="the nominal plant the controller is designed on (default: the scenario's)")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="change a value of the nominal plant (designed on and perturbed), in SI units, e.g. "
-                        "pendulum.mass=0.25 (repeatable)")
+    _set_option(p, "change a value of the nominal plant (designed on and perturbed), in SI units, e.g. "
+                   "pendulum.mass=0.25")
     p.add_argument("--duration", type=positive_float, help="simulated time per sample [s] (default: the scenario's)")
     p.add_argument("--workers", type=positive_int,
                    help="threads of a batched sweep, or local processes (default: one per core)")
@@ -985,7 +981,6 @@ def _parser() -> argparse.ArgumentParser:
                         "a folder holding an earlier sweep's results is refused unless --force")
     p.add_argument("--force", action="store_true", help="overwrite an earlier sweep's results in the --out folder")
     _json_option(p)
-    add_verbosity(p)
     p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("identify", help="identify parameters from measurements",
@@ -1005,7 +1000,6 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--pinion-radius", type=positive_float, help="for the [motor] block [m], > 0")
     m.add_argument("--voltage-limit", type=positive_float, help="for the [motor] block [V], > 0")
     _json_option(m, force=True)
-    add_verbosity(m)
     m.set_defaults(func=_cmd_identify_motor)
     q = kinds.add_parser("plant", help="fit plant fields so MuJoCo reproduces a recorded trajectory",
                          epilog="The fit has not converged when scipy's least_squares stops without meeting its "
@@ -1023,7 +1017,6 @@ def _parser() -> argparse.ArgumentParser:
     q.add_argument("--force", action="store_true",
                    help="overwrite --out, and write the fitted file even when the fit has not converged")
     _json_option(q)
-    add_verbosity(q)
     q.set_defaults(func=_cmd_identify_plant)
 
     p = sub.add_parser("view", help="MuJoCo's interactive viewer on a plant, a scenario's controller in the loop",
@@ -1035,29 +1028,24 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", metavar="NAME", help="whose controller runs (default: none, a free fall)")
     p.add_argument("--duration", type=positive_float, metavar="S",
                    help="simulated time [s] (default: the scenario's; 60 s for a free fall)")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="change a plant value, in SI units (repeatable)")
+    _set_option(p)
     p.add_argument("--rrd", metavar="PATH", type=output_path, help="record the run to a Rerun .rrd file as well")
     p.add_argument("--force", action="store_true", help="overwrite an existing --rrd file")
-    add_verbosity(p)
     p.set_defaults(func=_cmd_view)
 
     p = sub.add_parser("plants", help="list the shipped plant files", epilog="Exit codes: 0 listed, 2 bad input.")
     _json_option(p, force=True)
-    add_verbosity(p)
     p.set_defaults(func=_cmd_plants)
 
     p = sub.add_parser("show", help="a plant's values with units and ranges, what follows from them, its MuJoCo model",
                        epilog="Exit codes: 0 shown, 2 bad input (a bad plant file or value, or a model MuJoCo "
                               "cannot compile).")
     p.add_argument("plant", help="shipped plant name or path to a plant .toml")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="override a plant value, e.g. motor.inductance=0.00018 (repeatable)")
+    _set_option(p, "override a plant value, e.g. motor.inductance=0.00018")
     p.add_argument("--uncertain", action="append", default=[], metavar="FIELD=RANGE",
                    help="declare a field uncertain over a range, replacing the plant file's, e.g. "
                         "pendulum.mass=0.7x..1.5x or cart.viscous_friction=0..5 (repeatable, each field once)")
     _json_option(p, force=True)
-    add_verbosity(p)
     p.set_defaults(func=_cmd_show)
     return parser
 
