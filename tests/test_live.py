@@ -111,6 +111,19 @@ def test_serve_hosts_a_web_viewer_until_ctrl_c():
     assert proc.returncode == 1 and "Traceback" not in err  # 2 s is too short for the spec: verdict FAIL
 
 
+def test_serve_on_a_taken_port_is_one_line(capsys):
+    """Rerun only logs a port it cannot listen on: the tool checks first and says so (exit 2)."""
+    with socket.socket() as taken:
+        taken.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            taken.bind(("0.0.0.0", 9876))
+            taken.listen()
+        except OSError:
+            pass  # taken already by something else: the same answer is expected
+        assert main(["run", "pole_placement", "--duration", "1", "--serve"]) == 2
+    assert capsys.readouterr().err.startswith("invpend: error: --serve: port 9876 on this machine is taken")
+
+
 XVFB = shutil.which("Xvfb")
 NO_XVFB = "needs Xvfb (Debian: xvfb libgl1-mesa-dri mesa-vulkan-drivers; .ci/run installs them)"
 

@@ -576,7 +576,17 @@ class WebViewerServer:
     """
 
     def __init__(self, grpc_port: int = 9876, web_port: int = 9090):
+        import socket
         from urllib.parse import quote
+
+        for port in (grpc_port, web_port):  # Rerun only logs a port it cannot listen on, and serves nothing
+            with socket.socket() as probe:
+                probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # a closed server's TIME_WAIT is free
+                try:
+                    probe.bind(("0.0.0.0", port))
+                except OSError as exc:
+                    raise InvpendError(f"--serve: port {port} on this machine is taken ({exc.strerror}); stop "
+                                       "what listens there, or stream to it with --connect") from None
 
         self._host = rr.RecordingStream("invpend-server")  # owns the server: it stops when this is disconnected
         self.url = rr.serve_grpc(grpc_port=grpc_port, recording=self._host)
