@@ -1,9 +1,7 @@
 """The compiled control callback (invpend.compiled) against the Python loop: the same trace, really compiled.
 
-The compiled kernel calls the BLAS routines numpy itself calls (found at
-start-up, ``compiled.numpy_blas``), so its arithmetic is the Python path's
-and the traces are bit-identical; without them it sums in order with fma,
-and the traces are compared within 1e-12.
+Both paths sum their products in the written order (:mod:`invpend.inorder`),
+so their arithmetic is the same and the traces are bit-identical.
 """
 
 import math
@@ -33,19 +31,15 @@ from invpend.sim import (
 )
 
 FIELDS = ("t", "state", "measured", "estimate", "reference", "u_commanded", "u_applied", "current", "saturated")
-EXACT = compiled.numpy_blas()[0] != 0  # the same BLAS as numpy: the same arithmetic
 NONLINEAR = {"swingup", "swingup_observer"}  # Switching with swing-up, the nonlinear observer
 
 
 def assert_same(a, b):
-    """Every Trace array, the stop reason and the events: bit-identical (or within 1e-12 without numpy's BLAS)."""
+    """Every Trace array, the stop reason and the events: bit-identical."""
     for name in FIELDS:
         x, y = getattr(a, name), getattr(b, name)
         assert x.shape == y.shape, name
-        if EXACT or x.dtype == bool:
-            assert np.array_equal(x, y, equal_nan=True), (name, np.nanmax(np.abs(x - y)) if x.size else 0)
-        else:
-            np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12, err_msg=name)
+        assert np.array_equal(x, y, equal_nan=True), (name, np.nanmax(np.abs(x - y)) if x.size else 0)
     assert a.stop_reason == b.stop_reason
     assert a.events == b.events
     assert (a.plant, a.control_period, a.timestep, a.input_limit) == (b.plant, b.control_period, b.timestep,

@@ -161,8 +161,8 @@ H_STEP, H_K, H_STOP, H_STOP_K, H_PUSH_I, H_FIRST = range(9, 15)
 # Fixed for the run:
 (H_SUB, H_DELAY, H_SAMPLES, H_NPUSH, H_NLOG, H_NE, H_XQ, H_TQ, H_XD, H_TD, H_ACT, H_DRIVE, H_IDEAL,
  H_CTRL, H_EST, H_FUSED, H_OFFSET, H_AW, H_MK, H_PC, H_PE, H_NQ, H_NV, H_NA, H_NU, H_NPAR, H_NWORK,
- H_WX, H_WD, H_WZ, H_WT, H_DDOT, H_GEMV, H_BLAS64) = range(15, 49)
-H_SIZE = 49
+ H_WX, H_WD, H_WZ, H_WT) = range(15, 46)
+H_SIZE = 46
 
 # Codes: controller and estimator kinds, stops.
 C_CONSTANT, C_FEEDBACK, C_FUSED, C_INTEGRAL = range(4)
@@ -183,8 +183,7 @@ W_FIXED = 8
 # The kernel: plain Python functions, compiled by numba on the first compiled run (_compile). Names
 # starting with _nb_ are numba intrinsics bound by _compile.
 
-_nb_field = _nb_peek = _nb_f64 = _nb_i64 = _nb_fma = None  # set by _compile
-_nb_ddot64 = _nb_gemv64 = _nb_ddot32 = _nb_gemv32 = None
+_nb_field = _nb_peek = _nb_f64 = _nb_i64 = None  # set by _compile
 _nb_carray = None
 
 
@@ -201,31 +200,20 @@ def _read(value, noise, P, base):
     return v
 
 
-def _dot(H, P, start, x, count):
-    """``P[start:start+count]·x[:count]``: numpy's own BLAS ddot when found, else in order with fused multiply-adds."""
-    if H[H_DDOT] != 0:
-        if H[H_BLAS64]:
-            return _nb_ddot64(H[H_DDOT], count, P.ctypes.data + 8 * start, x.ctypes.data)
-        return _nb_ddot32(H[H_DDOT], count, P.ctypes.data + 8 * start, x.ctypes.data)
-    s = 0.0
-    for i in range(count):
-        s = _nb_fma(P[start + i], x[i], s)
+def _dot(P, start, x, count):
+    """``P[start:start+count]·x[:count]`` summed left to right, as :func:`invpend.inorder.dot` (0.0 for none)."""
+    if count == 0:
+        return 0.0
+    s = P[start] * x[0]
+    for i in range(1, count):
+        s = s + P[start + i] * x[i]
     return s
 
 
-def _gemv(H, P, start, rows, cols, x, y):
-    """``y[:rows] = A·x[:cols]``, A row-major at ``P[start:]``: numpy's own BLAS dgemv (as ``A.dot(x)``) when found."""
-    if H[H_GEMV] != 0:
-        if H[H_BLAS64]:
-            _nb_gemv64(H[H_GEMV], rows, cols, P.ctypes.data + 8 * start, x.ctypes.data, y.ctypes.data)
-        else:
-            _nb_gemv32(H[H_GEMV], rows, cols, P.ctypes.data + 8 * start, x.ctypes.data, y.ctypes.data)
-        return
+def _gemv(P, start, rows, cols, x, y):
+    """``y[:rows] = A·x[:cols]``, A row-major at ``P[start:]``, each row as :func:`_dot`."""
     for i in range(rows):
-        s = 0.0
-        for j in range(cols):
-            s = _nb_fma(P[start + i * cols + j], x[j], s)
-        y[i] = s
+        y[i] = _dot(P, start + i * cols, x, cols)
 
 
 def _observe(H, P, W, y0, y1, u_prev, xh):
@@ -244,22 +232,22 @@ def _observe(H, P, W, y0, y1, u_prev, xh):
         H[H_FIRST] = 0
         bar = P[pb:pb + n]
         cx = W[W_CX:W_CX + 2]
-        _gemv(H, P, pc, 2, n, bar, cx)
+        _gemv(P, pc, 2, n, bar, cx)
         W[W_E] = (y0 - y00) - cx[0]
         W[W_E + 1] = (y1 - y01) - cx[1]
         tmp = W[wt:wt + n]
-        _gemv(H, P, pl, n, 2, W[W_E:W_E + 2], tmp)
+        _gemv(P, pl, n, 2, W[W_E:W_E + 2], tmp)
         for i in range(n):
             dev[i] = bar[i] + tmp[i]
         if H[H_FUSED]:
-            dev[n] = _dot(H, P, pk, dev, n)
+            dev[n] = _dot(P, pk, dev, n)
     else:  # x̂ − x0 = M·[x̂ − x0; u_prev − u0; y − y0]
         for i in range(n):
             W[wz + i] = dev[i]
         W[wz + n] = u_prev - u0
         W[wz + n + 1] = y0 - y00
         W[wz + n + 2] = y1 - y01
-        _gemv(H, P, pm, rows, n + 3, W[wz:wz + n + 3], dev)
+        _gemv(P, pm, rows, n + 3, W[wz:wz + n + 3], dev)
     for i in range(n):
         xh[i] = W[wd + i] + P[px + i] if H[H_OFFSET] else W[wd + i]
 
@@ -292,7 +280,7 @@ def _control(H, P, W, xh, r):
     if kind == C_CONSTANT:
         return P[pc]
     if kind == C_FEEDBACK:
-        return P[pc] + P[pc + 1] * r - _dot(H, P, pc + 2, xh, H[H_NE])
+        return P[pc] + P[pc + 1] * r - _dot(P, pc + 2, xh, H[H_NE])
     if kind == C_FUSED:
         return P[pc] + P[pc + 1] * r - W[H[H_WD] + H[H_NE]]
     m = H[H_MK]
@@ -301,8 +289,8 @@ def _control(H, P, W, xh, r):
     dx = W[H[H_WT]:H[H_WT] + m]
     for i in range(m):
         dx[i] = xh[i] - P[px + i]
-    u = u0 - _dot(H, P, pk, dx, m) + ki * W[W_XI]
-    error = r - _dot(H, P, pcr, xh, m)
+    u = u0 - _dot(P, pk, dx, m) + ki * W[W_XI]
+    error = r - _dot(P, pcr, xh, m)
     if not H[H_AW] or abs(u) <= limit or ki * error * u < 0:
         W[W_XI] += dt * error
     return u
@@ -435,10 +423,9 @@ def _cache_dir() -> str | None:
 
 
 def _intrinsics():
-    """Pointer arithmetic and fma as numba intrinsics (LLVM inttoptr/load, llvm.fma.f64)."""
+    """Pointer arithmetic as numba intrinsics (LLVM inttoptr and load)."""
     from llvmlite import ir
     from numba import types
-    from numba.core import cgutils
     from numba.extending import intrinsic
 
     i64 = ir.IntType(64)
@@ -468,61 +455,14 @@ def _intrinsics():
             return ptr(addr), codegen
         return cast
 
-    @intrinsic
-    def fma(typingctx, a, b, c):
-        """a·b + c rounded once."""
-        def codegen(context, builder, sig, args):
-            f64 = ir.DoubleType()
-            fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(f64, [f64] * 3), "llvm.fma.f64")
-            return builder.call(fn, args)
-        return types.float64(types.float64, types.float64, types.float64), codegen
-
-    def blas(width):
-        """cblas_ddot and cblas_dgemv called through a function pointer, with ``width``-bit BLAS integers."""
-        it, f64, i32 = ir.IntType(width), ir.DoubleType(), ir.IntType(32)
-        ptr = f64.as_pointer()
-
-        def call(builder, fn, ret, values):
-            fnty = ir.FunctionType(ret, [v.type for v in values])
-            return builder.call(builder.inttoptr(fn, fnty.as_pointer()), values)
-
-        def blasint(builder, v):
-            return v if width == 64 else builder.trunc(v, it)
-
-        @intrinsic
-        def ddot(typingctx, fn, n, x, y):
-            """``cblas_ddot(n, x, 1, y, 1)``; x, y addresses."""
-            def codegen(context, builder, sig, args):
-                one = ir.Constant(it, 1)
-                return call(builder, args[0], f64, [blasint(builder, args[1]), builder.inttoptr(args[2], ptr), one,
-                                                    builder.inttoptr(args[3], ptr), one])
-            return types.float64(types.int64, types.int64, types.int64, types.int64), codegen
-
-        @intrinsic
-        def gemv(typingctx, fn, rows, cols, a, x, y):
-            """``cblas_dgemv(RowMajor, NoTrans, rows, cols, 1, a, cols, x, 1, 0, y, 1)``: numpy's ``a.dot(x)``."""
-            def codegen(context, builder, sig, args):
-                one, r, c = ir.Constant(it, 1), blasint(builder, args[1]), blasint(builder, args[2])
-                call(builder, args[0], ir.VoidType(),
-                     [ir.Constant(i32, 101), ir.Constant(i32, 111), r, c, ir.Constant(f64, 1.0),
-                      builder.inttoptr(args[3], ptr), c, builder.inttoptr(args[4], ptr), one,
-                      ir.Constant(f64, 0.0), builder.inttoptr(args[5], ptr), one])
-                return context.get_dummy_value()
-            return types.void(*[types.int64] * 6), codegen
-
-        return ddot, gemv
-
-    ddot64, gemv64 = blas(64)
-    ddot32, gemv32 = blas(32)
-    return field_, peek, pointer(types.float64), pointer(types.int64), fma, (ddot64, gemv64, ddot32, gemv32)
+    return field_, peek, pointer(types.float64), pointer(types.int64)
 
 
 def _compile(cache: bool):
     """Bind the intrinsics, jit the kernel and compile the callback (numba is imported here)."""
-    global _nb_field, _nb_peek, _nb_f64, _nb_i64, _nb_fma, _nb_carray, _kernel
-    global _nb_ddot64, _nb_gemv64, _nb_ddot32, _nb_gemv32
+    global _nb_field, _nb_peek, _nb_f64, _nb_i64, _nb_carray, _kernel
     from numba import carray, cfunc, njit, types
-    _nb_field, _nb_peek, _nb_f64, _nb_i64, _nb_fma, (_nb_ddot64, _nb_gemv64, _nb_ddot32, _nb_gemv32) = _intrinsics()
+    _nb_field, _nb_peek, _nb_f64, _nb_i64 = _intrinsics()
     _nb_carray = carray
     module = sys.modules[__name__]
     for name in _JITTED:
@@ -582,51 +522,7 @@ def callback():
 # ---------------------------------------------------------------------------------------------------
 # One run: its arrays, packed from the programs and the loop's settings.
 
-_BLAS: list = []
-
-
-def numpy_blas() -> tuple[int, int, int]:
-    """``(ddot address, dgemv address, 1 if 64-bit integers)`` of the BLAS numpy itself calls, or zeros.
-
-    Found by name among the libraries numpy's core extension loaded
-    (``scipy_cblas_*64_`` in numpy's wheels, ``cblas_*`` elsewhere) and
-    checked on a few products against ``numpy.dot``: calling the same routine
-    is what makes the compiled observer bit-identical to the Python one. Zeros
-    (the callback then sums in order with fma) when not found or not equal.
-    """
-    if not _BLAS:
-        _BLAS.append(_find_blas())
-    return _BLAS[0]
-
-
-def _find_blas() -> tuple[int, int, int]:
-    from numpy._core import _multiarray_umath
-
-    try:
-        lib = ctypes.CDLL(_multiarray_umath.__file__)
-    except OSError:
-        return 0, 0, 0
-    for prefix, suffix, wide in (("scipy_cblas_", "64_", 1), ("cblas_", "64_", 1), ("cblas_", "", 0)):
-        try:
-            ddot, gemv = (getattr(lib, f"{prefix}{name}{suffix}") for name in ("ddot", "dgemv"))
-        except AttributeError:
-            continue
-        it = ctypes.c_int64 if wide else ctypes.c_int32
-        dp = ctypes.POINTER(ctypes.c_double)
-        ddot.restype, ddot.argtypes = ctypes.c_double, [it, dp, it, dp, it]
-        gemv.restype = None
-        gemv.argtypes = [ctypes.c_int, ctypes.c_int, it, it, ctypes.c_double, dp, it, dp, it, ctypes.c_double, dp, it]
-        rng = np.random.default_rng(0)
-        ok = True
-        for rows, cols in ((5, 7), (4, 7), (2, 4), (4, 2), (1, 5)):
-            A, x = rng.standard_normal((rows, cols)), rng.standard_normal(cols)
-            y = np.empty(rows)
-            p = [a.ctypes.data_as(dp) for a in (A, x, y)]
-            gemv(101, 111, rows, cols, 1.0, p[0], cols, p[1], 1, 0.0, p[2], 1)
-            ok &= np.array_equal(y, A.dot(x)) and ddot(cols, p[0], 1, p[1], 1) == A[0].dot(x)
-        if ok:
-            return ctypes.cast(ddot, ctypes.c_void_p).value, ctypes.cast(gemv, ctypes.c_void_p).value, wide
-    return 0, 0, 0
+_VERIFIED: set[str] = set()  # fields found where _FIELDS says: the layout is the library's, checked once each
 
 
 def _check_layout(data) -> None:
@@ -638,8 +534,13 @@ def _check_layout(data) -> None:
     if data.userdata.size < 1:
         raise Unavailable("the model has no userdata slot for the run's header (nuserdata = 0)")
     for name, offset in _FIELDS.items():
+        if name in _VERIFIED:
+            continue
         array = getattr(data, name)
-        if array.size and ctypes.c_int64.from_address(data._address + offset).value != array.ctypes.data:
+        if array.size:
+            if ctypes.c_int64.from_address(data._address + offset).value == array.ctypes.data:
+                _VERIFIED.add(name)
+                continue
             raise Unavailable(f"mjData.{name} is not at byte {offset}, where MuJoCo 4.0's mjdata.h puts it "
                               f"(this is MuJoCo {mujoco.__version__}): the compiled loop does not know "
                               "this layout", surprising=True)
@@ -759,7 +660,6 @@ class Run:
                   H_NV: model.nv, H_NA: model.na, H_NU: model.nu, H_NPAR: self.params.size,
                   H_NWORK: self.work.size, H_WX: W_FIXED, H_WD: W_FIXED + ne, H_WZ: W_FIXED + 2 * ne + 1,
                   H_WT: W_FIXED + 3 * ne + 4}
-        values.update(zip((H_DDOT, H_GEMV, H_BLAS64), numpy_blas()))
         for slot, value in values.items():
             H[slot] = int(value)
         self._data = loop.data

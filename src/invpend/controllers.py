@@ -13,6 +13,7 @@ import numpy as np
 
 from invpend.compiled import LinearProgram
 from invpend.errors import InvpendError
+from invpend.inorder import dot
 from invpend.gains import IntegralFeedback, StateFeedback, poles_text
 from invpend.interfaces import Affine, Controller
 
@@ -100,13 +101,15 @@ class StateFeedbackControl(Controller):
         self.step = self._stepper()
 
     def _stepper(self):
-        c, k0, K = self._c, self._k0, [self._K]  # closure: see LinearObserver._stepper
+        c, k0, K = self._c, self._k0, [self._K.tolist()]  # closure: see LinearObserver._stepper
+        product = [dot(self._n)]
 
         def step(t: float, x, r: float) -> float:
             """The command [V] for estimate x and reference r at time t."""
             if len(x) != len(K[0]):  # a longer state than the design's: zero gain on the extras
-                K[0] = np.concatenate([self._K, np.zeros(len(x) - self._n)])
-            return c + k0 * r - float(K[0].dot(x))
+                K[0] = self._K.tolist() + [0.0] * (len(x) - self._n)
+                product[0] = dot(len(x))
+            return c + k0 * r - product[0](K[0], x)
 
         return step
 
@@ -131,6 +134,7 @@ class IntegralTracking(Controller):
         self._ki = float(np.ravel(gain.ki)[0])
         self._c = np.asarray(gain.C, float).ravel()
         self._x0 = _offsets(gain, self._K.size)
+        self._Kl, self._cl, self._x0l = self._K.tolist(), self._c.tolist(), self._x0.tolist()  # for dot()
         self._u0 = float(gain.u0)
         self._dt = dt
         self._limit = limit
@@ -148,9 +152,10 @@ class IntegralTracking(Controller):
                              limit=self._limit)
 
     def step(self, t: float, x, r: float) -> float:
-        x = np.asarray(x[: self._K.size])
-        u = self._u0 - float(self._K @ (x - self._x0)) + self._ki * self.xi
-        error = r - float(self._c @ x)
+        m = self._K.size
+        product = dot(m)
+        u = self._u0 - product(self._Kl, [x[i] - self._x0l[i] for i in range(m)]) + self._ki * self.xi
+        error = r - product(self._cl, x)
         growing = self._ki * error  # sign of the change the integrator would make in u
         if self._limit is None or abs(u) <= self._limit or growing * u < 0:
             self.xi += self._dt * error

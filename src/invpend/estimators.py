@@ -14,6 +14,7 @@ import numpy as np
 from invpend.compiled import LinearProgram
 from invpend.errors import InvpendError
 from invpend.gains import EstimatorGain, poles_text
+from invpend.inorder import dot, matvec
 from invpend.interfaces import Affine, Controller, Estimator, FusedStep
 from invpend.model import dynamics, wrap
 
@@ -166,55 +167,50 @@ class LinearObserver(Estimator):
         return self._stepper(feedback=fold_feedback(self._M, self._x0, affine))
 
     def _stepper(self, feedback=None):
-        # A closure over locals: this runs at 1 kHz, and attribute look-ups on
-        # self would cost as much as the arithmetic.
-        n, M, L, C = self._n, self._M, self.design.L, self.design.C
-        rows = n if feedback is None else n + 1
+        # A closure over locals and Python floats: this runs at 1 kHz, and attribute look-ups on self or
+        # numpy's per-call cost would be as much as the arithmetic. Products in order (invpend.inorder),
+        # as the compiled loop makes them.
+        n = self._n
+        M, x0 = self._M, self._x0
         if feedback is not None:
             c_dev, k0, K, M = feedback
-        x0, u0, y00, y01 = self._x0, self._u0, *self._y0
+            K = K.tolist()
+        rows, L, C = M.ravel().tolist(), self.design.L.tolist(), self.design.C.tolist()
+        x0l, u0, (y00, y01) = x0.tolist(), self._u0, self._y0
+        bar = (self._initial - x0).tolist()
         offset = self._offset
-        # Two buffers [x̂ − x0; u − u0; y − y0], swapped each sample: the product
-        # of one is written straight into the other's first n entries.
-        # (With feedback, one more entry: K·(x̂ − x0), overwritten by u − u0 before use.)
-        buffers = [np.zeros(n + 3), np.zeros(n + 3)]
-        heads = [b[:rows] for b in buffers]
-        out = np.empty(n)
-        first = [True]
-        which = [0]
+        dot_n, product = dot(n), matvec(M.shape[0], n + 3)
+        state = {"dev": None}  # x̂ − x0 (with feedback, K·(x̂ − x0) appended)
 
-        def estimate(y, u_prev: float) -> np.ndarray:
-            """x̂ − x0 into the next buffer's head, from y = [x, θ] and the previous input."""
-            i = which[0]
-            z, head = buffers[i], heads[1 - i]
-            if first[0]:
-                first[0] = False
-                bar = self._initial - x0
-                head[:n] = bar + L @ (np.array([y[0] - y00, y[1] - y01]) - C @ bar)
+        def estimate(y, u_prev: float) -> list[float]:
+            """x̂ − x0 from y = [x, θ] and the previous input."""
+            dev = state["dev"]
+            if dev is None:  # x̄ + L·(y − y0 − C·x̄)
+                e = [(y[0] - y00) - dot_n(C[0], bar), (y[1] - y01) - dot_n(C[1], bar)]
+                dev = [bar[i] + dot(2)(L[i], e) for i in range(n)]
                 if feedback is not None:
-                    head[n] = K @ head[:n]
-            else:
-                z[n] = u_prev - u0
-                z[n + 1] = y[0] - y00
-                z[n + 2] = y[1] - y01
-                M.dot(z, out=head)
-            which[0] = 1 - i
-            return head
+                    dev.append(dot_n(K, dev))
+            else:  # M·[x̂ − x0; u_prev − u0; y − y0]
+                z = dev[:n]
+                z += (u_prev - u0, y[0] - y00, y[1] - y01)
+                dev = product(rows, z)
+            state["dev"] = dev
+            return dev
+
+        def absolute(dev) -> list[float]:
+            return [dev[i] + x0l[i] for i in range(n)] if offset else dev[:n]
 
         if feedback is None:
 
             def step(y, u_prev: float) -> np.ndarray:
                 """Estimate from the measurement y = [x, θ] and the previous input."""
-                dev = estimate(y, u_prev)
-                return np.add(dev, x0, out=out) if offset else dev
+                return np.array(absolute(estimate(y, u_prev)))
 
             return step
 
         def step_with_feedback(y, u_prev: float, r: float):
-            head = estimate(y, u_prev)
-            u = c_dev + k0 * r - float(head[n])
-            dev = head[:n]
-            return (np.add(dev, x0, out=out) if offset else dev), u
+            dev = estimate(y, u_prev)
+            return absolute(dev), c_dev + k0 * r - dev[n]
 
         return step_with_feedback
 

@@ -421,8 +421,7 @@ class ClosedLoop:
         self.log = np.full((samples, n + 3), np.nan)  # per sample: [true state (n) | measured x, θ | u commanded]
         self.estimate: np.ndarray | None = None  # allocated at the first sample, from the estimate's length
         self.u_app = np.full(samples, np.nan)  # filled here only with a delay; else clip(u commanded)
-        # A linear estimator followed by linear state feedback: one fused product per sample.
-        self.fused = None if estimator is None else estimator.fuse(controller)
+        self.fused = None  # on the Python path, a linear estimator + state feedback as one step (execute)
         self.pushes = _pushes(settings.disturbances, settings.timestep)
         self.ring = [0.0] * settings.delay_steps  # commands of the last delay_steps physics steps
         self.u_prev, self.reason, self.k_next, self.step_index = 0.0, None, 0, 0
@@ -535,6 +534,8 @@ class ClosedLoop:
             self._engine = self._compiled_run()  # None: the Python path
             if self._engine is None:
                 self._ref = self.ref.tolist()
+                if self.estimator is not None:  # a linear estimator + state feedback: one fused product a sample
+                    self.fused = self.estimator.fuse(self.controller)
             with control_callback(self.callback if self._engine is None else self._engine.callback), profiler.off():
                 self._step_through(sink, between)
         except _Stop:
