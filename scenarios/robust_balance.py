@@ -19,9 +19,9 @@ from invpend.robust_campaign import RobustCampaign
 from invpend.scenario import Scenario, main
 from invpend.seeds import rig_potentiometers
 
-CAMPAIGN = RobustCampaign(stressed=("force.gain=0.15x..1.2x",))
-"""The plant's own set, then a stressed one: seed 002's set with the drive's force per unit of input anywhere
-from 0.15 to 1.2 of the printed k (an amplifier whose gain nobody calibrated), for force-driven plants."""
+CAMPAIGN = RobustCampaign(stressed="worn_drive")
+"""The plant's own set, then its stressed set ``worn_drive`` when its file has one (usp_lasi's: seed 002's set
+with the drive's force per unit of input anywhere from 0.15 to 1.2 of the printed k)."""
 
 
 SCENARIO = Scenario(

@@ -6,7 +6,7 @@ the integral of the position error, ξ[k+1] = ξ + Ts·(r − x), as in
 r = 0.1). The four designs of ``robust_balance`` are made on the plant
 augmented with that integrator, each once on the nominal model, and run on
 200 plants drawn from the plant's ``[uncertainty]`` table and on a
-stressed set (the drive's gain from 0.15 to 1.2 of k), from upright on
+stressed set (the plant file's ``worn_drive``), from upright on
 12-bit noisy measurements with velocities from a filtered derivative. A
 plant is tracked when the run completes, the pendulum ends within
 0.05 rad and |x − r| over the last 0.5 s of each stretch is within 5 % of
@@ -22,7 +22,7 @@ from invpend.scenario import Scenario, main
 from invpend.seeds import rig_potentiometers
 
 CAMPAIGN = RobustCampaign(q=(10.0, 10.0, 1.0, 1.0, 20.0), r=0.1, integral=True,
-                          tracking=TrackingSteps(tail=0.5, tolerance=0.05), stressed=("force.gain=0.15x..1.2x",))
+                          tracking=TrackingSteps(tail=0.5, tolerance=0.05), stressed="worn_drive")
 
 
 SCENARIO = Scenario(

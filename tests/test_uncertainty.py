@@ -10,7 +10,7 @@ from conftest import GOOD_PLANT
 from invpend import PlantError, load_plant, plant_names
 from invpend.cli import main
 from invpend.model import linearize_discrete
-from invpend.params import UncertainRange, with_uncertainty
+from invpend.params import UncertainRange, uncertainty_set, with_uncertainty
 from invpend.sampling import parse_vary, samples_for
 from invpend.uncertainty import covers, dimensions, fit_norm_bounded, norm_bounded, polytope
 
@@ -111,6 +111,47 @@ def test_a_bad_table_makes_the_cli_exit_2_with_one_line(write_plant, capsys):
     out, err = capsys.readouterr()
     assert out == "" and err == (f'invpend: error: {path}: uncertainty."pendulum.mass" = "2x..1x": '
                                  "the range must run from low to high\n")
+
+
+SETS = """
+[uncertainty_sets.hot]
+"cart.viscous_friction" = "2..8"
+"pendulum.inertia" = "0.9x..1.1x"
+"""
+
+
+def test_a_named_set_replaces_and_adds_to_the_table_and_survives_set_and_uncertain(write_plant, capsys):
+    p = load_plant(write_plant(GOOD_PLANT + TABLE + SETS))
+    hot = uncertainty_set(p, "hot")
+    assert [r.field for r in hot.uncertainty] == ["pendulum.mass", "cart.viscous_friction", "motor.resistance",
+                                                  "pendulum.inertia"]
+    assert hot.uncertain("cart.viscous_friction") == UncertainRange("cart.viscous_friction", 2.0, 8.0)
+    assert hot.uncertain("pendulum.mass") == p.uncertain("pendulum.mass") and hot == p  # the values untouched
+    assert uncertainty_set(p.with_values({"cart.mass": 1.0}), "hot").uncertainty == hot.uncertainty
+    narrowed = uncertainty_set(with_uncertainty(p, ["pendulum.mass=0.9x..1.1x"]), "hot")  # on the overridden table
+    assert narrowed.uncertain("pendulum.mass").high == pytest.approx(0.22)
+    with pytest.raises(PlantError, match=r"no uncertainty set 'cold' \(\[uncertainty_sets.cold\]\); it has: hot$"):
+        uncertainty_set(p, "cold")
+    assert main(["show", str(p.path)]) == 0
+    assert ("uncertainty set hot ([uncertainty_sets.hot]): the above with cart.viscous_friction 2..8 N·s/m, "
+            "pendulum.inertia") in capsys.readouterr().out
+
+
+def test_a_bad_named_set_is_refused_in_one_line_naming_the_set_and_field(write_plant):
+    path = write_plant(GOOD_PLANT + '[uncertainty_sets.hot]\n"cart.viscous_friction" = "8..2"\n')
+    with pytest.raises(PlantError) as info:
+        load_plant(path)
+    assert str(info.value) == (f'{path}: uncertainty_sets.hot."cart.viscous_friction" = "8..2": '
+                               "the range must run from low to high")
+    path = write_plant('uncertainty_sets = "hot"\n' + GOOD_PLANT, "flat.toml")
+    with pytest.raises(PlantError, match=r"uncertainty_sets must hold named tables, e.g. \[uncertainty_sets.worn_drive\]"):
+        load_plant(path)
+
+
+def test_usp_lasi_states_its_stressed_set_in_its_file():
+    plant = load_plant("usp_lasi")
+    gain = uncertainty_set(plant, "worn_drive").uncertain("force.gain")
+    assert (gain.low, gain.high) == pytest.approx((0.15 * plant.force.gain, 1.2 * plant.force.gain))
 
 
 def test_uncertain_replaces_and_adds_ranges():

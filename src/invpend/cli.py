@@ -820,6 +820,12 @@ def _cmd_show(args) -> int:
             f"(largest ‖Δ‖ = {cover.largest_delta:.6g}, residual {cover.largest_residual:.1e})")
     else:
         say("uncertainty: none declared (no [uncertainty] table, no --uncertain)")
+    data["uncertainty_sets"] = {}
+    for name, ranges in plant.uncertainty_sets:
+        data["uncertainty_sets"][name] = [{"field": r.field, "low": r.low, "high": r.high, "unit": r.unit}
+                                          for r in ranges]
+        say(f"uncertainty set {name} ([uncertainty_sets.{name}]): the above with "
+            + ", ".join(f"{r.field} {r.low:.6g}..{r.high:.6g} {r.unit}" for r in ranges))
     derived = data["derived"]
     if plant.motor is not None:
         mot = plant.motor

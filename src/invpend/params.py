@@ -55,7 +55,14 @@ its values uniform ranges in the syntax of ``invpend sweep --vary``
 
 Each range is turned into SI units when the file loads and kept on the
 plant as :attr:`Plant.uncertainty` (:class:`UncertainRange`); it does not
-change the plant's own values. :func:`with_uncertainty` replaces or adds
+change the plant's own values. Further, named sets may follow, each the
+``[uncertainty]`` table with some ranges replaced or added (a campaign's
+stressed set, say; :func:`uncertainty_set` gives the plant with one)::
+
+    [uncertainty_sets.worn_drive]
+    "force.gain" = "0.15x..1.2x"
+
+The rest of the file's values stay as they are. :func:`with_uncertainty` replaces or adds
 ranges (``FIELD=RANGE``, the ``--uncertain`` option); see
 :mod:`invpend.uncertainty` for the models built from them.
 """
@@ -88,6 +95,7 @@ __all__ = [
     "plant_names",
     "plant_reason",
     "uniform_range",
+    "uncertainty_set",
     "with_uncertainty",
 ]
 
@@ -212,6 +220,9 @@ class Plant:
             nothing is declared uncertain. Not part of the plant's values:
             it leaves the physics, equality and :meth:`with_values` alone
             (the ranges are kept as they are, in absolute units).
+        uncertainty_sets: the named sets of ``[uncertainty_sets.NAME]`` tables, in the file's order:
+            ``(name, ranges)``, the ranges that replace or add to :attr:`uncertainty` in that set
+            (:func:`uncertainty_set`).
     """
 
     name: str
@@ -223,6 +234,7 @@ class Plant:
     force: ForceDrive | None = None
     path: Path | None = dataclasses.field(default=None, compare=False)
     uncertainty: tuple[UncertainRange, ...] = dataclasses.field(default=(), compare=False)
+    uncertainty_sets: tuple[tuple[str, tuple[UncertainRange, ...]], ...] = dataclasses.field(default=(), compare=False)
 
     def __post_init__(self) -> None:
         if (self.motor is None) == (self.force is None):
@@ -301,7 +313,7 @@ class Plant:
             table[field] = value
         changed = ", ".join(f"{k} = {v:g}" if isinstance(v, (int, float)) else f"{k} = {v!r}" for k, v in changes.items())
         plant = _from_raw(raw, self.path, where=f"{self._where()} with {changed}" if changes else None)
-        return dataclasses.replace(plant, uncertainty=self.uncertainty) if self.uncertainty else plant
+        return dataclasses.replace(plant, uncertainty=self.uncertainty, uncertainty_sets=self.uncertainty_sets)
 
     def uncertain(self, dotted: str) -> UncertainRange | None:
         """The range of an uncertain field, or None when the field is not declared uncertain."""
@@ -487,10 +499,11 @@ def _uncertain_range(plant: Plant, field: str, spec: str, label: str) -> Uncerta
     return UncertainRange(field, *bounds)
 
 
-def _uncertainty_table(where: str, table: object, plant: Plant) -> tuple[UncertainRange, ...]:
-    """The ``[uncertainty]`` table, checked against ``plant`` (its nominal values and physical ranges)."""
+def _uncertainty_table(where: str, table: object, plant: Plant, name: str = "uncertainty") -> tuple[UncertainRange, ...]:
+    """The ``[uncertainty]`` table (or another, ``name``), checked against ``plant`` (its nominal values and
+    physical ranges)."""
     if not isinstance(table, dict):
-        raise PlantError(f'{where}: [uncertainty] must be a table of "FIELD" = "RANGE", e.g. "pendulum.mass" = "0.8x..1.2x"')
+        raise PlantError(f'{where}: [{name}] must be a table of "FIELD" = "RANGE", e.g. "pendulum.mass" = "0.8x..1.2x"')
     flat: list[tuple[str, object]] = []
     for key, value in table.items():
         if isinstance(value, dict):  # a dotted key without quotes (pendulum.mass = ...) or [uncertainty.pendulum]
@@ -500,13 +513,38 @@ def _uncertainty_table(where: str, table: object, plant: Plant) -> tuple[Uncerta
     ranges: dict[str, UncertainRange] = {}
     for key, value in flat:
         field = key.strip()
-        label = f'{where}: uncertainty."{field}"'
+        label = f'{where}: {name}."{field}"'
         if field in ranges:
             raise PlantError(f"{label}: given twice; give each field once")
         if not isinstance(value, str):
             raise PlantError(f'{label}: must be a range string such as "0.8x..1.2x" or "0.1..0.3", got {value!r}')
         ranges[field] = _uncertain_range(plant, field, value.replace(" ", ""), f'{label} = "{value}"')
     return tuple(ranges.values())
+
+
+def _uncertainty_sets(where: str, tables: object, plant: Plant) -> tuple[tuple[str, tuple[UncertainRange, ...]], ...]:
+    """The ``[uncertainty_sets.NAME]`` tables, each checked like ``[uncertainty]``."""
+    if not isinstance(tables, dict) or not all(isinstance(t, dict) for t in tables.values()):
+        raise PlantError(f'{where}: uncertainty_sets must hold named tables, e.g. [uncertainty_sets.worn_drive] '
+                         f'with "force.gain" = "0.15x..1.2x"')
+    return tuple((name, _uncertainty_table(where, table, plant, f"uncertainty_sets.{name}"))
+                 for name, table in tables.items())
+
+
+def uncertainty_set(plant: Plant, name: str) -> Plant:
+    """The plant with its named uncertainty set (``[uncertainty_sets.NAME]``): its uncertainty with the set's
+    ranges replacing or added to the fields they name.
+
+    Raises:
+        PlantError: the plant has no set of that name (the message lists those it has).
+    """
+    sets = dict(plant.uncertainty_sets)
+    if name not in sets:
+        have = ", ".join(sets) or "none"
+        raise PlantError(f"{plant.name}: no uncertainty set {name!r} ([uncertainty_sets.{name}]); it has: {have}")
+    ranges = {r.field: r for r in plant.uncertainty}
+    ranges.update((r.field, r) for r in sets[name])
+    return dataclasses.replace(plant, uncertainty=tuple(ranges.values()))
 
 
 def with_uncertainty(plant: Plant, items: list[str] | tuple[str, ...], option: str = "--uncertain") -> Plant:
@@ -569,7 +607,7 @@ def _section(where: str, raw: dict, section: str) -> dict[str, float]:
 
 def _from_raw(raw: dict, path: Path | None, where: str | None = None) -> Plant:
     where = where or (str(path) if path else "plant")
-    known_top = set(_TEXT_FIELDS) | set(_SCHEMA[""]) | {s for s in _SCHEMA if s} | {"uncertainty"}
+    known_top = set(_TEXT_FIELDS) | set(_SCHEMA[""]) | {s for s in _SCHEMA if s} | {"uncertainty", "uncertainty_sets"}
     for key, value in raw.items():
         if key not in known_top:
             raise PlantError(f"{where}: unknown key {key!r} (expected one of {', '.join(sorted(known_top))})")
@@ -618,6 +656,8 @@ def _from_raw(raw: dict, path: Path | None, where: str | None = None) -> Plant:
     )
     if "uncertainty" in raw:  # checked against the plant's values, so last
         plant = dataclasses.replace(plant, uncertainty=_uncertainty_table(where, raw["uncertainty"], plant))
+    if "uncertainty_sets" in raw:
+        plant = dataclasses.replace(plant, uncertainty_sets=_uncertainty_sets(where, raw["uncertainty_sets"], plant))
     return plant
 
 

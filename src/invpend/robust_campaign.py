@@ -99,7 +99,7 @@ class RobustCampaign:
         seed: seed of the draw (sample i runs with noise seed ``seed + i``).
         theta_ok: a sample balances when its final |θ| is below this [rad].
         required: the success rate the robust designs must reach (guaranteed_cost is checked against it).
-        stressed: FIELD=RANGE items for a second, stressed set (added to or replacing the plant's ranges).
+        stressed: the name of the plant file's stressed set (``[uncertainty_sets.NAME]``), run second; "" none.
         integral: design with integral action on the cart position (:class:`invpend.recipes.Robust`; q then
             has five weights).
         tracking: a sample succeeds only if it also passes these steady-state tracking rows.
@@ -112,20 +112,17 @@ class RobustCampaign:
     seed: int = 2017
     theta_ok: float = 0.05
     required: float = 0.95
-    stressed: tuple[str, ...] = ()
+    stressed: str = ""
     integral: bool = False
     tracking: TrackingSteps | None = None
 
     def stressed_plant(self, plant: Plant) -> Plant | None:
-        """The plant with ``stressed`` (FIELD=RANGE items) added to its uncertainty, or None if they do not apply."""
-        if not self.stressed:
+        """The plant with its stressed set as its uncertainty, or None if its file has no such set."""
+        if not self.stressed or self.stressed not in dict(plant.uncertainty_sets):
             return None
-        from invpend.params import PlantError, with_uncertainty
+        from invpend.params import uncertainty_set
 
-        try:
-            return with_uncertainty(plant, list(self.stressed), option="stressed set")
-        except PlantError:  # a field of the other drive ([force] vs [motor])
-            return None
+        return uncertainty_set(plant, self.stressed)
 
     def __call__(self, plant: Plant, runs) -> list[Row]:
         rows = self._rows(plant, runs[0].scenario, "")
@@ -165,10 +162,12 @@ class RobustCampaign:
         out = self._findings(plant, runs[0].scenario, "On the plant's own set")
         stressed = self.stressed_plant(plant)
         if stressed is not None:
-            out += self._findings(stressed, runs[0].scenario, f"On the stressed set (the plant's, with {', '.join(self.stressed)})")
+            changed = [f"{r.field} {r.low:g}..{r.high:g}" for r in dict(plant.uncertainty_sets)[self.stressed]]
+            out += self._findings(stressed, runs[0].scenario,
+                                  f"On the stressed set {self.stressed} (the plant's, with {', '.join(changed)})")
         elif self.stressed:
-            out.append(f"No stressed set here: it varies {', '.join(self.stressed)}, which this plant does not have "
-                       "(a motor-driven plant); --uncertain FIELD=RANGE sets the plant's own set instead.")
+            out.append(f"No stressed set here: the plant file has no [uncertainty_sets.{self.stressed}]; "
+                       "--uncertain FIELD=RANGE sets the plant's own set instead.")
         return out
 
     def _findings(self, plant: Plant, scenario, where: str) -> list[str]:
