@@ -16,6 +16,12 @@ about 40 % of a step of this small model; invpend's runs step with it off
 (:mod:`invpend.profiler`). So each figure is also given against the bare
 call with the profiler off too: that ratio is what the loop itself costs.
 
+Last, what each piece of the per-step work costs inside MuJoCo's stepping:
+the compiled stepping (one ``mj_step`` call, trace and set-up included) of
+an open loop on ideal sensors, the LQR on ideal then on the noisy sensors,
+and the LQR with the observer, each as ns per step above the profiler-free
+bare call, beside the seeded noise draw that every noisy run makes first.
+
     .venv/bin/python benchmarks/bench_loop.py [--repeats N]
 """
 
@@ -26,8 +32,12 @@ import subprocess
 import sys
 import tempfile
 import time
+import timeit
+
+import numpy as np
 
 from invpend import load_plant, profiler, sim
+from invpend.controllers import OpenLoop
 from invpend.recipes import LQR, Observer
 from invpend.sensors import Sensors, adc
 from invpend.sim import ClosedLoop, LoopSettings, StopRules, run
@@ -114,6 +124,31 @@ def main() -> None:
     print(f"like for like, both without MuJoCo's profiler: compiled run() {best['compiled run()'] / quiet:.2f}x, "
           f"its stepping {best['compiled stepping (execute)'] / quiet:.2f}x, Python run() {best['Python run()'] / quiet:.2f}x")
     print(f"0.5 s chunks against one call: {best['compiled stepping (execute)'] / best['  the same, one mj_step call']:.3f}x")
+    pieces = {"open loop, ideal sensors": (OpenLoop(0.0), None, Sensors()), "LQR, ideal sensors": (controller, None, Sensors()),
+              "LQR, noisy 12-bit sensors": (controller, None, sensors), "LQR + observer, noisy": (controller, observer, sensors)}
+
+    def piece(ctrl, est, sens):
+        loop = ClosedLoop(plant, ctrl, est, sens, None, settings, x0=x0, seed=0, compiled=True)
+        sim.POLL_SECONDS = 1e9
+        start = time.perf_counter()
+        loop.execute()
+        sim.POLL_SECONDS = 0.5
+        return time.perf_counter() - start
+
+    cost = dict.fromkeys(pieces, float("inf"))
+    quiet = float("inf")
+    for _ in range(args.repeats):
+        start = time.perf_counter()
+        bare_quiet()
+        quiet = min(quiet, time.perf_counter() - start)
+        for name, parts in pieces.items():
+            cost[name] = min(cost[name], piece(*parts))
+    draw = min(timeit.repeat(lambda: sensors.start(np.random.default_rng(0), STEPS + 1), number=20, repeat=5)) / 20
+    print("each piece inside MuJoCo's stepping (one mj_step call, set-up and trace included), above the bare call "
+          f"without the profiler ({quiet * 1e3:.2f} ms, {quiet / STEPS * 1e9:.0f} ns/step):")
+    for name, seconds in cost.items():
+        print(f"  {name:<28} {(seconds - quiet) / STEPS * 1e9:6.1f} ns/step  ({seconds / quiet:.3f}x)")
+    print(f"  the seeded noise draw of a noisy run: {draw * 1e3:.2f} ms ({draw / quiet * 100:.1f} % of the bare call)")
     with tempfile.TemporaryDirectory() as empty:
         cold = first_run(empty)
         warm = first_run(empty)

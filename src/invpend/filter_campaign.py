@@ -10,7 +10,12 @@ each velocity after ``after`` seconds — on the nominal plant the mean over
 the seeds and its seed-to-seed standard deviation, across the set the mean
 and the worst — and the success rate (the run completes and its final |θ| is
 below ``theta_ok``) with its 95 % Wilson interval. The ratio rows compare
-``robust`` with ``standard``.
+``robust`` with ``standard``. Then one mismatch at a time: each uncertain
+field at the low and at the high end of its range, the others nominal, with
+``ends_seeds`` noise seeds; the rows give both filters' errors at the end
+where the standard filter errs most (its RMS errors summed relative to its
+nominal ones), the clearest case of "the physics differs from the design
+model".
 """
 from __future__ import annotations
 
@@ -41,6 +46,8 @@ class EstimatorOutcome:
             (x, θ, dx/dt, dθ/dt) on the nominal plant [m, rad, m/s, rad/s].
         mismatched, worst: mean and largest RMS errors over the sampled plants.
         succeeded, samples: sampled plants that balanced, of how many.
+        ends: ``(field, value, errors)`` for each uncertain field at each end of its range (the others
+            nominal): the mean RMS errors of (x, θ, dx/dt, dθ/dt) over the end seeds.
     """
 
     nominal: tuple[float, ...]
@@ -49,6 +56,7 @@ class EstimatorOutcome:
     worst: tuple[float, ...]
     succeeded: int
     samples: int
+    ends: tuple[tuple[str, float, tuple[float, ...]], ...] = ()
 
     @property
     def rate(self) -> float:
@@ -68,7 +76,7 @@ class EstimatorCampaign:
     Attributes:
         standard, robust: labels of the two variants compared by the ratio rows.
         samples: plants drawn from the uncertainty set; seed: their seed.
-        nominal_seeds: noise seeds on the nominal plant (``seed`` onwards).
+        nominal_seeds: noise seeds on the nominal plant (``seed`` onwards); ends_seeds: at each range's end.
         after: the RMS errors are taken after this time [s] (the start's transient left out).
         theta_ok: a run balances when its final |θ| is below this [rad].
     """
@@ -78,6 +86,7 @@ class EstimatorCampaign:
     samples: int = 100
     seed: int = 2017
     nominal_seeds: int = 20
+    ends_seeds: int = 5
     after: float = 0.5
     theta_ok: float = 0.05
 
@@ -109,7 +118,23 @@ class EstimatorCampaign:
                                   r.nominal[j] / s.nominal[j]),
                          Row.info(f"{self.robust} / {self.standard}: RMS {name} error across the set, mean",
                                   r.mismatched[j] / s.mismatched[j])]
+            harshest = self.harshest(s)
+            if harshest is not None:
+                i, (field, value, _) = harshest
+                for label, o in ((self.standard, s), (self.robust, r)):
+                    rows += [Row.info(f"{label}: RMS {name} error at {field} = {value:g}", o.ends[i][2][j], unit)
+                             for j, name, unit in _VELOCITIES]
+                rows += [Row.info(f"{self.robust} / {self.standard}: RMS {name} error at {field} = {value:g}",
+                                  r.ends[i][2][j] / s.ends[i][2][j]) for j, name, _ in _VELOCITIES]
         return rows
+
+    def harshest(self, standard: EstimatorOutcome):
+        """``(index, end)`` of the range end where the standard filter's velocity errors grow most, or None."""
+        growth = [sum(e[2][j] / standard.nominal[j] for j, *_ in _VELOCITIES) for e in standard.ends]
+        if not any(map(math.isfinite, growth)):  # none, or a run too short to measure after ``after``
+            return None
+        i = int(np.nanargmax(growth))
+        return i, standard.ends[i]
 
     def findings(self, plant: Plant, runs) -> list[str]:
         """What the campaign shows, in sentences."""
@@ -138,6 +163,16 @@ class EstimatorCampaign:
         out.append(f"{verdict}, its worst-case errors {worst[0]:.2f}× and {worst[1]:.2f}×; on the nominal plant "
                    f"its errors differ from the {self.standard} filter's by {nominal[0]:+.1f} and {nominal[1]:+.1f} "
                    "seed-to-seed standard deviations.")
+        harshest = self.harshest(s)
+        if harshest is not None:
+            i, (field, value, errs) = harshest
+            at = [r.ends[i][2][j] / errs[j] for j, *_ in _VELOCITIES]
+            grown = [errs[j] / s.nominal[j] for j, *_ in _VELOCITIES]
+            out.append(f"One mismatch at a time, the {self.standard} filter errs most at {field} = {value:g} "
+                       f"(its dx/dt, dθ/dt errors {grown[0]:.1f}× and {grown[1]:.1f}× its nominal ones); there the "
+                       f"{self.robust} filter's are {at[0]:.2f}× and {at[1]:.2f}× the {self.standard} filter's"
+                       + (" — lower on both." if max(at) < 1 else
+                          (" — lower on one velocity, higher on the other." if min(at) < 1 else " — not lower.")))
         if max(across) >= 1:
             gain = "a little in the worst case" if min(worst) < 1 else "nothing measured here"
             out.append("Why: Sayed's filter minimises, at each step, the worst case of a regularised residual over "
@@ -167,7 +202,15 @@ def _outcomes(campaign: EstimatorCampaign, plant: Plant, box: tuple, scenarios: 
             errors.append(_errors(trace, campaign.after))
             succeeded += bool(trace.completed and figures(trace)["final_theta"] < campaign.theta_ok)
         errors = np.array(errors)
+        ends = []
+        for r in plant.uncertainty:
+            for value in (r.low, r.high):
+                at = plant.with_values({r.field: value})
+                errs = [_errors(simulate(replace(sc, seed=campaign.seed + k), at, design_plant=plant)[0],
+                                campaign.after) for k in range(campaign.ends_seeds)]
+                ends.append((r.field, value, tuple(np.mean(errs, axis=0))))
         found[label] = EstimatorOutcome(
             nominal=tuple(nominal.mean(0)), nominal_spread=tuple(nominal.std(0, ddof=1)),
-            mismatched=tuple(errors.mean(0)), worst=tuple(errors.max(0)), succeeded=succeeded, samples=len(draws))
+            mismatched=tuple(errors.mean(0)), worst=tuple(errors.max(0)), succeeded=succeeded, samples=len(draws),
+            ends=tuple(ends))
     return found
