@@ -402,7 +402,8 @@ class Recorder:
             self._send_events([(self._t_end, "interrupted", "the recording was stopped by Ctrl-C")])
 
     def begin(self, plant: Plant, *, title: str, input_limit: float, estimated: bool, about: str = "") -> None:
-        """Create the file with its static content: series styles, the 3D rig, the blueprint.
+        """Create the file with its static content: series styles, the 3D rig (and, when streaming, the
+        blueprint; a file gets it at :meth:`close`).
 
         Args:
             plant: the rig.
@@ -429,7 +430,9 @@ class Recorder:
                 raise InvpendError(f"{self.path}: cannot be written ({exc})") from None
             self._rec, self.created = rec, True
             rec.send_recording_name(title)
-            rec.send_blueprint(_blueprint(plant, estimated))  # cheaper than save(default_blueprint=...) in rerun 0.41
+            if self.stream_to is not None:  # a viewer watching now lays the run out from the start; a file gets
+                # its blueprint once, at close, with the y ranges fitted (each costs ~6 ms of Rerun's Python)
+                rec.send_blueprint(_blueprint(plant, estimated))
             _send_batch(rec, {**styles, **_rig(plant)})
         held.release()
 
