@@ -100,6 +100,31 @@ def test_a_computed_design_is_returned_as_a_stored_one_reads_back(cache):
     assert _same(_result("observer"), _result("observer"))
 
 
+def test_a_refused_design_is_stored_and_refused_again_without_computing(cache, monkeypatch):
+    """A refusal is a function of the key as a design is: the second ask raises the same class and line
+    from the cache (the robust regulator takes seconds to find it does not settle)."""
+    from invpend.errors import DesignError
+    from invpend.robust import RobustDesignError
+
+    calls = []
+
+    def refuse(kind):
+        def compute():
+            calls.append(kind)
+            raise kind(f"{kind.__name__}: no design for this key")
+        return compute
+
+    for kind in (DesignError, RobustDesignError):
+        key = {"recipe": "test.refusal", "kind": kind.__name__}
+        for _ in range(2):
+            with pytest.raises(kind, match=f"^{kind.__name__}: no design for this key$"):
+                design_cache.cached(key, refuse(kind))
+    assert calls == [DesignError, RobustDesignError] and len(cache()) == 2
+    with pytest.raises(KeyboardInterrupt):  # anything else is not a refusal: not stored
+        design_cache.cached({"recipe": "test.interrupted"}, lambda: (_ for _ in ()).throw(KeyboardInterrupt()))
+    assert len(cache()) == 2
+
+
 def test_the_stored_file_is_plain_json_holding_its_key(cache):
     _result("pole placement")
     (name,) = cache()

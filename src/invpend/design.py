@@ -35,7 +35,7 @@ import contextlib
 import control
 import numpy as np
 
-from invpend.errors import InvpendError
+from invpend.errors import DesignError
 from invpend.gains import EstimatorGain, IntegralFeedback, StateFeedback
 from invpend.pbh import controllability, observability
 from invpend.robust import (RobustDesignError, RobustFeedback, guaranteed_cost, hinf, integrator_augmented,
@@ -63,10 +63,6 @@ __all__ = [
 
 POLE_TOLERANCE = 1e-6
 """Largest relative distance between a requested and an achieved pole."""
-
-
-class DesignError(InvpendError):
-    """A design that cannot be made as asked."""
 
 
 @contextlib.contextmanager

@@ -46,7 +46,31 @@ __all__ = ["FORMAT", "cache_dir", "cached", "decode", "encode", "key_path", "pla
 FORMAT = 1
 """Version of the file layout; a change makes every stored file another key."""
 
-_RESULTS = {cls.__name__: cls for cls in (StateFeedback, IntegralFeedback, EstimatorGain, RobustFeedback)}
+@dataclasses.dataclass(frozen=True)
+class Refused:
+    """A design refused for its key (``error``: the exception's class name, ``message``: its one line).
+
+    Stored like a design: a refusal is as much a function of the key as a design is, and a robust
+    regulator that does not settle takes seconds to say so.
+    """
+
+    error: str
+    message: str
+
+    def raise_it(self):
+        from invpend.errors import DesignError
+
+        if self.error == "RobustDesignError":
+            from invpend.robust import RobustDesignError  # scipy: only when such a refusal is read
+
+            raise RobustDesignError(self.message) from None
+        raise DesignError(self.message) from None
+
+
+_REFUSALS = ("DesignError", "RobustDesignError")
+"""The exceptions of a design that are stored as its refusal (the rest, e.g. a KeyboardInterrupt, are not)."""
+
+_RESULTS = {cls.__name__: cls for cls in (StateFeedback, IntegralFeedback, EstimatorGain, RobustFeedback, Refused)}
 
 _DESIGN_SOURCES = ("design.py", "design_cache.py", "gains.py", "model.py", "params.py", "pbh.py", "recipes.py",
                    "robust.py", "uncertainty.py")
@@ -264,6 +288,9 @@ def cached(key: Mapping, compute: Callable[[], object]):
         key: what determines the design (see module docstring), as plain data
             (:func:`plain` turns tuples, complex numbers and numpy values into it).
         compute: makes the design (imports python-control); called on a miss only.
+
+    Raises:
+        DesignError, RobustDesignError: the design is refused, now or when it was stored.
     """
     try:
         full = _full_key(key)
@@ -272,9 +299,16 @@ def cached(key: Mapping, compute: Callable[[], object]):
         return _as_stored(compute())
     if path is not None:
         result = _read(path, full)
+        if isinstance(result, Refused):
+            result.raise_it()
         if result is not None:
             return result
-    result = _as_stored(compute())
+    try:
+        result = _as_stored(compute())
+    except Exception as exc:
+        if path is not None and type(exc).__name__ in _REFUSALS:
+            _write(path, full, Refused(type(exc).__name__, str(exc)))
+        raise
     if path is not None:
         _write(path, full, result)
     return result

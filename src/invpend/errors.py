@@ -9,6 +9,10 @@ class InvpendError(Exception):
     """Bad input (a file, a field, an argument) described in one line."""
 
 
+class DesignError(InvpendError):
+    """A design that cannot be made as asked (:mod:`invpend.design` raises it)."""
+
+
 class Interrupted(Exception):
     """The user stopped a command (Ctrl-C); the message says where and what was kept.
 
