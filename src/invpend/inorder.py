@@ -23,8 +23,9 @@ def dot(n: int) -> Callable[[Sequence[float], Sequence[float]], float]:
     """``f(a, b) = a[0]·b[0] + a[1]·b[1] + … + a[n−1]·b[n−1]``, summed left to right (0.0 for n = 0).
 
     Written out as one expression for its length (Python's ``+`` associates
-    to the left): at 1 kHz a loop over the terms would cost three times as
-    much as numpy's product, the expression about as much.
+    to the left): for the observer's 5 × 7 product a loop over the terms
+    costs 3.4 times numpy's product, the written-out expressions (:func:`matvec`)
+    1.5 times.
     """
     if n == 0:
         return lambda a, b: 0.0
@@ -35,7 +36,7 @@ def dot(n: int) -> Callable[[Sequence[float], Sequence[float]], float]:
 def matvec(rows: int, cols: int) -> Callable[[Sequence[float], Sequence[float]], list[float]]:
     """``f(A, v)``: ``A·v`` for A ``rows × cols`` flattened row by row, each entry summed as :func:`dot`.
 
-    One expression again: a call of :func:`dot` per row would cost a third more.
+    One expression for the whole product: a call of :func:`dot` per row costs 1.4 times as much.
     """
     entries = (" + ".join(f"A[{i * cols + j}] * v[{j}]" for j in range(cols)) or "0.0" for i in range(rows))
     return eval("lambda A, v: [" + ", ".join(entries) + "]")  # noqa: S307  (our own text)
