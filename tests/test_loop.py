@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from invpend import InvpendError, load_plant
+from invpend import InvpendError, load_plant, sim
 from invpend.controllers import Switching
 from invpend.metrics import figures
 from invpend.recipes import LQR, DirtyDerivativeRecipe, Observer, PolePlacement, Step
@@ -242,3 +242,27 @@ def test_a_process_that_imports_invpend_first_starts_no_blas_thread_pool():
     env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
     result = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     assert result.stdout.strip() == "1"  # the main thread only
+
+
+def test_a_plant_with_other_values_reuses_a_finished_runs_mjdata_and_runs_as_on_a_fresh_one(monkeypatch):
+    """Sweep samples and campaign plants differ in values, not sizes: they borrow the MjData a finished run
+    gave back (reset for their own model) instead of making one, and the trace is the one a fresh MjData gives."""
+    from invpend.recipes import LQR
+
+    plant = load_plant("quanser_ip01")
+    other = plant.with_values({"pendulum.mass": 0.25, "cart.viscous_friction": 3.0})
+    controller = LQR(r=0.1)(plant, 1e-3, plant.input_limit)
+    made = []
+    real = sim.mujoco.MjData
+    monkeypatch.setattr(sim.mujoco, "MjData", lambda model: made.append(model) or real(model))
+
+    def trace(p):
+        return sim.run(p, controller, x0=[0.1, 0.05, 0, 0], duration=1.0, compiled=False)
+
+    sim._SPARE_DATA.clear()
+    trace(plant)
+    reused = trace(other)  # makes none
+    sim._SPARE_DATA.clear()
+    fresh = trace(other)
+    assert made == [sim.loop_model(plant, 1e-3), sim.loop_model(other, 1e-3)]
+    assert np.array_equal(reused.state, fresh.state) and np.array_equal(reused.u_applied, fresh.u_applied)

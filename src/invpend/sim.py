@@ -217,17 +217,27 @@ def loop_model(plant: Plant, timestep: float) -> mujoco.MjModel:
     return spec.compile()
 
 
-@functools.lru_cache(maxsize=16)
-def _spare_data(plant: Plant, timestep: float) -> list[mujoco.MjData]:
-    """MjData of :func:`loop_model` that finished runs gave back."""
-    return []
+_SPARE_DATA: dict[tuple, list[mujoco.MjData]] = {}
+"""MjData that finished runs gave back, by their model's sizes (every ``n*`` count of MjModel)."""
+
+
+_SIZE_NAMES: list[str] = []  # MjModel's integer n* counts (nq, nbody, narena, …), found on the first model
+
+
+def _sizes(model: mujoco.MjModel) -> tuple[int, ...]:
+    if not _SIZE_NAMES:
+        _SIZE_NAMES.extend(a for a in dir(model) if a.startswith("n") and isinstance(getattr(model, a), int))
+    return tuple(getattr(model, name) for name in _SIZE_NAMES)
 
 
 @contextlib.contextmanager
 def _borrowed_data(plant: Plant, timestep: float):
-    """An MjData for :func:`loop_model`'s model, given back after the block: one made costs 0.3 ms, one reset 10 µs."""
-    spare = _spare_data(plant, timestep)
-    data = spare.pop() if spare else mujoco.MjData(loop_model(plant, timestep))
+    """An MjData for :func:`loop_model`'s model, given back after the block: one made costs 0.6 ms, one reset
+    10 µs. An MjData fits any model of the same sizes, so a plant with other values (a sweep's sample, a
+    campaign's) borrows one too; the loop resets it for its own model."""
+    model = loop_model(plant, timestep)
+    spare = _SPARE_DATA.setdefault(_sizes(model), [])
+    data = spare.pop() if spare else mujoco.MjData(model)
     try:
         yield data
     finally:
