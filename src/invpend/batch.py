@@ -58,7 +58,7 @@ import numpy as np
 from invpend import profiler, sweep
 from invpend.params import Plant, PlantError, plant_reason
 from invpend.sampling import Sample
-from invpend.sim import PYTHON_LOOP, ClosedLoop, LoopSettings, control_callback, loop_model
+from invpend.sim import PYTHON_LOOP, ClosedLoop, LoopSettings, borrowed_data, control_callback
 
 __all__ = ["BATCH", "BatchedSweep", "batched_sweep"]
 
@@ -112,7 +112,6 @@ class BatchedSweep:
     batched: int = 0
     one_by_one: dict[int, str] = field(default_factory=dict)
     _designs: dict = field(default_factory=dict, repr=False)
-    _scratch: dict = field(default_factory=dict, repr=False)
 
     # -- the pieces, as runner.simulate makes them --------------------------------------------------------------
 
@@ -141,19 +140,16 @@ class BatchedSweep:
         settings = LoopSettings.checked(plant, duration=sc.duration, control_period=sc.control_period,
                                         timestep=sc.timestep, input_limit=limit, delay=sc.delay,
                                         disturbances=sc.disturbances, stop=sc.stop)
-        model = loop_model(plant, settings.timestep)
-        sizes = (model.nq, model.nv, model.na, model.nu, model.nuserdata)
-        if sizes not in self._scratch:  # one MjData per model size serves every sample for its initial state
-            self._scratch[sizes] = mujoco.MjData(model)
-        loop = ClosedLoop(plant, controller, estimator, sensors, sc.reference, settings, x0=x0, seed=sc.seed,
-                          compiled=True, data=self._scratch[sizes])
-        engine = loop._compiled_run()  # the loop's buffers wired to a compiled run, as execute does
-        if engine is None:
-            return loop.path_note
-        engine.detach()  # the header reaches the callback through the rollout's control instead
-        loop._engine = engine
-        state0 = np.empty(mujoco.mj_stateSize(loop.model, _FULLPHYSICS))
-        mujoco.mj_getState(loop.model, loop.data, state0, _FULLPHYSICS)
+        with borrowed_data(plant, settings.timestep) as data:  # the MjData serves only for the initial state
+            loop = ClosedLoop(plant, controller, estimator, sensors, sc.reference, settings, x0=x0, seed=sc.seed,
+                              compiled=True, data=data)
+            engine = loop._compiled_run()  # the loop's buffers wired to a compiled run, as execute does
+            if engine is None:
+                return loop.path_note
+            engine.detach()  # the header reaches the callback through the rollout's control instead
+            loop._engine = engine
+            state0 = np.empty(mujoco.mj_stateSize(loop.model, _FULLPHYSICS))
+            mujoco.mj_getState(loop.model, data, state0, _FULLPHYSICS)
         return _Ready(sample, sc, loop, engine, state0)
 
     # -- running ---------------------------------------------------------------------------------------------------

@@ -160,7 +160,7 @@ class MPCControl:
     def __init__(self, design: MPCDesign, control_period: float, limit: float, *, eps: float = 1e-5, **settings):
         import osqp
 
-        self.design, self.limit, self.eps = design, limit, eps
+        self.design, self.limit = design, limit
         self.every = round(design.period / control_period)
         if self.every < 1 or not np.isclose(self.every * control_period, design.period):
             raise InvpendError(f"MPC period {design.period:g} s is not a whole number of "
@@ -178,7 +178,7 @@ class MPCControl:
 
     def reset(self) -> None:
         self.k, self.u, self.mode, self._z = 0, 0.0, "mpc", None
-        self.solve_times, self.fallbacks, self.slack_peak, self.statuses = [], [], 0.0, []
+        self.solve_times, self.fallbacks, self.slack_peak = [], [], 0.0
         self._switches: list[tuple[float, str, str]] = []
 
     def plan(self, x, r: float, u_prev: float, *, warm: bool = True) -> tuple[np.ndarray | None, str]:

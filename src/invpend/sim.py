@@ -231,7 +231,7 @@ def _sizes(model: mujoco.MjModel) -> tuple[int, ...]:
 
 
 @contextlib.contextmanager
-def _borrowed_data(plant: Plant, timestep: float):
+def borrowed_data(plant: Plant, timestep: float):
     """An MjData for :func:`loop_model`'s model, given back after the block: one made costs 0.6 ms, one reset
     10 µs. An MjData fits any model of the same sizes, so a plant with other values (a sweep's sample, a
     campaign's) borrows one too; the loop resets it for its own model."""
@@ -704,7 +704,7 @@ def run(
     """
     settings = LoopSettings.checked(plant, duration=duration, control_period=control_period, timestep=timestep,
                                     input_limit=input_limit, delay=delay, disturbances=disturbances, stop=stop)
-    with _borrowed_data(plant, settings.timestep) as data:
+    with borrowed_data(plant, settings.timestep) as data:
         loop = ClosedLoop(plant, controller, estimator, sensors, reference, settings, x0=x0, seed=seed,
                           compiled=compiled, data=data)
         return loop.execute(recorder, between)
