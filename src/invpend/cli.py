@@ -893,10 +893,6 @@ class _Subcommand(Parser):
         return super().format_help()
 
 
-def _run_options(parser: argparse.ArgumentParser) -> None:
-    add_run_options(parser)
-
-
 def _parser() -> argparse.ArgumentParser:
     parser = Parser(prog="invpend", description="invpend: a MuJoCo laboratory for the inverted pendulum on a DC-motor-driven cart.",
                     epilog="Exit codes: 0 success, 1 a negative verdict, 2 bad input, 130 interrupted (Ctrl-C).")
@@ -931,7 +927,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="compare matrices someone published (A, B, eigenvalues, K) with the tool's, entry by entry")
     p.set_defaults(func=_cmd_validate)
 
-    p = sub.add_parser("run", help="run a scenario and print its verdict", options=_run_options,
+    p = sub.add_parser("run", help="run a scenario and print its verdict", options=add_run_options,
                        epilog="Exit codes: 0 the scenario's verdict is PASS, 1 FAIL, 2 bad input (one line; nothing "
                               "runs), 130 interrupted (Ctrl-C; the recordings are kept, complete up to the stop).")
     p.add_argument("name", help="scenario name (see `invpend list`)")

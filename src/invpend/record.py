@@ -332,14 +332,13 @@ class Recorder:
             raise InvpendError("a recording needs a file to write or a viewer to stream to")
         self.stream_to = stream_to
         self.path = None if path is None else Path(path)
-        if self.path is None:
-            pass
-        elif self.path.exists() and not overwrite:
-            raise InvpendError(f"{self.path}: exists; refusing to overwrite it (use --force)")
-        elif self.path.parent.exists() and not self.path.parent.is_dir():
-            raise InvpendError(f"{self.path}: {self.path.parent} is a file, not a folder")
-        elif not self.path.parent.is_dir():
-            raise InvpendError(f"{self.path}: folder {self.path.parent} does not exist")
+        if self.path is not None:
+            if self.path.exists() and not overwrite:
+                raise InvpendError(f"{self.path}: exists; refusing to overwrite it (use --force)")
+            if self.path.parent.exists() and not self.path.parent.is_dir():
+                raise InvpendError(f"{self.path}: {self.path.parent} is a file, not a folder")
+            if not self.path.parent.is_dir():
+                raise InvpendError(f"{self.path}: folder {self.path.parent} does not exist")
         if not (isinstance(every, int) and every >= 1):
             raise InvpendError(f"--rrd-every must be a whole number >= 1, got {every!r}")
         self.every = every
