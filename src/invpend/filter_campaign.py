@@ -193,12 +193,15 @@ def _outcomes(campaign: EstimatorCampaign, plant: Plant, box: tuple, scenarios: 
     for label, sc in scenarios:
         if sc.estimator is None:
             continue
-        nominal = np.array([_errors(simulate(replace(sc, seed=campaign.seed + k), plant)[0], campaign.after)
-                            for k in range(campaign.nominal_seeds)])
+
+        def trace_on(physics: Plant, k: int):
+            """The run on ``physics`` with noise seed ``seed + k``, the estimator designed on the nominal plant."""
+            return simulate(replace(sc, seed=campaign.seed + k), physics, design_plant=plant)[0]
+
+        nominal = np.array([_errors(trace_on(plant, k), campaign.after) for k in range(campaign.nominal_seeds)])
         errors, succeeded = [], 0
         for i, draw in enumerate(draws):
-            trace, *_ = simulate(replace(sc, seed=campaign.seed + i), plant.with_values(draw.values),
-                                 design_plant=plant)
+            trace = trace_on(plant.with_values(draw.values), i)
             errors.append(_errors(trace, campaign.after))
             succeeded += bool(trace.completed and figures(trace)["final_theta"] < campaign.theta_ok)
         errors = np.array(errors)
@@ -206,8 +209,7 @@ def _outcomes(campaign: EstimatorCampaign, plant: Plant, box: tuple, scenarios: 
         for r in plant.uncertainty:
             for value in (r.low, r.high):
                 at = plant.with_values({r.field: value})
-                errs = [_errors(simulate(replace(sc, seed=campaign.seed + k), at, design_plant=plant)[0],
-                                campaign.after) for k in range(campaign.ends_seeds)]
+                errs = [_errors(trace_on(at, k), campaign.after) for k in range(campaign.ends_seeds)]
                 ends.append((r.field, value, tuple(np.mean(errs, axis=0))))
         found[label] = EstimatorOutcome(
             nominal=tuple(nominal.mean(0)), nominal_spread=tuple(nominal.std(0, ddof=1)),
