@@ -47,19 +47,20 @@ import mujoco
 STEPS = 10_000
 
 FIRST_RUN = """
-import time
+import sys, time
 t0 = time.perf_counter()
 from invpend import compiled
 t1 = time.perf_counter()
-compiled.callback()
+compiled.kernel(tuple(int(v) for v in sys.argv[1:]))
 print(time.perf_counter() - t1, t1 - t0)
 """
 
 
-def first_run(cache_dir: str) -> float:
-    """Seconds to get the compiled callback in a fresh process (numba's import included) with this cache."""
+def first_run(cache_dir: str, shape: tuple[int, ...]) -> float:
+    """Seconds to get the kernel of ``shape`` in a fresh process (numba's import included) with this cache."""
     env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
-    out = subprocess.run([sys.executable, "-c", FIRST_RUN], env=env, capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", FIRST_RUN, *map(str, shape)], env=env, capture_output=True, text=True,
+                         check=True)
     return float(out.stdout.split()[0])
 
 
@@ -150,8 +151,9 @@ def main() -> None:
         print(f"  {name:<28} {(seconds - quiet) / STEPS * 1e9:6.1f} ns/step  ({seconds / quiet:.3f}x)")
     print(f"  the seeded noise draw of a noisy run: {draw * 1e3:.2f} ms ({draw / quiet * 100:.1f} % of the bare call)")
     with tempfile.TemporaryDirectory() as empty:
-        cold = first_run(empty)
-        warm = first_run(empty)
+        shape = ClosedLoop(plant, controller, observer, sensors, None, settings, x0=x0, seed=0)._compiled_run().shape
+        cold = first_run(empty, shape)
+        warm = first_run(empty, shape)
     print(f"first compiled run of a process: compile {cold:.2f} s with an empty cache, load {warm:.2f} s with a warm one "
           "(numba's import and target set-up included)")
 

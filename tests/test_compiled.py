@@ -274,7 +274,7 @@ def test_a_cache_that_cannot_be_written_costs_a_compile_not_the_run(tmp_path):
     code = ("import numpy as np, invpend.sim as sim; from invpend import load_plant; from invpend.recipes import LQR\n"
             "p = load_plant('quanser_ip01'); c = LQR(r=0.1)(p, 1e-3, 6.0); seen = []\n"
             "a = sim.run(p, c, x0=[0, 0.05, 0, 0], duration=0.5, compiled=True); b = sim.run(p, c, x0=[0, 0.05, 0, 0], duration=0.5, compiled=False)\n"
-            "from invpend import compiled; print(bool(compiled._COMPILED), np.array_equal(a.state, b.state))")
+            "from invpend import compiled; print(bool(compiled._KERNELS), np.array_equal(a.state, b.state))")
     result = _in_subprocess(code, NUMBA_CACHE_DIR=str(blocked / "cache"))
     assert result.stdout.split() == ["True", "True"], result.stderr[-2000:]
 

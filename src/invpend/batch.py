@@ -3,7 +3,9 @@
 A sweep of a linear scenario (every piece has a ``program()``, so the loop
 runs in the compiled callback of :mod:`invpend.compiled`) runs its samples
 here, a few dozen at a time (:data:`BATCH`), with one ``mujoco.rollout``
-call per batch on ``threads`` native threads (one per core by default). The
+call per batch on ``threads`` native threads (one per core by default),
+with the kernel of the samples' configuration installed as the control
+callback for the call (samples of two configurations: a call each). The
 process pool and Dask (:mod:`invpend.sweep`) remain for the rest: swing-up,
 the nonlinear observer, user-written controllers, and more machines.
 
@@ -203,7 +205,6 @@ class BatchedSweep:
 
     def _batches(self, plants, done, progress) -> list[Sample]:
         """Step the samples batch by batch; the samples left for the one-by-one path."""
-        from invpend import compiled
 
         later: list[Sample] = []
         chunks = [plants[i:i + self.batch_size] for i in range(0, len(plants), self.batch_size)]
@@ -211,7 +212,7 @@ class BatchedSweep:
             return later
         datas: dict[tuple, list[mujoco.MjData]] = {}
         with mujoco.rollout.Rollout(nthread=self.threads if self.threads > 1 else 0) as pool, \
-                control_callback(compiled.callback().ctypes), profiler.off(), ThreadPoolExecutor(1) as stepper:
+                profiler.off(), ThreadPoolExecutor(1) as stepper:
             ready, previous = self._prepared(chunks[0], later), []
             for chunk in chunks[1:] + [None]:
                 stepping = stepper.submit(self._step, pool, datas, ready)
@@ -239,11 +240,12 @@ class BatchedSweep:
         return out
 
     def _step(self, pool, datas, ready: list[_Ready]) -> None:
-        """One ``mujoco.rollout`` call per group of samples whose models rollout can step together."""
+        """One ``mujoco.rollout`` call per group of samples whose models rollout can step together and whose
+        runs one compiled kernel does (installed for the call)."""
         groups: dict[tuple, list[_Ready]] = {}
         for item in ready:
-            groups.setdefault(item.signature, []).append(item)
-        for signature, items in groups.items():
+            groups.setdefault((item.signature, item.engine.shape), []).append(item)
+        for (signature, _), items in groups.items():
             if signature not in datas:
                 count = max(1, self.threads)
                 datas[signature] = [mujoco.MjData(items[0].loop.model) for _ in range(count)]
@@ -251,8 +253,9 @@ class BatchedSweep:
             headers = np.array([item.engine.header.ctypes.data for item in items], np.int64).view(np.float64)
             control = np.ascontiguousarray(np.broadcast_to(headers[:, None, None], (len(items), nstep, 1)))
             state0 = np.ascontiguousarray(np.stack([item.state0 for item in items]))
-            pool.rollout([item.loop.model for item in items], datas[signature], state0, control,
-                         control_spec=_USERDATA, skip_checks=True, nstep=nstep, chunk_size=1)
+            with control_callback(items[0].engine.callback):
+                pool.rollout([item.loop.model for item in items], datas[signature], state0, control,
+                             control_spec=_USERDATA, skip_checks=True, nstep=nstep, chunk_size=1)
 
     def _finish(self, ready: list[_Ready], done, later, progress) -> None:
         """Each stepped sample's trace from its loop's buffers, judged as the one-by-one path judges it."""
@@ -339,7 +342,7 @@ def batched_sweep(scenario: str, plant_ref: str | Plant, duration: float | None,
     runner = BatchedSweep(sc, nominal, default_threads() if threads is None else threads)
     try:
         compiled.programs(*runner._design(sc, runner._limit(sc, nominal)))
-        compiled.callback()
+        compiled.require()
     except compiled.Unavailable as why:
         return str(why)
     return runner
