@@ -40,7 +40,7 @@ from invpend import load_plant, profiler, sim
 from invpend.controllers import OpenLoop
 from invpend.recipes import LQR, Observer
 from invpend.sensors import Sensors, adc
-from invpend.sim import ClosedLoop, LoopSettings, StopRules, run
+from invpend.sim import ClosedLoop, LoopSettings, StopRules, control_callback, run
 
 import mujoco
 
@@ -129,12 +129,16 @@ def main() -> None:
               "LQR, noisy 12-bit sensors": (controller, None, sensors), "LQR + observer, noisy": (controller, observer, sensors)}
 
     def piece(ctrl, est, sens):
+        """Seconds of one mj_step(m, d, 10000) call with the piece's kernel installed (set-up and trace outside)."""
         loop = ClosedLoop(plant, ctrl, est, sens, None, settings, x0=x0, seed=0, compiled=True)
-        sim.POLL_SECONDS = 1e9
-        start = time.perf_counter()
-        loop.execute()
-        sim.POLL_SECONDS = 0.5
-        return time.perf_counter() - start
+        engine = loop._compiled_run()
+        assert engine is not None
+        with control_callback(engine.callback), profiler.off():
+            start = time.perf_counter()
+            mujoco.mj_step(loop.model, loop.data, STEPS)
+            elapsed = time.perf_counter() - start
+        engine.detach()
+        return elapsed
 
     cost = dict.fromkeys(pieces, float("inf"))
     quiet = float("inf")
@@ -145,11 +149,15 @@ def main() -> None:
         for name, parts in pieces.items():
             cost[name] = min(cost[name], piece(*parts))
     draw = min(timeit.repeat(lambda: sensors.start(np.random.default_rng(0), STEPS + 1), number=20, repeat=5)) / 20
-    print("each piece inside MuJoCo's stepping (one mj_step call, set-up and trace included), above the bare call "
-          f"without the profiler ({quiet * 1e3:.2f} ms, {quiet / STEPS * 1e9:.0f} ns/step):")
+    print("each piece inside MuJoCo's stepping (one mj_step call with its kernel installed; set-up and trace outside), "
+          f"above the bare call without the profiler ({quiet * 1e3:.2f} ms, {quiet / STEPS * 1e9:.0f} ns/step):")
     for name, seconds in cost.items():
         print(f"  {name:<28} {(seconds - quiet) / STEPS * 1e9:6.1f} ns/step  ({seconds / quiet:.3f}x)")
     print(f"  the seeded noise draw of a noisy run: {draw * 1e3:.2f} ms ({draw / quiet * 100:.1f} % of the bare call)")
+    outside = best["compiled run()"] - cost["LQR + observer, noisy"]
+    print(f"compiled run() outside MuJoCo's stepping (set-up, noise draw, 0.5 s chunks, trace; about the same for "
+          "any duration): "
+          f"{outside * 1e3:.2f} ms ({outside / best['  the same, profiler off'] * 100:.1f} % of the bare call)")
     with tempfile.TemporaryDirectory() as empty:
         shape = ClosedLoop(plant, controller, observer, sensors, None, settings, x0=x0, seed=0)._compiled_run().shape
         cold = first_run(empty, shape)

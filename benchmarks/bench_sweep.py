@@ -15,7 +15,10 @@ mass varied ±10 %. All in this one process:
   against the machine as it was at its least loaded.
   The sweep steps with MuJoCo's profiler off (:mod:`invpend.profiler`), so
   the limit is taken with it off too; the limit with the profiler on, as a
-  plain ``mj_step`` call from Python runs, is printed beside it.
+  plain ``mj_step`` call from Python runs, is printed beside it;
+- the physics alone on the rollout threads (the nominal model, no callback,
+  no Python per sample): how close to the limit the cores get when nothing
+  else runs, the ceiling of any sweep on this machine.
 
 The batched rows must equal the pool's, sample for sample (``repr``, NaN
 included). Each configuration runs ``--repeat`` times, interleaved; the
@@ -32,6 +35,8 @@ import time
 from invpend import load_plant  # first: it makes BLAS single-threaded, here and in the workers
 
 import mujoco
+import mujoco.rollout
+import numpy as np
 from invpend import profiler
 from invpend.batch import batched_sweep
 from invpend.sampling import parse_vary, samples_for
@@ -53,6 +58,21 @@ def bare_seconds(model, *, profiler_on: bool) -> float:
     return best
 
 
+def physics_alone(model, threads: int, count: int = 64) -> float:
+    """Samples per second of ``mujoco.rollout`` stepping the nominal model alone on ``threads`` threads: no callback,
+    no Python per sample, the profiler off. What the machine's cores give the physics when nothing else runs."""
+    data = mujoco.MjData(model)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, data, state, spec)
+    state0, control = np.tile(state, (count, 1)), np.zeros((count, 10_000, model.nu))
+    with mujoco.rollout.Rollout(nthread=threads if threads > 1 else 0) as pool, profiler.off():
+        start = time.perf_counter()
+        pool.rollout([model] * count, [mujoco.MjData(model) for _ in range(threads)], state0, control, nstep=10_000,
+                     skip_checks=True, chunk_size=1)
+        return count / (time.perf_counter() - start)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=1000)
@@ -71,7 +91,7 @@ def main() -> None:
     if pool is not None:
         run_sweep(SCENARIO, PLANT, samples[:CORES], pool, duration=DURATION)  # start the workers
     figures: dict[str, list[float]] = {"2 threads": [], "1 thread": [], "pool": [], "fraction": [], "1 vs 2": [],
-                                     "fraction, profiler on": []}
+                                     "fraction, profiler on": [], "physics alone": []}
     reference = None
     print(f"{args.samples} samples of a 10 s LQR balance at 1 kHz ({steps} physics steps each), "
           f"{os.cpu_count()} CPUs")
@@ -95,6 +115,10 @@ def main() -> None:
             if threads == CORES:
                 figures["fraction"].append(rates[threads] / limit)
                 figures["fraction, profiler on"].append(rates[threads] / limit_on)
+                alone = physics_alone(model, CORES)
+                figures["physics alone"].append(alone / limit)
+                print(f"  the physics alone on {CORES} rollout threads (no callback, no Python): {alone:6.1f} samples/s, "
+                      f"fraction {alone / limit:.3f}")
         figures["2 threads"].append(rates[CORES])
         figures["1 thread"].append(rates[1])
         figures["1 vs 2"].append(rates[CORES] / rates[1])
@@ -115,6 +139,8 @@ def main() -> None:
     print(f"batched on {CORES} threads: {span('2 threads')} samples/s, {span('fraction', '{:.2f}')} of the physics "
           f"limit (target >= 0.75); {span('fraction, profiler on', '{:.2f}')} of the limit that bare mj_step "
           "gives with the bindings' profiler on")
+    print(f"the physics alone on {CORES} rollout threads: {span('physics alone', '{:.2f}')} of the limit "
+          "(what this machine's cores give when nothing else runs)")
     print(f"batched on 1 thread: {span('1 thread')} samples/s; {CORES} threads against 1: {span('1 vs 2', '{:.2f}')}x")
     if figures["pool"]:
         print(f"process pool ({CORES} workers): {span('pool')} samples/s; rows identical to the batched ones")

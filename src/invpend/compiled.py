@@ -481,7 +481,13 @@ def _kernel_module(source: str) -> tuple[types.ModuleType, bool]:
             scratch = f"{path}.{os.getpid()}.tmp"
             with open(scratch, "w", encoding="utf-8") as f:
                 f.write(source)
-            os.replace(scratch, path)  # whole or not at all: other processes may read it now
+            try:  # whole or not at all, and the first one written stays (its time stamp keys numba's cache)
+                os.link(scratch, path)
+                os.remove(scratch)
+            except FileExistsError:
+                os.remove(scratch)
+            except OSError:  # no hard links here
+                os.replace(scratch, path)
     except OSError:
         module = types.ModuleType(name)
         exec(compile(source, f"<{name}>", "exec"), module.__dict__)  # noqa: S102  (our own generated text)

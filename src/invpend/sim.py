@@ -102,11 +102,12 @@ __all__ = [
 ]
 
 PYTHON_LOOP = "INVPEND_PYTHON_LOOP"
+"""Environment variable: set to 1 to run every closed loop on the Python path (to debug a controller)."""
 
 COMPILE_PAYS_STEPS = 150_000
 """Physics steps from which a run takes the compiled path by default even when numba is not loaded yet:
-the Python path costs about 3 µs per step more, numba's import and cached code about 0.4 s once."""
-"""Environment variable: set to 1 to run every closed loop on the Python path (to debug a controller)."""
+the Python path costs about 4 µs per step more, numba's import and a cached kernel about 0.4 s once (a
+configuration's first compile on a machine, about 3 s, once)."""
 
 
 def _finite(name: str, value, unit: str, *, positive: bool = True) -> float:
