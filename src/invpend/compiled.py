@@ -653,8 +653,9 @@ def programs(controller, estimator) -> tuple[LinearProgram, LinearProgram | None
     return ctrl, None if estimator is None else _program(estimator, "estimator", ("derivative", "observer"))
 
 
-def _estimator_block(est: LinearProgram | None, feedback: LinearProgram | None, n: int):
-    """(kind code, estimate length, fused, parameters) of the estimator; ``feedback`` is folded into an observer."""
+def _estimator_block(est: LinearProgram | None, folded: tuple | None, n: int):
+    """(kind code, estimate length, fused, parameters) of the estimator; ``folded``: a state feedback folded into
+    an observer (:func:`invpend.estimators.fold_feedback`'s result)."""
     if est is None:
         return E_FULL, n, False, []
     if est.kind == "derivative":
@@ -664,29 +665,20 @@ def _estimator_block(est: LinearProgram | None, feedback: LinearProgram | None, 
 
         a, b0, b1 = ramp_coefficients(est.tau, est.dt)
         return E_DERIVATIVE, est.n, False, [est.tau, a, b0, b1]
-    from invpend.estimators import (
-        fold_feedback,  # the Python path's own fold, for the same numbers
-    )
-
     m = est.M.shape[0]
-    K = np.zeros(m)
-    rows = est.M
-    if feedback is not None:
-        _, _, K, rows = fold_feedback(est.M, est.x0, (feedback.c, feedback.k0, feedback.K))
+    K, rows = (np.zeros(m), est.M) if folded is None else folded[2:]
     block = [est.u0, est.y0[0], est.y0[1], *rows.ravel(), *est.L.ravel(), *est.C.ravel(),
              *(est.initial - est.x0), *est.x0, *K]
-    return E_OBSERVER, m, feedback is not None, block
+    return E_OBSERVER, m, folded is not None, block
 
 
-def _controller_block(ctrl: LinearProgram, est: LinearProgram | None, ne: int):
-    """(kind code, gain length, anti-windup flag, parameters) of the controller."""
+def _controller_block(ctrl: LinearProgram, folded: tuple | None, ne: int):
+    """(kind code, gain length, anti-windup flag, parameters) of the controller; ``folded`` as for the estimator."""
     if ctrl.kind == "constant":
         return C_CONSTANT, 0, False, [ctrl.c]
     m = ctrl.K.size
-    if ctrl.kind == "feedback" and est is not None and est.kind == "observer":  # folded into the observer
-        from invpend.estimators import fold_feedback
-
-        c_dev, k0, _, _ = fold_feedback(est.M, est.x0, (ctrl.c, ctrl.k0, ctrl.K))
+    if folded is not None:  # the feedback is the observer's last row
+        c_dev, k0, _, _ = folded
         return C_FUSED, m, False, [c_dev, k0]
     if m > ne:
         raise Unavailable(f"the controller's gain has {m} entries, the estimate {ne}")
@@ -721,8 +713,13 @@ class Run:
     def __init__(self, loop, ctrl: LinearProgram, est: LinearProgram | None):
         _check_layout(loop.data)
         s, smap, model = loop.settings, loop.smap, loop.model
-        e_code, ne, fused, e_block = _estimator_block(est, ctrl if ctrl.kind == "feedback" else None, smap.size)
-        c_code, m, aw, c_block = _controller_block(ctrl, est, ne)
+        folded = None
+        if ctrl.kind == "feedback" and est is not None and est.kind == "observer":
+            from invpend.estimators import fold_feedback  # the Python path's own fold, for the same numbers
+
+            folded = fold_feedback(est.M, est.x0, (ctrl.c, ctrl.k0, ctrl.K))
+        e_code, ne, fused, e_block = _estimator_block(est, folded, smap.size)
+        c_code, m, aw, c_block = _controller_block(ctrl, folded, ne)
         fixed = _sensor_block(loop.readout) + [s.limit, loop._x_stop, loop._fall]
         self.params = np.array(fixed + c_block + e_block, float)
         self.work = np.zeros(W_FIXED + 4 * ne + 5)

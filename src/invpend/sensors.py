@@ -73,7 +73,10 @@ class Sensors:
     def start(self, rng: np.random.Generator, samples: int) -> Readout:
         """A readout for one run of ``samples`` samples, its noise drawn from ``rng``."""
         std = (self.position.noise_std, self.angle.noise_std)
-        noise = rng.standard_normal((samples, 2)) * std if any(std) else np.zeros((samples, 2))
+        if not any(std):
+            return Readout(self, np.zeros((samples, 2)))
+        noise = rng.standard_normal((samples, 2))
+        noise *= std  # in place: the same products as `* std`, one buffer fewer
         return Readout(self, noise)
 
 
