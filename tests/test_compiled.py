@@ -292,3 +292,18 @@ def test_by_default_the_compiled_path_is_taken_when_it_pays():
             "go(duration=1.0); go(duration=sim.COMPILE_PAYS_STEPS * 1e-3); go(duration=1.0)\n"
             "print(' '.join(paths))")
     assert _in_subprocess(code).stdout.split() == ["python", "compiled", "compiled"]
+
+
+def test_a_configuration_s_kernel_is_written_once_and_loaded_from_the_cache_after(tmp_path):
+    """The first process compiles the kernel of its configuration into the cache; the next loads it (a cache hit)."""
+    code = ("import sys, invpend.sim as sim; from invpend import compiled, load_plant; from invpend.recipes import LQR\n"
+            "p = load_plant('quanser_ip01'); c = LQR(r=0.1)(p, 1e-3, 6.0)\n"
+            "t = sim.run(p, c, x0=[0, 0.05, 0, 0], duration=0.2, compiled=True)\n"
+            "(shape, cf), = compiled._KERNELS.items(); print(cf.cache_hits, ' '.join(map(str, shape)))")
+    env = {"XDG_CACHE_HOME": str(tmp_path), "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    first, second = _in_subprocess(code, **env), _in_subprocess(code, **env)
+    assert first.returncode == 0 and second.returncode == 0, first.stderr[-2000:] + second.stderr[-2000:]
+    (hits1, *shape1), (hits2, *shape2) = first.stdout.split(), second.stdout.split()
+    assert (hits1, hits2) == ("0", "1") and shape1 == shape2
+    files = list((tmp_path / "invpend" / "kernels").glob("invpend_kernel_*.py"))
+    assert len(files) == 1 and f"header values ({', '.join(shape1)})" in files[0].read_text()
