@@ -307,3 +307,22 @@ def test_a_configuration_s_kernel_is_written_once_and_loaded_from_the_cache_afte
     assert (hits1, hits2) == ("0", "1") and shape1 == shape2
     files = list((tmp_path / "invpend" / "kernels").glob("invpend_kernel_*.py"))
     assert len(files) == 1 and f"header values ({', '.join(shape1)})" in files[0].read_text()
+
+
+def test_without_the_kernel_s_source_the_run_takes_the_python_path_and_says_why(quanser, monkeypatch):
+    """An installation without .py files (inspect cannot read the kernel's template): a warning, the Python path."""
+    import inspect
+
+    def no_source(_):
+        raise OSError("could not get source code")
+
+    monkeypatch.setattr(compiled, "_KERNELS", {})
+    monkeypatch.setattr(compiled, "_POINTERS", {})
+    monkeypatch.setattr(inspect, "getsource", no_source)
+    settings = sim.LoopSettings.checked(quanser, duration=0.05, control_period=1e-3, timestep=None, input_limit=None,
+                                        delay=0.0, disturbances=(), stop=sim.StopRules())
+    loop = sim.ClosedLoop(quanser, LQR(r=0.1)(quanser, 1e-3, 6.0), None, Sensors(), None, settings,
+                          x0=[0, 0.05, 0, 0], seed=0, compiled=True)
+    with pytest.warns(RuntimeWarning, match="kernel's source cannot be read"):
+        trace = loop.execute()
+    assert loop.path == "python" and trace.completed

@@ -584,7 +584,10 @@ def kernel(shape: tuple[int, ...]):
     if shape in _KERNELS:
         return _KERNELS[shape]
     numba = require()
-    source = kernel_source(shape)
+    try:
+        source = kernel_source(shape)
+    except (OSError, SyntaxError) as exc:  # no source to read (an installation without .py files)
+        raise Unavailable(f"the kernel's source cannot be read ({type(exc).__name__}: {exc})", surprising=True) from exc
     try:
         _KERNELS[shape] = _compile(source, cache=True)
     except Exception as first:  # noqa: BLE001  (a damaged or unwritable cache: start it afresh, or do without)
