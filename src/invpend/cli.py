@@ -36,6 +36,13 @@ def _parse_set(items: list[str]) -> dict[str, float]:
     return changes
 
 
+def _uncertain_option(parser) -> None:
+    parser.add_argument("--uncertain", action="append", default=[], metavar="FIELD=RANGE",
+                        help="declare a field of the plant uncertain over a range, replacing the plant file's, e.g. "
+                             "force.gain=0.2x..1.2x or cart.viscous_friction=0..5 (repeatable, each field once): "
+                             "what the robust designs and campaigns take")
+
+
 def _json_option(parser, *, force: bool = False) -> None:
     """``--json [PATH]``: the command's result as JSON, to PATH or (no PATH, or '-') to standard output;
     with ``force``, also the command's ``--force`` (overwrite an existing --json file)."""
@@ -463,9 +470,7 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--plant", help="run on this plant (shipped name or path to a .toml)")
     _set_option(parser, "change a plant value for this run, in SI units, e.g. pendulum.mass=0.25")
-    parser.add_argument("--uncertain", action="append", default=[], metavar="FIELD=RANGE",
-                        help="declare a field of the plant uncertain over a range, replacing the plant file's "
-                             "(e.g. force.gain=0.2x..1.2x; repeatable): what robust_balance designs for")
+    _uncertain_option(parser)
     parser.add_argument("--duration", type=positive_float,
                         help="simulated time [s], a whole number of control periods (for every variant; default: the "
                              "scenario's)")
@@ -1044,9 +1049,7 @@ def _parser() -> argparse.ArgumentParser:
                               "cannot compile).")
     p.add_argument("plant", help="shipped plant name or path to a plant .toml")
     _set_option(p, "override a plant value, e.g. motor.inductance=0.00018")
-    p.add_argument("--uncertain", action="append", default=[], metavar="FIELD=RANGE",
-                   help="declare a field uncertain over a range, replacing the plant file's, e.g. "
-                        "pendulum.mass=0.7x..1.5x or cart.viscous_friction=0..5 (repeatable, each field once)")
+    _uncertain_option(p)
     _json_option(p, force=True)
     p.set_defaults(func=_cmd_show)
     return parser
