@@ -7,7 +7,8 @@ track of 0.5 N (seed 000 does not measure one; about 5 % of the drive's
 stall force at 6 V). The cart's cycle is measured after 10 s and predicted
 by the describing function of the friction (:mod:`invpend.limit_cycle`).
 Two informative variants say which effect makes the cycle: the friction on
-ideal sensors, and the quantised sensors without friction.
+ideal sensors, and the quantised sensors without dry friction (the track's
+and the pivot's set to zero, also on a rig whose file states its own).
 """
 
 from invpend.limit_cycle import LimitCycleCheck
@@ -18,6 +19,7 @@ from invpend.sensors import Sensors
 from invpend.seeds import POLES_RIG, SEED000_DERIVATIVE_TAU, SEED000_VOLTAGE, rig_potentiometers
 
 CHECK = LimitCycleCheck(after=10.0, tolerance=0.3)
+NO_DRY_FRICTION = (("cart.coulomb_friction", 0.0), ("pendulum.coulomb_friction", 0.0))
 
 SCENARIO = Scenario(
     name="limit_cycle",
@@ -34,7 +36,7 @@ SCENARIO = Scenario(
     variants=(
         Variant("rig"),
         Variant("friction, ideal sensors", {"sensors": Sensors()}, informative=True),
-        Variant("quantisation, no friction", {"plant_changes": ()}, informative=True),
+        Variant("quantisation, no dry friction", {"plant_changes": NO_DRY_FRICTION}, informative=True),
     ),
     checks=CHECK,
     findings=CHECK.findings,

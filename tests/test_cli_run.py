@@ -198,3 +198,13 @@ def test_scenario_script_runs_standalone(tmp_path):
     assert result.returncode == 0, result.stderr
     assert "verdict: PASS" in result.stdout
     assert json.loads((tmp_path / "s.json").read_text())["expect_fail"] == ["cart_rise_time", "pendulum_settling_time"]
+
+
+def test_a_set_value_wins_over_the_scenario_s_own_change_of_that_field(capsys):
+    """limit_cycle adds 0.5 N of track friction; --set cart.coulomb_friction=0.3 runs (and predicts) with 0.3 N,
+    while its "no dry friction" variant keeps none."""
+    main(["run", "limit_cycle", "--set", "cart.coulomb_friction=0.3", "--duration", "12", "--json", "-"])
+    rig, ideal, none = json.loads(capsys.readouterr().out)["findings"][:3]
+    assert rig.startswith("rig: ") and "dry friction 0.3 N" in rig
+    assert ideal.startswith("friction, ideal sensors: ") and "dry friction 0.3 N" in ideal
+    assert none.startswith("quantisation, no dry friction: ") and "dry friction 0 N" in none

@@ -330,7 +330,7 @@ def test_limit_cycle_is_made_by_the_friction_and_predicted_by_its_describing_fun
     assert r["rig: amplitude: |measured / predicted − 1|"].value <= 0.3
     assert r["rig: period: |measured / predicted − 1|"].value <= 0.3
     assert r["rig: amplitude_predicted"].value == pytest.approx(0.0149, rel=0.02)
-    assert r["rig: amplitude_measured"].value > 10 * r["quantisation, no friction: amplitude_measured"].value
+    assert r["rig: amplitude_measured"].value > 10 * r["quantisation, no dry friction: amplitude_measured"].value
     assert r["friction, ideal sensors: period_measured"].value > 1.3 * r["rig: period_measured"].value
     text = " ".join(result.findings)
     assert "The dry friction makes the cycle" in text and "a dwell the relay model does not have" in text

@@ -633,7 +633,10 @@ def run_from_args(scenario, args) -> int:
     tables = _variant_outputs("--csv", args.csv, labels, args.force, (".csv",))
     plant = load_plant(args.plant) if args.plant else None
     if args.set:
-        plant = (plant or load_plant(scenario.plant)).with_values(_parse_set(args.set))
+        user = _parse_set(args.set)
+        plant = (plant or load_plant(scenario.plant)).with_values(user)
+        # the user's value wins over the scenario's own change of the same field (not over a variant's)
+        scenario = replace(scenario, plant_changes=tuple((f, v) for f, v in scenario.plant_changes if f not in user))
     if args.uncertain:
         from invpend.params import with_uncertainty
 
