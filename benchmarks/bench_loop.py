@@ -49,9 +49,9 @@ STEPS = 10_000
 FIRST_RUN = """
 import sys, time
 t0 = time.perf_counter()
-from invpend import compiled
+from invpend import kernels
 t1 = time.perf_counter()
-compiled.kernel(tuple(int(v) for v in sys.argv[1:]))
+kernels.kernel(tuple(int(v) for v in sys.argv[1:]))
 print(time.perf_counter() - t1, t1 - t0)
 """
 

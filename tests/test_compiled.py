@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from invpend import compiled, load_plant, sim
+from invpend import compiled, kernels, load_plant, sim
 from invpend.mpc import MPC
 from invpend.controllers import IntegralTracking, StateFeedbackControl
 from invpend.recipes import LQR, Integral, Observer, PolePlacement
@@ -263,7 +263,7 @@ def _in_subprocess(code: str, **env) -> subprocess.CompletedProcess:
 
 def test_importing_the_package_does_not_import_numba():
     code = ("import sys, invpend, invpend.sim, invpend.controllers, invpend.estimators, invpend.compiled, "
-            "invpend.recipes; print('numba' in sys.modules)")
+            "invpend.kernels, invpend.recipes; print('numba' in sys.modules)")
     assert _in_subprocess(code).stdout.strip() == "False"
 
 
@@ -274,7 +274,7 @@ def test_a_cache_that_cannot_be_written_costs_a_compile_not_the_run(tmp_path):
     code = ("import numpy as np, invpend.sim as sim; from invpend import load_plant; from invpend.recipes import LQR\n"
             "p = load_plant('quanser_ip01'); c = LQR(r=0.1)(p, 1e-3, 6.0); seen = []\n"
             "a = sim.run(p, c, x0=[0, 0.05, 0, 0], duration=0.5, compiled=True); b = sim.run(p, c, x0=[0, 0.05, 0, 0], duration=0.5, compiled=False)\n"
-            "from invpend import compiled; print(bool(compiled._KERNELS), np.array_equal(a.state, b.state))")
+            "from invpend import kernels; print(bool(kernels._KERNELS), np.array_equal(a.state, b.state))")
     result = _in_subprocess(code, NUMBA_CACHE_DIR=str(blocked / "cache"))
     assert result.stdout.split() == ["True", "True"], result.stderr[-2000:]
 
@@ -296,10 +296,10 @@ def test_by_default_the_compiled_path_is_taken_when_it_pays():
 
 def test_a_configuration_s_kernel_is_written_once_and_loaded_from_the_cache_after(tmp_path):
     """The first process compiles the kernel of its configuration into the cache; the next loads it (a cache hit)."""
-    code = ("import sys, invpend.sim as sim; from invpend import compiled, load_plant; from invpend.recipes import LQR\n"
+    code = ("import sys, invpend.sim as sim; from invpend import kernels, load_plant; from invpend.recipes import LQR\n"
             "p = load_plant('quanser_ip01'); c = LQR(r=0.1)(p, 1e-3, 6.0)\n"
             "t = sim.run(p, c, x0=[0, 0.05, 0, 0], duration=0.2, compiled=True)\n"
-            "(shape, cf), = compiled._KERNELS.items(); print(cf.cache_hits, ' '.join(map(str, shape)))")
+            "(shape, cf), = kernels._KERNELS.items(); print(cf.cache_hits, ' '.join(map(str, shape)))")
     env = {"XDG_CACHE_HOME": str(tmp_path), "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
     first, second = _in_subprocess(code, **env), _in_subprocess(code, **env)
     assert first.returncode == 0 and second.returncode == 0, first.stderr[-2000:] + second.stderr[-2000:]
@@ -316,8 +316,8 @@ def test_without_the_kernel_s_source_the_run_takes_the_python_path_and_says_why(
     def no_source(_):
         raise OSError("could not get source code")
 
-    monkeypatch.setattr(compiled, "_KERNELS", {})
-    monkeypatch.setattr(compiled, "_POINTERS", {})
+    monkeypatch.setattr(kernels, "_KERNELS", {})
+    monkeypatch.setattr(kernels, "_POINTERS", {})
     monkeypatch.setattr(inspect, "getsource", no_source)
     settings = sim.LoopSettings.checked(quanser, duration=0.05, control_period=1e-3, timestep=None, input_limit=None,
                                         delay=0.0, disturbances=(), stop=sim.StopRules())

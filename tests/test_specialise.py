@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from invpend import compiled, load_plant, sim
+from invpend import kernels, load_plant, sim
 from invpend.recipes import LQR
 from invpend.sensors import Sensors
 from invpend.specialise import specialise
@@ -52,7 +52,7 @@ def test_each_configuration_gets_a_kernel_without_the_others_code():
     loop = sim.ClosedLoop(plant, LQR(r=0.1)(plant, 1e-3, 6.0), None, Sensors(), None, settings,
                           x0=[0, 0.05, 0, 0], seed=0, compiled=True)
     run = loop._compiled_run()
-    text = compiled.kernel_source(run.shape)
+    text = kernels.kernel_source(run.shape)
     sample = text[text.index("def _sample"):text.index("def _physics_step")]
     assert "_read(" not in sample  # ideal sensors: no readout
     estimate = text[text.index("def _estimate"):text.index("def _control")]

@@ -334,7 +334,7 @@ def batched_sweep(scenario: str, plant_ref: str | Plant, duration: float | None,
     Python loop asked for (``INVPEND_PYTHON_LOOP=1``), or no compiled
     callback (numba missing).
     """
-    from invpend import compiled
+    from invpend import compiled, kernels
 
     if os.environ.get(PYTHON_LOOP, "") not in ("", "0"):
         return f"the Python loop was asked for ({PYTHON_LOOP}=1)"
@@ -342,7 +342,7 @@ def batched_sweep(scenario: str, plant_ref: str | Plant, duration: float | None,
     runner = BatchedSweep(sc, nominal, default_threads() if threads is None else threads)
     try:
         compiled.programs(*runner._design(sc, runner._limit(sc, nominal)))
-        compiled.require()
+        kernels.require()
     except compiled.Unavailable as why:
         return str(why)
     return runner

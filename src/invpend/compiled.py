@@ -54,39 +54,23 @@ gets a kernel of its own, made from that source with those reads replaced by
 their values and the branches they decide dropped
 (:mod:`invpend.specialise`; only integer bookkeeping is folded, the
 arithmetic is as written). Its loops then have fixed counts and it has no
-dispatch on kinds: inside ``mj_step`` it costs about 30 ns a step where the
+dispatch on kinds: inside ``mj_step`` it costs about 20 ns a step where the
 generic kernel cost 75–100 ns. The test suite's runs take ten
 configurations; a sweep, one.
 
-Compilation and its cache. numba is imported, and a configuration's kernel
-compiled, only when the first compiled run of that configuration starts
-(``import invpend`` does not import numba). The kernel's source is written to
-``~/.cache/invpend/kernels/invpend_kernel_<hash>.py`` (``$XDG_CACHE_HOME``
-respected) and its machine code is cached on disk (numba's ``cache=True``):
-in ``$NUMBA_CACHE_DIR`` if set, else in ``~/.cache/invpend/numba``, which
-works for an installed, read-only package too. A compile takes about 3 s, a
-load from the cache about 10 ms. A cache that cannot be written or read
-costs a compile, never the run: the kernel is then compiled without it.
+Compiling a configuration's kernel and caching it on disk is
+:mod:`invpend.kernels`' job.
 """
 
 from __future__ import annotations
 
 import ctypes
-import functools
-import hashlib
-import importlib.util
-import inspect
 import math
-import os
-import sys
-import types
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["KINDS", "SHAPE", "LinearProgram", "Run", "Unavailable", "kernel", "kernel_source", "prepare", "preload",
-           "programs", "require"]
+__all__ = ["KINDS", "SHAPE", "TEMPLATE", "LinearProgram", "Run", "Unavailable", "prepare", "programs"]
 
 KINDS = ("constant", "feedback", "integral", "derivative", "observer")
 """What a :class:`LinearProgram` can describe: three controllers, two estimators."""
@@ -198,10 +182,10 @@ W_FIXED = 8
 
 
 # ---------------------------------------------------------------------------------------------------
-# The kernel's template: plain Python functions, never called here. kernel_source specialises their text
-# to a configuration; _compile jits that. Names starting with _nb_ are numba intrinsics bound by _compile.
+# The kernel's template: plain Python functions, never called here. invpend.kernels specialises their text
+# to a configuration and jits that; names starting with _nb_ are numba intrinsics it binds.
 
-_nb_field = _nb_peek = _nb_f64 = _nb_i64 = _nb_carray = _kernel = None  # bound in each kernel module by _compile
+_nb_field = _nb_peek = _nb_f64 = _nb_i64 = _nb_carray = _kernel = None  # bound in each kernel module
 
 
 def _read(value, noise, P, base):
@@ -412,203 +396,12 @@ def _callback(m, d):
             _nb_carray(_nb_f64(H[A_PUSH]), (max(H[H_NPUSH], 1), 3)))
 
 
-_TEMPLATE = (_read, _dot, _gemv, _observe, _estimate, _control, _stop, _sample, _physics_step, _callback)
-"""The kernel as written: the source every configuration's kernel is specialised from."""
-_JITTED = tuple(fn.__name__ for fn in _TEMPLATE[:-1])  # numba njit functions; _callback is the cfunc
+TEMPLATE = (_read, _dot, _gemv, _observe, _estimate, _control, _stop, _sample, _physics_step, _callback)
+"""The kernel as written: the functions every configuration's kernel is specialised from (the last, the callback)."""
 
 SHAPE = tuple(slot for slot in range(H_SUB, H_SIZE) if slot not in (H_SUB, H_DELAY, H_SAMPLES, H_NPUSH))
 """The header slots a kernel is specialised to: what its controller and estimator are, their sizes and
 where their numbers sit. The slots left out (sub-steps, delay, samples, pushes) are read at run time."""
-
-_SLOT_NAMES = {value: name for name, value in list(globals().items()) if name.startswith("H_") and name != "H_SIZE"}
-_KERNELS: dict[tuple, object] = {}  # shape -> its numba cfunc (kept alive: MuJoCo holds its address)
-
-
-def _cache_base() -> str:
-    return os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
-                        "invpend")
-
-
-def _own_cache_dir() -> str:
-    return os.path.join(_cache_base(), "numba")
-
-
-def _writable(path: str) -> bool:
-    try:
-        os.makedirs(path, exist_ok=True)
-        probe = os.path.join(path, f".probe-{os.getpid()}")
-        with open(probe, "w"):
-            pass
-        os.remove(probe)
-    except OSError:
-        return False
-    return True
-
-
-def _cache_dir() -> str | None:
-    """Where numba caches the compiled kernels: $NUMBA_CACHE_DIR, else ~/.cache/invpend/numba if writable."""
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return os.environ["NUMBA_CACHE_DIR"]
-    path = _own_cache_dir()
-    return path if _writable(path) else None  # else numba's own default locations
-
-
-def kernel_source(shape: tuple[int, ...]) -> str:
-    """The kernel module's text for one configuration: the values of the :data:`SHAPE` slots, in order."""
-    from invpend.specialise import specialise
-
-    template = "\n\n".join(inspect.getsource(fn) for fn in _TEMPLATE)
-    constants = {name: value for name, value in globals().items() if name.isupper() and type(value) is int}
-    body = specialise(template, {_SLOT_NAMES[slot]: value for slot, value in zip(SHAPE, shape, strict=True)},
-                      constants)
-    return (f'"""invpend\'s compiled loop kernel for the header values {tuple(shape)} (written by invpend.compiled)."""'
-            "\n\nimport math\n\nimport numpy as np\n\n\n" + body + "\n")
-
-
-def _kernel_module(source: str) -> tuple[types.ModuleType, bool]:
-    """The kernel's module, executed afresh, and whether it is a file (numba caches only those).
-
-    The file is ``~/.cache/invpend/kernels/invpend_kernel_<hash of its text>.py``, written once and never
-    rewritten (numba's cache index keys on the file's time stamp); without a writable folder the text is
-    executed from memory.
-    """
-    name = "invpend_kernel_" + hashlib.sha256(source.encode()).hexdigest()[:16]
-    folder = os.path.join(_cache_base(), "kernels")
-    path = os.path.join(folder, name + ".py")
-    try:
-        if not os.path.exists(path):
-            os.makedirs(folder, exist_ok=True)
-            scratch = f"{path}.{os.getpid()}.tmp"
-            with open(scratch, "w", encoding="utf-8") as f:
-                f.write(source)
-            try:  # whole or not at all, and the first one written stays (its time stamp keys numba's cache)
-                os.link(scratch, path)
-                os.remove(scratch)
-            except FileExistsError:
-                os.remove(scratch)
-            except OSError:  # no hard links here
-                os.replace(scratch, path)
-    except OSError:
-        module = types.ModuleType(name)
-        exec(compile(source, f"<{name}>", "exec"), module.__dict__)  # noqa: S102  (our own generated text)
-        return module, False
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module  # numba's cache finds a function's module by name
-    spec.loader.exec_module(module)
-    return module, True
-
-
-@functools.lru_cache(maxsize=1)
-def _intrinsics():
-    """Pointer arithmetic as numba intrinsics (LLVM inttoptr and load)."""
-    from llvmlite import ir
-    from numba import types as nb
-    from numba.extending import intrinsic
-
-    i64 = ir.IntType(64)
-
-    @intrinsic
-    def field_(typingctx, base, offset):
-        """The int64 at byte ``offset`` of the struct at pointer ``base``."""
-        def codegen(context, builder, sig, args):
-            addr = builder.add(builder.ptrtoint(args[0], i64), args[1])
-            return builder.load(builder.inttoptr(addr, i64.as_pointer()))
-        return nb.int64(base, offset), codegen
-
-    @intrinsic
-    def peek(typingctx, addr):
-        """The int64 at address ``addr``."""
-        def codegen(context, builder, sig, args):
-            return builder.load(builder.inttoptr(args[0], i64.as_pointer()))
-        return nb.int64(addr), codegen
-
-    def pointer(kind):
-        @intrinsic
-        def cast(typingctx, addr):
-            ptr = nb.CPointer(kind)
-
-            def codegen(context, builder, sig, args):
-                return builder.inttoptr(args[0], context.get_value_type(ptr))
-            return ptr(addr), codegen
-        return cast
-
-    return field_, peek, pointer(nb.float64), pointer(nb.int64)
-
-
-def _compile(source: str, cache: bool):
-    """Load the kernel module, bind the intrinsics, jit its functions and compile its callback."""
-    from numba import carray, cfunc, njit
-    from numba import types as nb
-
-    module, is_file = _kernel_module(source)
-    module._nb_field, module._nb_peek, module._nb_f64, module._nb_i64 = _intrinsics()
-    module._nb_carray = carray
-    jit = njit(cache=cache and is_file, inline="always", error_model="numpy")
-    for name in _JITTED:
-        setattr(module, name, jit(getattr(module, name)))
-    module._kernel = module._physics_step
-    return cfunc(nb.void(nb.voidptr, nb.voidptr), cache=cache and is_file)(module._callback)
-
-
-def require():
-    """numba, imported with invpend's cache folder; :class:`Unavailable` when it is not installed."""
-    where = _cache_dir()
-    if where is not None and "numba" not in sys.modules:
-        os.environ.setdefault("NUMBA_CACHE_DIR", where)
-    try:
-        import numba
-    except ImportError as exc:
-        raise Unavailable(f"numba is not installed ({exc})", surprising=True) from None
-    if not numba.config.CACHE_DIR and where is not None:  # numba was imported before us
-        numba.config.CACHE_DIR = where
-    return numba
-
-
-def preload() -> None:
-    """Import numba now, when many runs follow (a sweep, a campaign), so that they take the compiled path;
-    without numba they take the Python path, with the loop's own warning."""
-    try:
-        require()
-    except Unavailable:
-        pass
-
-
-def kernel(shape: tuple[int, ...]):
-    """The compiled callback for one configuration (a numba cfunc; ``.ctypes`` is what
-    ``mujoco.set_mjcb_control`` takes), compiled once per process, loaded from the disk cache when there.
-
-    Raises :class:`Unavailable` when numba is missing or the compile fails.
-    """
-    shape = tuple(int(v) for v in shape)
-    if shape in _KERNELS:
-        return _KERNELS[shape]
-    numba = require()
-    try:
-        source = kernel_source(shape)
-    except (OSError, SyntaxError) as exc:  # no source to read (an installation without .py files)
-        raise Unavailable(f"the kernel's source cannot be read ({type(exc).__name__}: {exc})", surprising=True) from exc
-    try:
-        _KERNELS[shape] = _compile(source, cache=True)
-    except Exception as first:  # noqa: BLE001  (a damaged or unwritable cache: start it afresh, or do without)
-        own = numba.config.CACHE_DIR == _own_cache_dir()
-        if own:  # our own folder, damaged: start it afresh
-            import shutil
-
-            shutil.rmtree(_own_cache_dir(), ignore_errors=True)
-        for cache in (True, False) if own else (False,):
-            try:
-                _KERNELS[shape] = _compile(source, cache=cache)
-                break
-            except Exception as exc:
-                if not cache:
-                    raise Unavailable(f"the callback did not compile: {type(exc).__name__}: {exc}",
-                                      surprising=True) from exc
-        if not own:
-            warnings.warn(f"invpend: numba's cache is not usable ({type(first).__name__}: {first}); "
-                          "compiled without it", RuntimeWarning, stacklevel=2)
-    return _KERNELS[shape]
-
 
 # ---------------------------------------------------------------------------------------------------
 # One run: its arrays, packed from the programs and the loop's settings.
@@ -718,7 +511,8 @@ class Run:
         s, smap, model = loop.settings, loop.smap, loop.model
         folded = None
         if ctrl.kind == "feedback" and est is not None and est.kind == "observer":
-            from invpend.estimators import fold_feedback  # the Python path's own fold, for the same numbers
+            # the Python path's own fold, for the same numbers
+            from invpend.estimators import fold_feedback
 
             folded = fold_feedback(est.M, est.x0, (ctrl.c, ctrl.k0, ctrl.K))
         e_code, ne, fused, e_block = _estimator_block(est, folded, smap.size)
@@ -771,29 +565,7 @@ def prepare(loop) -> Run:
     """The compiled run of ``loop`` (its configuration's kernel compiled or loaded), or :class:`Unavailable`."""
     ctrl, est = programs(loop.controller, loop.estimator)
     run = Run(loop, ctrl, est)
-    run.callback = _pointer(run.shape)
+    from invpend import kernels  # the machine code: made or loaded only now
+
+    run.callback = kernels.pointer(run.shape)
     return run
-
-
-_POINTERS: dict[tuple, object] = {}
-
-
-def _pointer(shape: tuple[int, ...]):
-    """The shape's kernel as a ctypes function pointer for ``mujoco.set_mjcb_control``, callable from Python too.
-
-    MuJoCo takes the pointer itself; Python code that wraps the installed
-    callback (a test raising Ctrl-C at a chosen step, say) may call it with
-    the MjModel and MjData, which go in as their addresses.
-    """
-    if shape not in _POINTERS:
-        cf = kernel(shape)
-        base = type(cf.ctypes)
-
-        class Pointer(base):
-            _argtypes_, _restype_, _flags_ = base._argtypes_, base._restype_, base._flags_
-
-            def __call__(self, m, d):
-                return base.__call__(self, getattr(m, "_address", m), getattr(d, "_address", d))
-
-        _POINTERS[shape] = Pointer(cf.address)
-    return _POINTERS[shape]

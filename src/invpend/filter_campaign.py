@@ -184,10 +184,10 @@ class EstimatorCampaign:
 
 @functools.lru_cache(maxsize=4)
 def _outcomes(campaign: EstimatorCampaign, plant: Plant, box: tuple, scenarios: tuple) -> dict[str, EstimatorOutcome]:
-    from invpend import compiled
+    from invpend import kernels
     from invpend.runner import simulate
 
-    compiled.preload()  # hundreds of runs: the compiled loop pays for its load
+    kernels.preload()  # hundreds of runs: the compiled loop pays for its load
     draws = samples_for(dimensions(plant), campaign.samples, campaign.seed)
     found = {}
     for label, sc in scenarios:

@@ -220,11 +220,11 @@ class _Run:
 
 @functools.lru_cache(maxsize=8)
 def _outcomes(campaign: RobustCampaign, plant: Plant, box: tuple, scenario) -> list[Outcome]:
-    from invpend import compiled
+    from invpend import kernels
 
     if not plant.uncertainty:
         raise InvpendError(f"{plant.name}: {scenario.name} needs the plant's [uncertainty] table (or --uncertain)")
-    compiled.preload()  # hundreds of runs: the compiled loop pays for its load
+    kernels.preload()  # hundreds of runs: the compiled loop pays for its load
     draws = samples_for(dimensions(plant), campaign.samples, campaign.seed)
     return [_outcome(campaign, plant, scenario, method, draws) for method in campaign.methods]
 

@@ -70,9 +70,9 @@ def evaluate(scenario: str, plant: str | Plant, sample: Sample, duration: float 
     ``valid = False`` and the reason. The loop takes the compiled path when it can (numba is loaded
     once per process for it): the same trace as the Python path, about three times faster.
     """
-    from invpend import compiled
+    from invpend import kernels
 
-    compiled.preload()  # every sample's loop can then take it
+    kernels.preload()  # every sample's loop can then take it
     return evaluate_on(scenario_for_samples(scenario, duration), _plant(plant), sample)
 
 
