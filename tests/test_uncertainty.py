@@ -2,6 +2,7 @@
 
 import dataclasses
 import itertools
+import json
 
 import numpy as np
 import pytest
@@ -208,6 +209,16 @@ def test_show_with_uncertain_overrides_the_file(capsys):
     rows = {line.split()[0]: line.split()[1:] for line in capsys.readouterr().out.splitlines() if line.strip()}
     assert rows["pendulum.mass"][-4:] == ["0.21", "0.105", "0.42", "kg"]
     assert rows["motor.resistance"][-4:] == ["2.6", "2", "3", "Ω"]
+
+
+def test_show_marks_a_range_that_does_not_hold_the_nominal(capsys):
+    """A rig file copied and edited keeps its old absolute ranges: show says which no longer hold the value."""
+    assert main(["show", "quanser_ip01", "--set", "pendulum.com_distance=0.45", "--json", "-"]) == 0
+    rows = {r["field"]: r for r in json.loads(capsys.readouterr().out)["uncertainty"]}
+    assert not rows["pendulum.com_distance"]["nominal_inside"] and rows["pendulum.mass"]["nominal_inside"]
+    assert main(["show", "quanser_ip01", "--set", "pendulum.com_distance=0.45"]) == 0
+    marked = [line.split()[0] for line in capsys.readouterr().out.splitlines() if "the nominal is outside" in line]
+    assert marked == ["pendulum.com_distance"]
 
 
 def test_show_says_when_nothing_is_uncertain(write_plant, capsys):

@@ -814,9 +814,12 @@ def _cmd_show(args) -> int:
         say("uncertainty ([uncertainty] table and --uncertain; the true value lies in [low, high])")
         say(f"{'field':<28}{'nominal':>12}{'low':>12}{'high':>12}  unit")
         for r in plant.uncertainty:
-            data["uncertainty"].append({"field": r.field, "nominal": plant.value(r.field), "low": r.low,
-                                        "high": r.high, "unit": r.unit})
-            say(f"{r.field:<28}{plant.value(r.field):>12.6g}{r.low:>12.6g}{r.high:>12.6g}  {r.unit}")
+            nominal = plant.value(r.field)
+            inside = r.low <= nominal <= r.high  # outside: a stressed set, or a range left from a copied file's values
+            data["uncertainty"].append({"field": r.field, "nominal": nominal, "low": r.low, "high": r.high,
+                                        "unit": r.unit, "nominal_inside": inside})
+            say(f"{r.field:<28}{nominal:>12.6g}{r.low:>12.6g}{r.high:>12.6g}  {r.unit}"
+                + ("" if inside else "  <- the nominal is outside (a range for other values? 0.9x..1.1x follows it)"))
         poly = polytope(plant, 1e-3)
         model = norm_bounded(poly)
         cover = covers(model, poly)
