@@ -78,6 +78,28 @@ def test_light_commands_import_neither_the_design_stack_nor_rerun_nor_numba(argv
     assert not [m for m in NOT_AT_START if m in loaded], sorted(m for m in NOT_AT_START if m in loaded)
 
 
+REFUSED_SWEEPS = {
+    "a field that does not exist": ["--vary", "pendulm.mass=0.5x..2x", "--out", "NEW"],
+    "a range from high to low": ["--vary", "pendulum.mass=2x..0.5x", "--out", "NEW"],
+    "a folder holding results": ["--vary", "pendulum.mass=0.5x..2x", "--out", "HELD"],
+}
+
+
+@pytest.mark.parametrize("options", REFUSED_SWEEPS.values(), ids=REFUSED_SWEEPS)
+def test_a_refused_sweep_is_refused_before_the_sampling_loads_scipy_stats(options, tmp_path):
+    """A bad --vary, or an --out holding an earlier sweep's results: one line, before scipy.stats' 0.6 s import."""
+    (tmp_path / "held").mkdir()
+    (tmp_path / "held" / "results.csv").write_text("index\n")
+    folders = {"NEW": str(tmp_path / "new"), "HELD": str(tmp_path / "held")}
+    argv = ["sweep", "pole_placement", "--samples", "2", *(folders.get(o, o) for o in options)]
+    code = ("from invpend.cli import main\n"
+            f"try:\n    code = main({argv!r})\nexcept SystemExit as exc:\n    code = exc.code\n"
+            "assert code == 2, code\n")
+    loaded, proc = _loaded_after(code)
+    assert "invpend: error:" in proc.stderr and "Traceback" not in proc.stderr
+    assert "scipy.stats" not in loaded
+
+
 def _functions(tree):
     for node in ast.walk(tree):
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):

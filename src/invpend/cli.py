@@ -383,15 +383,15 @@ def _cmd_sweep(args) -> int:
     refuse_repeated_fields(args.vary, args.grid)
     if bool(args.vary) == bool(args.grid):
         raise InvpendError("sweep: give --vary FIELD=SPEC ... (random samples) or --grid FIELD=a..b:n (a grid)")
-    if args.grid:
-        axes = [parse_grid(g, nominal) for g in args.grid]
-        samples, fields = grid_samples(axes, args.seed), [f for f, _ in axes]
-    else:
-        dims = [parse_vary(v, nominal) for v in args.vary]
-        samples, fields = samples_for(dims, args.samples, args.seed), [d.field for d in dims]
+    axes = [parse_grid(g, nominal) for g in args.grid]
+    dims = [parse_vary(v, nominal) for v in args.vary]
     out = Path(args.out or f"sweep-{args.scenario}")
     check_out_folder(out, args.force)
     _check_json(args)
+    if args.grid:
+        samples, fields = grid_samples(axes, args.seed), [f for f, _ in axes]
+    else:  # drawn after the checks: the Latin hypercube loads scipy.stats (0.6 s)
+        samples, fields = samples_for(dims, args.samples, args.seed), [d.field for d in dims]
     scenario_for_samples(args.scenario, args.duration)  # bad scenario input fails here, before any worker starts
 
     # Batched in this process (rollout threads, compiled callback) when the scenario is linear; else a pool or Dask.

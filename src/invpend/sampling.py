@@ -30,8 +30,6 @@ import re
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
-from scipy.stats import qmc
 
 from invpend.errors import InvpendError
 from invpend.params import NUMBER_PATTERN as _NUMBER
@@ -86,6 +84,8 @@ class Dimension:
         if self.kind == "uniform":
             return self.low + u * (self.high - self.low)
         if self.kind == "normal":
+            from scipy import stats  # here, not at import: scipy.stats takes 0.6 s, a refused --vary none
+
             return self.mean + self.sigma * float(stats.norm.ppf(min(max(u, 1e-12), 1 - 1e-12)))
         return self.values[min(int(u * len(self.values)), len(self.values) - 1)]
 
@@ -153,6 +153,8 @@ def samples_for(dimensions: list[Dimension], n: int, seed: int) -> list[Sample]:
     """``n`` Latin hypercube samples of the dimensions (seeded)."""
     if not 1 <= n <= MAX_SAMPLES:
         raise InvpendError(f"--samples must be in 1..{MAX_SAMPLES}, got {n}")
+    from scipy.stats import qmc
+
     u = qmc.LatinHypercube(d=len(dimensions), seed=seed).random(n)
     return [Sample(k, {d.field: d.value(u[k, j]) for j, d in enumerate(dimensions)}, seed + k) for k in range(n)]
 
