@@ -124,6 +124,24 @@ def test_the_worst_sample_is_the_one_with_the_smallest_spec_margin():
     assert summarise(rows, [])["worst"]["index"] == 3
 
 
+def test_the_worst_sample_names_the_row_of_its_margin_and_completion_has_none(capsys, tmp_path, monkeypatch):
+    """A completed run's yes/no row (margin 0 by definition) is not what the worst sample is closest on."""
+    _threads(monkeypatch)
+    out = tmp_path / "sw"
+    main(["sweep", "pole_placement", "--grid", "pendulum.mass=0.2..0.25:3", "--no-batch", "--out", str(out)])
+    with (out / "results.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert "completed" not in {r["margin_on"] for r in rows} and all(float(r["margin"]) != 0 for r in rows)
+    worst = min(rows, key=lambda r: float(r["margin"]))
+    line = next(s for s in (out / "summary.txt").read_text().splitlines() if s.startswith("worst sample"))
+    assert line.startswith(f"worst sample #{worst['index']}:") and f"on {worst['margin_on']})" in line
+
+
+def test_samples_as_bad_as_the_worst_are_counted():
+    rows = [{"index": i, "passed": True, "valid": True, "margin": 0.1} for i in range(3)]
+    assert summarise(rows, [])["worst_ties"] == 3 and summarise(rows[:1], [])["worst_ties"] == 1
+
+
 def test_cli_bad_input_exits_2(capsys):
     assert main(["sweep", "pole_placement", "--vary", "pendulum.mass=heavy"]) == 2
     assert main(["sweep", "pole_placement"]) == 2
@@ -280,7 +298,7 @@ def test_a_failing_sample_keeps_the_finished_ones(tmp_path, capsys, monkeypatch)
     real = sweep.evaluate
 
     def evaluate(scenario, plant, sample, duration=None):
-        if sample.index == 2:
+        if sample.index == 3:  # the last: an earlier one would race the samples after it (they may finish first)
             raise RuntimeError("the solver fell over")
         return real(scenario, plant, sample, duration)
 
@@ -290,11 +308,11 @@ def test_a_failing_sample_keeps_the_finished_ones(tmp_path, capsys, monkeypatch)
                  "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.splitlines()[-1] == (
-        "invpend: error: sample #2 (pendulum.mass = 0.3) failed: RuntimeError: the solver fell over; the sweep "
-        f"stopped, 2 finished samples written to {out / 'results.csv'}")
+        "invpend: error: sample #3 (pendulum.mass = 0.4) failed: RuntimeError: the solver fell over; the sweep "
+        f"stopped, 3 finished samples written to {out / 'results.csv'}")
     assert "Traceback" not in err
     with (out / "results.csv").open() as fh:
-        assert [r["index"] for r in csv.DictReader(fh)] == ["0", "1"]
+        assert [r["index"] for r in csv.DictReader(fh)] == ["0", "1", "2"]
     assert (out / "summary.txt").exists() and not (out / "worst.rrd").exists()
 
 

@@ -54,7 +54,12 @@ def sweep_summary_lines(name: str, nominal, s: dict, stopped: bool, planned: int
         params = ", ".join(f"{k} = {v:.4g}" for k, v in w.items() if "." in k)
         why = w["stop_reason"] or (f"on {w['failed_on']}" if w.get("failed_on") else "")
         margin = w.get("margin")
-        closest = f" (smallest spec margin {100 * margin:+.0f} %)" if isinstance(margin, float) and math.isfinite(margin) else ""
+        closest = ""
+        if isinstance(margin, float) and math.isfinite(margin):
+            on = f" on {w['margin_on']}" if w.get("margin_on") else ""
+            ties = s.get("worst_ties", 1)
+            closest = f" (smallest spec margin {100 * margin:+.0f} %{on}" + (
+                f"; {ties} samples share it, this is the first" if ties > 1 else "") + ")"
         lines.append(f"worst sample #{w['index']}: {params}; "
                      f"{'passed' if w['passed'] else 'failed'}{': ' + why if why else ''}{closest}")
     return lines

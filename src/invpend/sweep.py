@@ -102,14 +102,24 @@ def spec_margin(row) -> float:
     return (value - limit) / scale if row.at_least else (limit - value) / scale
 
 
+def _has_margin(row, trace) -> bool:
+    """False for a row that holds by construction when it passes: completion (yes or no; a failure is −100 %),
+    and the applied input's peak against a limit the clamp already keeps (0 % whenever the input saturates)."""
+    if not row.passed:
+        return True
+    return row.name != "completed" and not (row.name == "u_peak_applied" and row.limit >= trace.input_limit)
+
+
 def judged_row(sc, sample: Sample, trace) -> dict:
     """The row of a sample that ran: its trace judged with the scenario's spec (every figure), its smallest
-    spec margin (:func:`spec_margin`) and the rows it fails."""
+    spec margin (:func:`spec_margin`) and the row it is on, and the rows it fails."""
     values, rows = judge(sc, trace)
     bounded = [r for r in rows if r.limit is not None]
-    margin = min((spec_margin(r) for r in bounded), default=math.inf)
+    closest = min((r for r in bounded if _has_margin(r, trace)), key=spec_margin, default=None)
     return {"index": sample.index, "seed": sample.seed, **sample.values, "passed": all(r.passed for r in rows),
-            "valid": True, "invalid_reason": "", "stop_reason": trace.stop_reason or "", "margin": margin,
+            "valid": True, "invalid_reason": "", "stop_reason": trace.stop_reason or "",
+            "margin": math.inf if closest is None else spec_margin(closest),
+            "margin_on": "" if closest is None else closest.name,
             "failed_on": " ".join(r.name for r in bounded if not r.passed), **values}
 
 

@@ -38,7 +38,7 @@ def summarise(rows: list[dict], fields: list[str], worst_by: str = "margin") -> 
     ``influence``: ``(field, spread, rates)`` with the pass rate in five bins across each parameter's range
     (:func:`pass_rate_by_bins`) and its spread, max − min: unlike a correlation it sees a failure at both
     ends of a range. The worst sample is the one with the smallest ``worst_by`` (the spec margin, failures
-    first). Invalid samples (outside the physical range) are counted in ``invalid`` and left out of
+    first; ``worst_ties`` counts the samples as bad as it, itself included). Invalid samples (outside the physical range) are counted in ``invalid`` and left out of
     everything else: the rate is over the valid samples.
     """
     invalid = sum(not is_valid(r) for r in rows)
@@ -60,10 +60,11 @@ def summarise(rows: list[dict], fields: list[str], worst_by: str = "margin") -> 
         return (not r["passed"], -v if math.isfinite(v) else math.inf)
 
     worst = max(rows, key=badness) if rows else None
+    ties = sum(badness(r) == badness(worst) for r in rows) if rows else 0
     spread = {}
     for key in ("final_theta", "x_peak", "u_peak_commanded", "pendulum_peak", "cart_settling_time"):
         vals = np.array([r[key] for r in rows if isinstance(r.get(key), float) and math.isfinite(r[key])])
         if vals.size:
             spread[key] = (float(vals.min()), float(np.median(vals)), float(vals.max()))
     return {"samples": n, "passed": ok, "rate": ok / n if n else math.nan, "rate_ci95": (lo, hi),
-            "worst": worst, "spread": spread, "influence": influence, "invalid": invalid}
+            "worst": worst, "worst_ties": ties, "spread": spread, "influence": influence, "invalid": invalid}
