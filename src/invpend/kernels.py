@@ -78,7 +78,7 @@ def kernel_source(shape: tuple[int, ...]) -> str:
     constants = {name: value for name, value in vars(compiled).items() if name.isupper() and type(value) is int}
     body = specialise(template, {_SLOT_NAMES[slot]: value for slot, value in zip(SHAPE, shape, strict=True)},
                       constants)
-    return (f'"""invpend\'s compiled loop kernel for the header values {tuple(shape)} (written by invpend.compiled)."""'
+    return (f'"""invpend\'s compiled loop kernel for the header values {tuple(shape)} (written by invpend.kernels)."""'
             "\n\nimport math\n\nimport numpy as np\n\n\n" + body + "\n")
 
 
