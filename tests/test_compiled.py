@@ -319,6 +319,7 @@ def test_without_the_kernel_s_source_the_run_takes_the_python_path_and_says_why(
     monkeypatch.setattr(kernels, "_KERNELS", {})
     monkeypatch.setattr(kernels, "_POINTERS", {})
     monkeypatch.setattr(inspect, "getsource", no_source)
+    kernels._texts.cache_clear()
     settings = sim.LoopSettings.checked(quanser, duration=0.05, control_period=1e-3, timestep=None, input_limit=None,
                                         delay=0.0, disturbances=(), stop=sim.StopRules())
     loop = sim.ClosedLoop(quanser, LQR(r=0.1)(quanser, 1e-3, 6.0), None, Sensors(), None, settings,

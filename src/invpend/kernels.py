@@ -70,26 +70,35 @@ def _cache_dir() -> str | None:
     return path if _writable(path) else None  # else numba's own default locations
 
 
+@functools.lru_cache(maxsize=1)
+def _texts() -> tuple[str, str]:
+    """The kernel template's source and the specialiser's, read once per process."""
+    from invpend import specialise
+
+    return "\n\n".join(inspect.getsource(fn) for fn in TEMPLATE), inspect.getsource(specialise)
+
+
 def kernel_source(shape: tuple[int, ...]) -> str:
     """The kernel module's text for one configuration: the values of the :data:`SHAPE` slots, in order."""
     from invpend.specialise import specialise
 
-    template = "\n\n".join(inspect.getsource(fn) for fn in TEMPLATE)
     constants = {name: value for name, value in vars(compiled).items() if name.isupper() and type(value) is int}
-    body = specialise(template, {_SLOT_NAMES[slot]: value for slot, value in zip(SHAPE, shape, strict=True)},
+    body = specialise(_texts()[0], {_SLOT_NAMES[slot]: value for slot, value in zip(SHAPE, shape, strict=True)},
                       constants)
     return (f'"""invpend\'s compiled loop kernel for the header values {tuple(shape)} (written by invpend.kernels)."""'
             "\n\nimport math\n\nimport numpy as np\n\n\n" + body + "\n")
 
 
-def _kernel_module(source: str) -> tuple[types.ModuleType, bool]:
+def _kernel_module(shape: tuple[int, ...]) -> tuple[types.ModuleType, bool]:
     """The kernel's module, executed afresh, and whether it is a file (numba caches only those).
 
-    The file is ``~/.cache/invpend/kernels/invpend_kernel_<hash of its text>.py``, written once and never
-    rewritten (numba's cache index keys on the file's time stamp); without a writable folder the text is
-    executed from memory.
+    The file is ``~/.cache/invpend/kernels/invpend_kernel_<hash>.py``, the hash of the shape, the template's
+    text and the specialiser's (so a later invpend writes its own), written once and never rewritten
+    (numba's cache index keys on the file's time stamp); without a writable folder the text is executed
+    from memory.
     """
-    name = "invpend_kernel_" + hashlib.sha256(source.encode()).hexdigest()[:16]
+    template, folding = _texts()
+    name = "invpend_kernel_" + hashlib.sha256(f"{shape}\n{template}\n{folding}".encode()).hexdigest()[:16]
     folder = os.path.join(_cache_base(), "kernels")
     path = os.path.join(folder, name + ".py")
     try:
@@ -97,7 +106,7 @@ def _kernel_module(source: str) -> tuple[types.ModuleType, bool]:
             os.makedirs(folder, exist_ok=True)
             scratch = f"{path}.{os.getpid()}.tmp"
             with open(scratch, "w", encoding="utf-8") as f:
-                f.write(source)
+                f.write(kernel_source(shape))
             try:  # whole or not at all, and the first one written stays (its time stamp keys numba's cache)
                 os.link(scratch, path)
                 os.remove(scratch)
@@ -107,7 +116,7 @@ def _kernel_module(source: str) -> tuple[types.ModuleType, bool]:
                 os.replace(scratch, path)
     except OSError:
         module = types.ModuleType(name)
-        exec(compile(source, f"<{name}>", "exec"), module.__dict__)  # noqa: S102  (our own generated text)
+        exec(compile(kernel_source(shape), f"<{name}>", "exec"), module.__dict__)  # noqa: S102  (our own text)
         return module, False
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
@@ -153,12 +162,12 @@ def _intrinsics():
     return field_, peek, pointer(nb.float64), pointer(nb.int64)
 
 
-def _compile(source: str, cache: bool):
+def _compile(shape: tuple[int, ...], cache: bool):
     """Load the kernel module, bind the intrinsics, jit its functions and compile its callback."""
     from numba import carray, cfunc, njit
     from numba import types as nb
 
-    module, is_file = _kernel_module(source)
+    module, is_file = _kernel_module(shape)
     module._nb_field, module._nb_peek, module._nb_f64, module._nb_i64 = _intrinsics()
     module._nb_carray = carray
     jit = njit(cache=cache and is_file, inline="always", error_model="numpy")
@@ -202,11 +211,11 @@ def kernel(shape: tuple[int, ...]):
         return _KERNELS[shape]
     numba = require()
     try:
-        source = kernel_source(shape)
-    except (OSError, SyntaxError) as exc:  # no source to read (an installation without .py files)
+        _texts()
+    except OSError as exc:  # no source to read (an installation without .py files)
         raise Unavailable(f"the kernel's source cannot be read ({type(exc).__name__}: {exc})", surprising=True) from exc
     try:
-        _KERNELS[shape] = _compile(source, cache=True)
+        _KERNELS[shape] = _compile(shape, cache=True)
     except Exception as first:  # noqa: BLE001  (a damaged or unwritable cache: start it afresh, or do without)
         own = numba.config.CACHE_DIR == _own_cache_dir()
         if own:  # our own folder, damaged: start it afresh
@@ -215,7 +224,7 @@ def kernel(shape: tuple[int, ...]):
             shutil.rmtree(_own_cache_dir(), ignore_errors=True)
         for cache in (True, False) if own else (False,):
             try:
-                _KERNELS[shape] = _compile(source, cache=cache)
+                _KERNELS[shape] = _compile(shape, cache=cache)
                 break
             except Exception as exc:
                 if not cache:
