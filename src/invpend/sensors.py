@@ -8,6 +8,7 @@ also clips). Noise comes only from the ``numpy.random.Generator`` given to
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,10 +75,19 @@ class Sensors:
         """A readout for one run of ``samples`` samples, its noise drawn from ``rng``."""
         std = (self.position.noise_std, self.angle.noise_std)
         if not any(std):
-            return Readout(self, np.zeros((samples, 2)))
+            return Readout(self, _no_noise(samples))
         noise = rng.standard_normal((samples, 2))
         noise *= std  # in place: the same products as `* std`, one buffer fewer
         return Readout(self, noise)
+
+
+@functools.lru_cache(maxsize=4)
+def _no_noise(samples: int) -> np.ndarray:
+    """Zeros of shape (samples, 2), read-only and shared by the runs of that length (a sweep's thousand samples
+    need one, not a thousand, and the compiled loop never reads it on ideal sensors)."""
+    zeros = np.zeros((samples, 2))
+    zeros.flags.writeable = False
+    return zeros
 
 
 class Readout:
