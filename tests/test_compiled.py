@@ -305,7 +305,7 @@ def test_a_configuration_s_kernel_is_written_once_and_loaded_from_the_cache_afte
     assert first.returncode == 0 and second.returncode == 0, first.stderr[-2000:] + second.stderr[-2000:]
     (hits1, *shape1), (hits2, *shape2) = first.stdout.split(), second.stdout.split()
     assert (hits1, hits2) == ("0", "1") and shape1 == shape2
-    files = list((tmp_path / "invpend" / "kernels").glob("invpend_kernel_*.py"))
+    files = list((tmp_path / "numba" / "kernels").glob("invpend_kernel_*.py"))
     assert len(files) == 1 and f"header values ({', '.join(shape1)})" in files[0].read_text()
 
 

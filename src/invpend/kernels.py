@@ -11,10 +11,10 @@ process; :func:`pointer` is it as the ctypes pointer that
 
 Compilation and its cache. numba is imported, and a configuration's kernel
 compiled, only when the first compiled run of that configuration starts
-(``import invpend`` does not import numba). The kernel's source is written to
-``~/.cache/invpend/kernels/invpend_kernel_<hash>.py`` (``$XDG_CACHE_HOME``
-respected) and its machine code is cached on disk (numba's ``cache=True``):
-in ``$NUMBA_CACHE_DIR`` if set, else in ``~/.cache/invpend/numba``, which
+(``import invpend`` does not import numba). The kernel's source is written
+to ``kernels/invpend_kernel_<hash>.py`` in numba's cache folder and its
+machine code cached there (numba's ``cache=True``): ``$NUMBA_CACHE_DIR`` if
+set, else ``~/.cache/invpend/numba`` (``$XDG_CACHE_HOME`` respected), which
 works for an installed, read-only package too. A compile takes about 3 s, a
 load from the cache about 10 ms. A cache that cannot be written or read
 costs a compile, never the run: the kernel is then compiled without it.
@@ -62,6 +62,11 @@ def _writable(path: str) -> bool:
     return True
 
 
+@functools.lru_cache(maxsize=None)
+def _warn_once(message: str) -> None:
+    warnings.warn(message, RuntimeWarning, stacklevel=4)
+
+
 def _cache_dir() -> str | None:
     """Where numba caches the compiled kernels: $NUMBA_CACHE_DIR, else ~/.cache/invpend/numba if writable."""
     if os.environ.get("NUMBA_CACHE_DIR"):
@@ -92,14 +97,14 @@ def kernel_source(shape: tuple[int, ...]) -> str:
 def _kernel_module(shape: tuple[int, ...]) -> tuple[types.ModuleType, bool]:
     """The kernel's module, executed afresh, and whether it is a file (numba caches only those).
 
-    The file is ``~/.cache/invpend/kernels/invpend_kernel_<hash>.py``, the hash of the shape, the template's
-    text and the specialiser's (so a later invpend writes its own), written once and never rewritten
-    (numba's cache index keys on the file's time stamp); without a writable folder the text is executed
-    from memory.
+    The file is ``kernels/invpend_kernel_<hash>.py`` in numba's cache folder (:func:`_cache_dir`; else
+    ``~/.cache/invpend``), the hash of the shape, the template's text and the specialiser's (so a later
+    invpend writes its own), written once and never rewritten (numba's cache index keys on the file's time
+    stamp); without a writable folder the text is executed from memory, with a warning.
     """
     template, folding = _texts()
     name = "invpend_kernel_" + hashlib.sha256(f"{shape}\n{template}\n{folding}".encode()).hexdigest()[:16]
-    folder = os.path.join(_cache_base(), "kernels")
+    folder = os.path.join(_cache_dir() or _cache_base(), "kernels")
     path = os.path.join(folder, name + ".py")
     try:
         if not os.path.exists(path):
@@ -114,7 +119,9 @@ def _kernel_module(shape: tuple[int, ...]) -> tuple[types.ModuleType, bool]:
                 os.remove(scratch)
             except OSError:  # no hard links here
                 os.replace(scratch, path)
-    except OSError:
+    except OSError as exc:
+        _warn_once(f"invpend: the compiled kernels cannot be cached ({exc}); each process compiles its own, about "
+                   "3 s a configuration (set NUMBA_CACHE_DIR to a writable folder)")
         module = types.ModuleType(name)
         exec(compile(kernel_source(shape), f"<{name}>", "exec"), module.__dict__)  # noqa: S102  (our own text)
         return module, False
