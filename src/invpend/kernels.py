@@ -243,7 +243,6 @@ def kernel(shape: tuple[int, ...]):
     return _KERNELS[shape]
 
 
-
 _POINTERS: dict[tuple, object] = {}
 
 
