@@ -327,3 +327,18 @@ def test_without_the_kernel_s_source_the_run_takes_the_python_path_and_says_why(
     with pytest.warns(RuntimeWarning, match="kernel's source cannot be read"):
         trace = loop.execute()
     assert loop.path == "python" and trace.completed
+
+
+def test_the_log_says_whether_a_kernel_was_compiled_or_loaded(quanser, monkeypatch, caplog):
+    monkeypatch.setattr(kernels, "_KERNELS", {})
+    monkeypatch.setattr(kernels, "_POINTERS", {})
+    settings = sim.LoopSettings.checked(quanser, duration=0.05, control_period=1e-3, timestep=None, input_limit=None,
+                                        delay=0.0, disturbances=(), stop=sim.StopRules())
+    loop = sim.ClosedLoop(quanser, LQR(r=0.1)(quanser, 1e-3, 6.0), None, Sensors(), None, settings,
+                          x0=[0, 0.05, 0, 0], seed=0, compiled=True)
+    with caplog.at_level("INFO", logger="invpend"):
+        loop.execute()
+    assert loop.path == "compiled"
+    assert any(r.getMessage().startswith("the closed loop's kernel for this configuration: ")
+               and ("loaded from the cache in" in r.getMessage() or "compiled (once per machine) in" in r.getMessage())
+               for r in caplog.records)

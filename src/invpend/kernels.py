@@ -26,8 +26,10 @@ import functools
 import hashlib
 import importlib.util
 import inspect
+import logging
 import os
 import sys
+import time
 import types
 import warnings
 
@@ -39,6 +41,7 @@ __all__ = ["kernel", "kernel_source", "pointer", "preload", "require"]
 _JITTED = tuple(fn.__name__ for fn in TEMPLATE[:-1])  # numba njit functions; the last is the cfunc
 _SLOT_NAMES = {value: name for name, value in vars(compiled).items() if name.startswith("H_") and name != "H_SIZE"}
 _KERNELS: dict[tuple, object] = {}  # shape -> its numba cfunc (kept alive: MuJoCo holds its address)
+_log = logging.getLogger("invpend")
 
 
 def _cache_base() -> str:
@@ -217,6 +220,7 @@ def kernel(shape: tuple[int, ...]):
     if shape in _KERNELS:
         return _KERNELS[shape]
     numba = require()
+    started = time.perf_counter()
     try:
         _texts()
     except OSError as exc:  # no source to read (an installation without .py files)
@@ -240,6 +244,8 @@ def kernel(shape: tuple[int, ...]):
         if not own:
             warnings.warn(f"invpend: numba's cache is not usable ({type(first).__name__}: {first}); "
                           "compiled without it", RuntimeWarning, stacklevel=2)
+    how = "loaded from the cache" if _KERNELS[shape].cache_hits else "compiled (once per machine)"
+    _log.info("the closed loop's kernel for this configuration: %s in %.2f s", how, time.perf_counter() - started)
     return _KERNELS[shape]
 
 
