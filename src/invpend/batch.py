@@ -205,7 +205,6 @@ class BatchedSweep:
 
     def _batches(self, plants, done, progress) -> list[Sample]:
         """Step the samples batch by batch; the samples left for the one-by-one path."""
-
         later: list[Sample] = []
         chunks = [plants[i:i + self.batch_size] for i in range(0, len(plants), self.batch_size)]
         if not chunks:

@@ -83,8 +83,8 @@ class Sensors:
 
 @functools.lru_cache(maxsize=4)
 def _no_noise(samples: int) -> np.ndarray:
-    """Zeros of shape (samples, 2), read-only and shared by the runs of that length (a sweep's thousand samples
-    need one, not a thousand, and the compiled loop never reads it on ideal sensors)."""
+    """Zeros of shape (samples, 2), read-only and shared by the runs of that length: a sweep's thousand samples
+    on noise-free sensors need one, not a thousand (the loops only read it)."""
     zeros = np.zeros((samples, 2))
     zeros.flags.writeable = False
     return zeros
