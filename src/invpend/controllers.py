@@ -135,6 +135,7 @@ class IntegralTracking(Controller):
         self._c = np.asarray(gain.C, float).ravel()
         self._x0 = _offsets(gain, self._K.size)
         self._Kl, self._cl, self._x0l = self._K.tolist(), self._c.tolist(), self._x0.tolist()  # for dot()
+        self._product = dot(self._K.size)  # looked up once, not at every sample
         self._u0 = float(gain.u0)
         self._dt = dt
         self._limit = limit
@@ -152,8 +153,7 @@ class IntegralTracking(Controller):
                              limit=self._limit)
 
     def step(self, t: float, x, r: float) -> float:
-        m = self._K.size
-        product = dot(m)
+        m, product = self._K.size, self._product
         u = self._u0 - product(self._Kl, [x[i] - self._x0l[i] for i in range(m)]) + self._ki * self.xi
         error = r - product(self._cl, x)
         growing = self._ki * error  # sign of the change the integrator would make in u

@@ -179,7 +179,7 @@ class LinearObserver(Estimator):
         x0l, u0, (y00, y01) = x0.tolist(), self._u0, self._y0
         bar = (self._initial - x0).tolist()
         offset = self._offset
-        dot_n, product = dot(n), matvec(M.shape[0], n + 3)
+        dot_2, dot_n, product = dot(2), dot(n), matvec(M.shape[0], n + 3)
         state = {"dev": None}  # x̂ − x0 (with feedback, K·(x̂ − x0) appended)
 
         def estimate(y, u_prev: float) -> list[float]:
@@ -187,7 +187,7 @@ class LinearObserver(Estimator):
             dev = state["dev"]
             if dev is None:  # x̄ + L·(y − y0 − C·x̄)
                 e = [(y[0] - y00) - dot_n(C[0], bar), (y[1] - y01) - dot_n(C[1], bar)]
-                dev = [bar[i] + dot(2)(L[i], e) for i in range(n)]
+                dev = [bar[i] + dot_2(L[i], e) for i in range(n)]
                 if feedback is not None:
                     dev.append(dot_n(K, dev))
             else:  # M·[x̂ − x0; u_prev − u0; y − y0]
