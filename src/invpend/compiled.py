@@ -520,7 +520,7 @@ class Run:
         fixed = _sensor_block(loop.readout) + [s.limit, loop._x_stop, loop._fall]
         self.params = np.array(fixed + c_block + e_block, float)
         self.work = np.zeros(W_FIXED + 4 * ne + 5)
-        self.estimate = np.full((s.samples, ne), np.nan)
+        self.estimate = np.empty((s.samples, ne))  # as the loop's log: rows past the samples taken unset
         self.ring = np.zeros(max(s.delay_steps, 1))
         pushes = [(step, f, t) for step, items in sorted(loop.pushes.items()) for f, t in items]
         self.push = np.array(pushes, float).reshape(-1, 3) if pushes else np.zeros((1, 3))

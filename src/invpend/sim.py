@@ -391,6 +391,23 @@ def _pushes(disturbances, h: float) -> dict[int, list[tuple[float, float]]]:
     return pushes
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
+@functools.lru_cache(maxsize=4)
+def _sample_times(samples: int, control_period: float) -> np.ndarray:
+    """The sample times [s], read-only and shared by the runs of that length and period (a sweep's samples)."""
+    return _read_only(np.arange(samples) * control_period)
+
+
+@functools.lru_cache(maxsize=4)
+def _no_reference(samples: int) -> np.ndarray:
+    """A reference of zeros, read-only and shared as :func:`_sample_times`."""
+    return _read_only(np.zeros(samples))
+
+
 class ClosedLoop:
     """One closed-loop run: the MuJoCo model and data, the sample buffers, and the callback that fills them.
 
@@ -427,11 +444,15 @@ class ClosedLoop:
         if estimator is not None:
             estimator.reset()
         samples, n = settings.samples, self.smap.size
-        self.times = np.arange(samples) * settings.control_period
-        self.ref = np.zeros(samples) if reference is None else np.array([reference(t) for t in self.times], float)
-        self.log = np.full((samples, n + 3), np.nan)  # per sample: [true state (n) | measured x, θ | u commanded]
+        self.times = _sample_times(samples, settings.control_period)
+        self.ref = _no_reference(samples) if reference is None else \
+            _read_only(np.array([reference(t) for t in self.times], float))
+        # The trace's buffers. Only the first k_next rows are ever read, so the log and the estimate are left
+        # unset (filling a 10 s run's with NaN costs more than its loop's own work outside MuJoCo).
+        self.log = np.empty((samples, n + 3))  # per sample: [true state (n) | measured x, θ | u commanded]
         self.estimate: np.ndarray | None = None  # allocated at the first sample, from the estimate's length
-        self.u_app = np.full(samples, np.nan)  # filled here only with a delay; else clip(u commanded)
+        # The applied input, only with a delay (a stopped sample's stays NaN); else it is clip(u commanded).
+        self.u_app = np.full(samples if settings.delay_steps else 1, np.nan)
         self.fused = None  # on the Python path, a linear estimator + state feedback as one step (execute)
         self.pushes = _pushes(settings.disturbances, settings.timestep)
         self.ring = [0.0] * settings.delay_steps  # commands of the last delay_steps physics steps
@@ -448,7 +469,6 @@ class ClosedLoop:
     def sample(self, m=None, d=None) -> None:
         """One control sample; also the control callback itself when there is nothing else to do per step."""
         k = self.k_next
-        self.k_next = k + 1
         smap, y = self.smap, self._y
         q, v = self.data.qpos.tolist(), self.data.qvel.tolist()
         x, th, xdot, thdot = q[smap.x_qpos], q[smap.theta_qpos], v[smap.x_dof], v[smap.theta_dof]
@@ -471,10 +491,11 @@ class ClosedLoop:
                 xh = self.estimator.step(y, self.u_prev)
             u = self.controller.step(k * self.settings.control_period, xh, self._ref[k])
         if self.estimate is None:
-            self.estimate = np.full((self.settings.samples, len(xh)), np.nan)
+            self.estimate = np.empty((self.settings.samples, len(xh)))
         self.estimate[k] = xh
         self.log[k] = (x, th, xdot, thdot, y[0], y[1], u) if act is None else \
             (x, th, xdot, thdot, self.data.act[act], y[0], y[1], u)
+        self.k_next = k + 1  # the samples in the log: a sample stopped before this line is not in the trace
         if u != u:
             self._stop(_nan_command(u))
         limit = self.settings.limit
@@ -519,12 +540,9 @@ class ClosedLoop:
     def snapshot(self, reason: str | None = None) -> Trace:
         """The samples taken so far as a Trace (every array the same length)."""
         self._pull()
-        taken = self.k_next
-        if taken and np.isnan(self.log[taken - 1, 0]):  # the last sample never reached the log
-            taken -= 1
-        s, n = self.settings, self.smap.size
-        u_cmd = self.log[:, n + 2]
-        applied = self.u_app if s.delay_steps else np.clip(u_cmd, -s.limit, s.limit)
+        taken, s, n = self.k_next, self.settings, self.smap.size
+        u_cmd = self.log[:taken, n + 2]
+        applied = self.u_app[:taken] if s.delay_steps else np.clip(u_cmd, -s.limit, s.limit)
         return assemble(self.plant, self.times, self.log[:, :n], self.log[:, n:n + 2], self.estimate, self.ref,
                         u_cmd, applied, taken, reason, s.control_period, s.timestep, s.limit, s.disturbances,
                         self.controller.mode_switches())
@@ -626,12 +644,17 @@ class ClosedLoop:
         if self._engine is None:
             return
         self.k_next, self.step_index, self.u_prev, code, k = self._engine.pull()
+        nan_state = code == 1  # the codes of invpend.compiled: STOP_NAN_STATE, _NAN_COMMAND, _END, _FALL
+        if nan_state:  # as on the Python path: the sample of a state that is not finite is not in the trace
+            self.k_next = k
         if code and self.reason is None:
-            n = self.smap.size
-            x, th, u = self.log[k, 0], self.log[k, 1], self.log[k, n + 2]
-            self.reason = (NAN_STATE, _nan_command(u), _end_stop(x, self._half), _fell(th, self._fall))[code - 1]
-            if k == 0 and code == 1:
-                self.estimate = None  # as on the Python path: no estimate was ever made
+            if nan_state:
+                self.reason = NAN_STATE
+                if k == 0:
+                    self.estimate = None  # as on the Python path: no estimate was ever made
+            else:
+                x, th, u = self.log[k, 0], self.log[k, 1], self.log[k, self.smap.size + 2]
+                self.reason = (_nan_command(u), _end_stop(x, self._half), _fell(th, self._fall))[code - 2]
         if code and raise_stop:
             raise _Stop
 
