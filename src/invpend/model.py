@@ -53,7 +53,13 @@ _ABOUT = {"upright": 0.0, "hanging": np.pi}
 
 
 def wrap(angle):
-    """An angle (or array of angles) in [−π, π) [rad]: the distance from upright, whatever the turns."""
+    """An angle (or array of angles) in [−π, π) [rad]: the distance from upright, whatever the turns.
+
+    An array already in [−π, π) comes back as a copy of itself: the modulo would change nothing but its
+    last bits, and costs ten times the check (a balance run's ten thousand angles all are).
+    """
+    if isinstance(angle, np.ndarray) and angle.size and -np.pi <= angle.min() and angle.max() < np.pi:
+        return angle.copy()
     return (angle + np.pi) % (2 * np.pi) - np.pi
 
 
