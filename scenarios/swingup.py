@@ -51,6 +51,7 @@ SCENARIO = Scenario(
     stop=StopRules(fall_angle=None),
     spec=Spec(info=("u_peak_commanded", "saturation_time")),
     checks=CHECK,
+    sample_checks=CHECK.margins,  # a sweep's sample: the catch, the balance after it, the track, the input
     findings=findings,
 )
 

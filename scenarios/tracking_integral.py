@@ -53,6 +53,7 @@ SCENARIO = Scenario(
     disturbances=(Disturbance(21.5, 19.5, force=4.0),),
     spec=Spec(info=("u_peak_commanded", "x_peak")),
     checks=CHECK,
+    sample_checks=CHECK.rows,
     findings=findings,
 )
 

@@ -203,11 +203,11 @@ def test_a_fit_that_did_not_converge_is_not_written_unless_forced(tmp_path, caps
             "--max-evaluations", "2", "--out", str(out)]
     assert main(args) == 1
     text = capsys.readouterr().out
-    assert ("warning: the fit did not converge: least_squares spent its budget of 2 evaluations (--max-evaluations) "
+    assert ("warning: the fit is not one to trust: least_squares spent its budget of 2 evaluations (--max-evaluations) "
             "before meeting its tolerances.") in text
     assert f"not written: {out} (use --force to write it anyway)" in text and not out.exists()
     assert main(args + ["--force"]) == 0
-    assert "warning: the fit did not converge" in capsys.readouterr().out and load_plant(out)
+    assert "warning: the fit is not one to trust" in capsys.readouterr().out and load_plant(out)
 
 
 def test_a_value_on_its_bound_is_not_converged(recording):
@@ -260,3 +260,20 @@ def test_fits_the_dry_frictions_with_the_viscous_one():
     fit = fit_plant(recording, load_plant("quanser_ip01").with_values(start), list(truth))
     for field, value, low, high in zip(fit.fields, fit.value, fit.low, fit.high):
         assert value == pytest.approx(truth[field], rel=0.02) and low < truth[field] < high
+
+
+def test_a_fit_that_does_not_reproduce_its_recording_is_not_converged():
+    """A balanced run replayed open loop from a wrong start: least_squares settles on a mass of 0.78 kg for 0.42,
+    whose rollout misses the (noise-free) readings by 8 % of their spread. Not a fit: said, and not converged."""
+    from invpend.recipes import PolePlacement
+
+    rig = load_plant("quanser_ip01").with_values({"pendulum.mass": 0.42, "pendulum.com_distance": 0.4575,
+                                                  "pendulum.inertia": 0.0293, "cart.coulomb_friction": 0.2})
+    ctrl = PolePlacement((-2.5 + 1.65j, -2.5 - 1.65j, -10, -9))(rig, 1e-3, rig.input_limit)
+    tr = run(rig, ctrl, x0=[0, 0.05, 0, 0], duration=3.0)
+    recording = Recording(tr.t, tr.u_applied, tr.measured[:, 0], tr.measured[:, 1], "a balance")
+    fields = ["cart.viscous_friction", "pendulum.mass"]
+    fit = fit_plant(recording, rig.with_values({"pendulum.mass": 0.3, "cart.viscous_friction": 1.0}), fields)
+    assert not fit.converged and fit.residual_after > 0.05
+    assert fit.problems[-1].startswith(f"the fitted model does not reproduce the recording: its misfit is "
+                                       f"{fit.residual_after:.3g} of the readings' spread")

@@ -336,3 +336,51 @@ def test_the_summary_names_the_variant_a_sweep_runs(tmp_path, capsys):
     main(["sweep", "lqr_balance", "--grid", "pendulum.mass=0.07..0.09:2", "--duration", "0.5", "--out", str(tmp_path / "s")])
     lines = (tmp_path / "s" / "summary.txt").read_text(encoding="utf-8").splitlines()
     assert lines[1] == "(its first variant, '2°': a sweep runs one variant of a scenario)"
+
+
+def test_a_sweep_judges_the_checks_one_run_decides_and_records_the_worst(tmp_path):
+    """tracking_integral's verdict is its checks (its spec is informative): a sample is judged on |x − r| at the end
+    of each stretch; 12 s end one second into the square wave, a stretch left 45 % of its step off."""
+    out = tmp_path / "tracking"
+    assert main(["sweep", "tracking_integral", "--vary", "pendulum.mass=±5%", "--samples", "2", "--duration", "12",
+                 "--out", str(out), "-q"]) == 1
+    with (out / "results.csv").open(encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    stretch = "r = +0.25 m until t = 12.0 s: |x − r| / step"
+    for row in rows:
+        assert row["passed"] == "False" and row["margin_on"] == stretch and float(row[stretch]) > 0.4
+        assert row["failed_on"].split("; ") == [stretch]
+    assert (out / "worst.rrd").stat().st_size > 0  # re-run from the varied fields alone, not the check columns
+
+
+def test_a_swingup_sample_that_is_not_caught_fails():
+    row = sweep.evaluate("swingup", "quanser_ip01", samples_for([parse_vary("pendulum.mass=±1%", Q)], 1, 0)[0], 3.0)
+    assert row["completed"] == 1.0 and row["passed"] is False
+    assert row["caught (last switch to balance) at"] == float("inf")
+    assert row["failed_on"].startswith("caught (last switch to balance) at; max |θ| from 5 s after the catch")
+
+
+def test_a_sweep_of_a_scenario_with_nothing_to_judge_says_so(tmp_path):
+    with pytest.warns(UserWarning, match="^sweep: open_loop_step bounds none of a run's figures and has no per-sample "
+                      r"checks \(its verdict needs whole campaigns\): a sample passes when its run completes$"):
+        assert main(["sweep", "open_loop_step", "--vary", "pendulum.mass=±5%", "--samples", "2", "--out",
+                     str(tmp_path / "o"), "-q"]) == 0
+
+
+def test_a_balance_window_past_the_runs_end_is_not_measured_and_a_late_catch_says_so():
+    from dataclasses import replace
+
+    from invpend.catalogue import load_scenario
+    from invpend.runner import simulate
+
+    sc = sweep.scenario_for_samples("swingup", None)
+    check = load_scenario("swingup").checks
+    trace, controller, *_ = simulate(sc, Q)
+    caught = check.catch_time(trace)
+    short, controller, *_ = simulate(replace(sc, duration=round(caught + 2.0, 3)), Q)
+    rows = {r.name: r for r in check.margins(Q, short)}
+    assert rows["caught (last switch to balance) at"].passed
+    late = [rows[f"max |{v}| from 5 s after the catch"] for v in ("θ", "x")]
+    assert all(np.isnan(r.value) and not r.passed for r in late)  # not measured: the window begins after the end
+    strict = replace(check, deadline=caught - 0.5)
+    assert f"caught late, at {caught:.2f} s (the deadline is {caught - 0.5:g} s)" in strict.budget(Q, short, controller)

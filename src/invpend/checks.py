@@ -200,7 +200,10 @@ class TrackingSteps:
     tolerance: float = 0.02
 
     def __call__(self, plant: Plant, runs) -> list[Row]:
-        tr = runs[0].trace
+        return self.rows(plant, runs[0].trace)
+
+    def rows(self, plant: Plant, tr) -> list[Row]:
+        """The rows of one run's trace (a sweep judges each sample on them)."""
         r = tr.reference
         changes = np.flatnonzero(np.diff(r) != 0) + 1
         bounds = list(changes) + [len(r)]
@@ -290,8 +293,10 @@ class SwingUpChecks:
         """The catch time, the balance after it, the track and input margins, as rows."""
         t_catch = self.catch_time(trace)
         after = trace.t >= t_catch + self.settle
-        late_th = float(np.abs(wrap(trace.state[after, 1])).max()) if after.any() else math.inf
-        late_x = float(np.abs(trace.state[after, 0]).max()) if after.any() else math.inf
+        # Never caught: inf. Caught too late for the window to begin before the run ends: not measured (nan).
+        unmeasured = math.nan if math.isfinite(t_catch) else math.inf
+        late_th = float(np.abs(wrap(trace.state[after, 1])).max()) if after.any() else unmeasured
+        late_x = float(np.abs(trace.state[after, 0]).max()) if after.any() else unmeasured
         return [
             Row.bound("caught (last switch to balance) at", t_catch, self.deadline, "s"),
             Row.bound(f"max |θ| from {self.settle:g} s after the catch", late_th, self.angle, "rad"),
@@ -371,7 +376,10 @@ class SwingUpChecks:
         swing = controller.modes.get("swing") if isinstance(controller, Switching) else None
         guard = swing.guard_steps / max(1, swing.steps) if swing is not None else 0.0
         saturated = float(tr.saturated.mean())
-        if guard > 0.2:
+        t_catch = self.catch_time(tr)
+        if self.deadline < t_catch < math.inf:
+            budget = f"caught late, at {t_catch:.2f} s (the deadline is {self.deadline:g} s)"
+        elif guard > 0.2:
             budget = (f"track budget: the track guard braked the cart {100 * guard:.0f} % of the time to keep it within "
                       f"{swing.x_soft:.2f} m of the centre")
         elif reached >= 1:

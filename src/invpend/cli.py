@@ -311,8 +311,8 @@ def _cmd_identify_plant(args) -> int:
     print(f"residual (RMS, scaled): {fit.residual_before:.3g} before, {fit.residual_after:.3g} after "
           f"({ratio}); misfit x {fit.rms_x:.2g} m, θ {fit.rms_theta:.2g} rad")
     if not fit.converged:
-        print(f"warning: the fit did not converge: {'; '.join(fit.problems)}. The values above are not a fit "
-              "to trust: try other starting values (FIELD=START), fewer fields or a longer, richer recording.")
+        print(f"warning: the fit is not one to trust: {'; '.join(fit.problems)}. Try other starting values "
+              "(FIELD=START), fewer fields or a longer, richer recording.")
     if not write:
         print(f"not written: {out} (use --force to write it anyway)")
         return 1
@@ -363,6 +363,7 @@ def _cmd_sweep(args) -> int:
         SampleFailed,
         check_out_folder,
         dask_executor,
+        judged_on,
         local_executor,
         make_out_folder,
         record_worst,
@@ -392,7 +393,10 @@ def _cmd_sweep(args) -> int:
         samples, fields = grid_samples(axes, args.seed), [f for f, _ in axes]
     else:  # drawn after the checks: the Latin hypercube loads scipy.stats (0.6 s)
         samples, fields = samples_for(dims, args.samples, args.seed), [d.field for d in dims]
-    scenario_for_samples(args.scenario, args.duration)  # bad scenario input fails here, before any worker starts
+    as_run = scenario_for_samples(args.scenario, args.duration)  # bad scenario input fails here, before any worker
+    if as_run.sample_checks is None and not judged_on(as_run):
+        warnings.warn(f"sweep: {args.scenario} bounds none of a run's figures and has no per-sample checks (its verdict "
+                      "needs whole campaigns): a sample passes when its run completes", stacklevel=1)
 
     # Batched in this process (rollout threads, compiled callback) when the scenario is linear; else a pool or Dask.
     batched = "--dask given" if args.dask else "--no-batch given" if args.no_batch else \
@@ -451,7 +455,7 @@ def _cmd_sweep(args) -> int:
     if interrupted:
         raise Interrupted(f"interrupted: {len(rows)} of {len(samples)} samples finished, written to {out / 'results.csv'}")
     if record:
-        record_worst(args.scenario, args.duration, plant_ref, summary["worst"], out / "worst.rrd")
+        record_worst(args.scenario, args.duration, plant_ref, summary["worst"], fields, out / "worst.rrd")
     if args.json != "-":
         for path in written:
             print(f"wrote {path}")

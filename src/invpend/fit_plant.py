@@ -20,7 +20,9 @@ of quantised, noisy readings are correlated in time.
 The fit has *not converged* (:attr:`PlantFit.converged` is False, with the
 reasons in :attr:`PlantFit.problems`) when ``least_squares`` stops without
 meeting its tolerances (status 0: the evaluation budget is spent; status -1:
-improper input) or when a fitted value ends on its bound.
+improper input), when a fitted value ends on its bound, or when the fitted
+model still does not reproduce the recording (its scaled misfit above
+:data:`MISFIT`: a local minimum, or a run the model cannot follow open loop).
 """
 
 from __future__ import annotations
@@ -49,6 +51,11 @@ INTERVALS = "Newey–West (HAC) covariance at the fit, the initial position and 
 OFFSET = 0.05
 """How far the fitted initial position and angle may move from the first readings, in spreads of x and θ [-]:
 room for a reading's noise and quantum, not for a different trajectory."""
+
+MISFIT = 0.05
+"""Largest RMS misfit after the fit, in spreads of x and θ, of a fit that reproduces its recording [-], unless
+the readings' own noise is larger (three times its estimate from successive readings). A good fit's misfit is
+that noise: a few thousandths on the README's example."""
 
 MAX_FACTOR = 1000.0
 """A fitted value stays within this factor of its start, either way [-]."""
@@ -233,6 +240,15 @@ def fit_plant(recording: Recording, plant: Plant, fields: list[str], *, timestep
     for f, z in zip(fields, sol.x[:k]):
         if abs(z) >= bound * (1 - 1e-6):
             problems.append(f"{f} ended on its bound, {max_factor:g} times {'above' if z > 0 else 'below'} its start")
+    n = len(recording.t)
+    rms_x, rms_theta = float(np.sqrt(np.mean((r[:n] * sx) ** 2))), float(np.sqrt(np.mean((r[n:] * sth) ** 2)))
+    misfit = float(np.sqrt(np.mean(r**2)))
+    noise = math.hypot(np.std(np.diff(recording.x)) / sx, np.std(np.diff(recording.theta)) / sth) / 2  # RMS of 2, /√2
+    allowed = max(MISFIT, 3 * noise)
+    if not misfit <= allowed:
+        problems.append(f"the fitted model does not reproduce the recording: its misfit is {misfit:.3g} of the "
+                        f"readings' spread (x {rms_x:.2g} m, θ {rms_theta:.2g} rad), above {allowed:.3g}; a local "
+                        "minimum, or a run the model cannot follow when replayed open loop (a balanced pendulum)")
     try:
         sz = np.sqrt(np.diag(hac_covariance(sol.jac, r, len(recording.t))))[:k]
     except np.linalg.LinAlgError:
@@ -240,12 +256,10 @@ def fit_plant(recording: Recording, plant: Plant, fields: list[str], *, timestep
     tq = float(stats.norm.ppf(0.975))
     value = start * np.exp(sol.x[:k])
     fitted = plant.with_values(dict(zip(fields, value)))
-    n = len(recording.t)
     return PlantFit(
         plant=fitted, fields=tuple(fields), start=start, value=value,
         low=start * np.exp(sol.x[:k] - tq * sz), high=start * np.exp(sol.x[:k] + tq * sz),
-        residual_before=float(np.sqrt(np.mean(r0**2))), residual_after=float(np.sqrt(np.mean(r**2))),
-        rms_x=float(np.sqrt(np.mean((r[:n] * sx) ** 2))), rms_theta=float(np.sqrt(np.mean((r[n:] * sth) ** 2))),
+        residual_before=float(np.sqrt(np.mean(r0**2))), residual_after=misfit, rms_x=rms_x, rms_theta=rms_theta,
         problems=tuple(problems),
     )
 

@@ -66,7 +66,7 @@ def scatter_png(rows: list[dict], fx: str, fy: str | None, path: Path, *, nomina
             if not passed and fy:
                 for r in pts:
                     why = r["stop_reason"].split(" at ")[0].split(":")[0] if r.get("stop_reason") else \
-                        str(r.get("failed_on", "")).split(" ")[0]
+                        str(r.get("failed_on", "")).split("; ")[0]
                     ax.annotate(why, (r[fx], r[fy]), fontsize=5,
                                 xytext=(3, 3), textcoords="offset points", color="tab:red")
         if invalid:

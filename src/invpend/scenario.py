@@ -24,6 +24,7 @@ from invpend.metrics import Row, Spec
 from invpend.params import Plant
 from invpend.sensors import Sensors
 from invpend.sim import Disturbance, StopRules
+from invpend.trace import Trace
 
 __all__ = ["Scenario", "Variant", "main"]
 
@@ -78,6 +79,9 @@ class Scenario:
         pendulum_band_floor: smallest pendulum settling band [rad].
         variants: runs with changed fields; none means one run as given.
         checks: ``checks(plant, runs) -> rows`` judged with the spec's rows.
+        sample_checks: ``sample_checks(plant, trace) -> rows``: the checks that one run alone decides,
+            judged with the spec's rows on each sample of a sweep (which runs no ``checks``: they may
+            need every variant, or a campaign of runs). For a scenario whose verdict is in its checks.
         findings: ``findings(plant, runs) -> sentences`` stating the result.
         report: ``report(plant, runs) -> lines`` printed above the table.
     """
@@ -105,6 +109,7 @@ class Scenario:
     pendulum_band_floor: float = 0.0
     variants: tuple[Variant, ...] = ()
     checks: Callable[[Plant, list], list[Row]] | None = None
+    sample_checks: Callable[[Plant, Trace], list[Row]] | None = None
     findings: Callable[[Plant, list], list[str]] | None = None
     report: Callable[[Plant, list], list[str]] | None = None
 

@@ -52,6 +52,14 @@ def scenario_for_samples(name: str, duration: float | None):
     return sc if duration is None else replace(sc, duration=duration)
 
 
+def judged_on(sc) -> list[str]:
+    """The spec's bounded figures a sweep judges each sample on besides completion ([] with ``sample_checks``:
+    theirs are known only from a run)."""
+    from invpend.metrics import FIGURES
+
+    return [r.name for r in sc.spec.check(dict.fromkeys(FIGURES, 0.0)) if r.limit is not None and r.name != "completed"]
+
+
 def _plant(plant: str | Plant) -> Plant:
     """The nominal plant: given, or loaded from a shipped name or file (once per process)."""
     return plant if isinstance(plant, Plant) else _load_plant(plant)
@@ -111,16 +119,21 @@ def _has_margin(row, trace) -> bool:
 
 
 def judged_row(sc, sample: Sample, trace) -> dict:
-    """The row of a sample that ran: its trace judged with the scenario's spec (every figure), its smallest
-    spec margin (:func:`spec_margin`) and the row it is on, and the rows it fails."""
+    """The row of a sample that ran: its trace judged with the scenario's spec (every figure) and its
+    ``sample_checks`` (their values too), its smallest margin (:func:`spec_margin`) and the row it is on,
+    and the rows it fails ("; " between them)."""
     values, rows = judge(sc, trace)
+    if sc.sample_checks is not None:
+        checked = sc.sample_checks(trace.plant, trace)
+        values = {**values, **{r.name: r.value for r in checked}}
+        rows = rows + checked
     bounded = [r for r in rows if r.limit is not None]
     closest = min((r for r in bounded if _has_margin(r, trace)), key=spec_margin, default=None)
     return {"index": sample.index, "seed": sample.seed, **sample.values, "passed": all(r.passed for r in rows),
             "valid": True, "invalid_reason": "", "stop_reason": trace.stop_reason or "",
             "margin": math.inf if closest is None else spec_margin(closest),
             "margin_on": "" if closest is None else closest.name,
-            "failed_on": " ".join(r.name for r in bounded if not r.passed), **values}
+            "failed_on": "; ".join(r.name for r in bounded if not r.passed), **values}
 
 
 def run_sweep(scenario: str, plant: str | Plant, samples: list[Sample], executor: Executor, *, duration: float | None = None,
@@ -245,12 +258,14 @@ def dask_executor(address: str, timeout: float):
     return client.get_executor(), client.close
 
 
-def record_worst(scenario: str, duration: float | None, plant_ref: str | Plant, worst: dict, path: Path) -> None:
-    """Re-run the worst sample here, recorded (the same seed gives the same run)."""
+def record_worst(scenario: str, duration: float | None, plant_ref: str | Plant, worst: dict, fields: list[str],
+                 path: Path) -> None:
+    """Re-run the worst sample (its row; ``fields``: the varied plant fields) here, recorded (the same seed gives
+    the same run)."""
     from invpend.record import Recorder  # rerun is imported only here
 
     sc = replace(scenario_for_samples(scenario, duration), seed=worst["seed"])
     nominal = _plant(plant_ref)
-    values = {k: v for k, v in worst.items() if "." in k}
+    values = {k: worst[k] for k in fields}
     with Recorder(path, overwrite=True) as recorder:
         simulate(sc, nominal.with_values(values), design_plant=nominal, recorder=recorder, label=f"worst #{worst['index']}")
