@@ -203,3 +203,10 @@ def test_plant_or_all_but_not_both_nor_neither(capsys):
     assert _refused(capsys, ["validate", "quanser_ip01", "--all"]) == "invpend: error: validate: give one PLANT or --all"
     assert _refused(capsys, ["validate", "--all", "--against", PUBLISHED]) == \
         "invpend: error: validate: --against compares one PLANT, not --all"
+
+
+@pytest.mark.parametrize("command", [["validate", "quanser_ip01"], ["show", "quanser_ip01"], ["run", "pole_placement"]])
+def test_set_with_a_field_given_twice_exits_2(capsys, command):
+    assert main(command + ["--set", "pendulum.mass=0.3", "--set", "pendulum.mass = 0.4"]) == 2
+    assert capsys.readouterr().err == ("invpend: error: --set 'pendulum.mass = 0.4': pendulum.mass is already given by "
+                                       "--set 'pendulum.mass=0.3'; give each field once\n")

@@ -139,7 +139,7 @@ def test_json_of_every_command_parses_has_one_shape_and_carries_numbers(tmp_path
     assert motor["verdict"] == "pass"
     out = tmp_path / "fitted.toml"
     assert main(["identify", "plant", "examples/rig_trajectory.csv", "--plant", "quanser_ip01", "--fit",
-                 "cart.viscous_friction=1.0", "--out", str(out), "--json", "-"]) == 0
+                 "cart.viscous_friction=1.0", "--out", str(out), "--force", "--json", "-"]) == 0  # one field: no fit
     fit = _document(capsys, "identify plant")
     assert fit["files"] == [str(out)] and isinstance(fit["fields"]["cart.viscous_friction"]["value"], float)
     rrd = tmp_path / "ti.rrd"

@@ -24,11 +24,15 @@ __all__ = ["main"]
 
 
 def _parse_set(items: list[str]) -> dict[str, float]:
-    changes = {}
+    changes, given = {}, {}
     for item in items:
         field, sep, value = item.partition("=")
+        field = field.strip()
+        if field in given:
+            raise InvpendError(f"--set {item!r}: {field} is already given by --set {given[field]!r}; give each field once")
+        given[field] = item
         try:
-            changes[field.strip()] = float(value)
+            changes[field] = float(value)
         except ValueError:
             raise InvpendError(f"--set {item!r}: expected FIELD=NUMBER, e.g. motor.inductance=0.00018") from None
         if not sep:
@@ -636,8 +640,8 @@ def run_from_args(scenario, args) -> int:
     figures = _variant_outputs("--plot", args.plot, labels, args.force, (".png", ".svg", ".pdf"))
     tables = _variant_outputs("--csv", args.csv, labels, args.force, (".csv",))
     plant = load_plant(args.plant) if args.plant else None
-    if args.set:
-        user = _parse_set(args.set)
+    user = _parse_set(args.set)
+    if user:
         plant = (plant or load_plant(scenario.plant)).with_values(user)
         # the user's value wins over the scenario's own change of the same field (not over a variant's)
         scenario = replace(scenario, plant_changes=tuple((f, v) for f, v in scenario.plant_changes if f not in user))
@@ -665,11 +669,12 @@ def run_from_args(scenario, args) -> int:
             result = run_scenario(scenario=scenario, plant=plant, recorders=recorders, realtime=args.realtime)
         files = [*rrd_paths.values(), *figures.values(), *tables.values()]
         if args.json != "-":
-            print_result(result)
+            print_result(result, set_changes=user)
             for path in (*rrd_paths.values(), *_write_pictures(result, figures, tables)):
                 print(f"wrote {path}")
         if args.json:
-            _write_json(args.json, "run", result.to_json(), verdict=_verdict(result.passed), files=files)
+            _write_json(args.json, "run", {**result.to_json(), "set": user}, verdict=_verdict(result.passed),
+                        files=files)
     except (KeyboardInterrupt, Interrupted) as exc:
         raise _interrupted(exc, made) from None
     if server is not None:

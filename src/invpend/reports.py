@@ -116,13 +116,15 @@ def verdict_markdown(rows: list[Row], trace: Trace) -> str:
     return "\n".join(lines + ["## metrics", ""] + rows_markdown(rows))
 
 
-def print_result(result: ScenarioResult, out=None) -> None:
-    """The design, the verdict table and the findings, as the command line prints them."""
+def print_result(result: ScenarioResult, out=None, set_changes: dict[str, float] | None = None) -> None:
+    """The design, the verdict table and the findings, as the command line prints them (``set_changes``: the
+    plant values the user's ``--set`` changed, named on the plant's line)."""
     out = sys.stdout if out is None else out
     sc = result.scenario
     first = result.runs[0]
     print(f"{sc.name}: {sc.summary}", file=out)
     where = f" [{result.plant.path}]" if result.plant.path else ""
+    where += "".join(f", {field} = {value:g} {field_spec(field).unit} (--set)" for field, value in (set_changes or {}).items())
     where += "".join(f", {field} = {value:g} {field_spec(field).unit} (the scenario's)"
                      for field, value in first.scenario.plant_changes)
     print(f"plant: {result.plant.name}{where}; {sc.duration:g} s at {1 / first.scenario.control_period:g} Hz, "
