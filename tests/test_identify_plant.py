@@ -211,8 +211,9 @@ def test_a_fit_that_did_not_converge_is_not_written_unless_forced(tmp_path, caps
 
 
 def test_a_value_on_its_bound_is_not_converged(recording):
-    start = load_plant("quanser_ip01").with_values(START)
-    fit = fit_plant(recording, start, ["cart.viscous_friction"], max_factor=1.05)  # the truth is 1.3 times the start
+    # the other fields true: only the fitted one is off (the truth is 1.3 times the start)
+    start = load_plant("quanser_ip01").with_values({**TRUTH, "cart.viscous_friction": START["cart.viscous_friction"]})
+    fit = fit_plant(recording, start, ["cart.viscous_friction"], max_factor=1.05)
     assert not fit.converged
     assert fit.problems[0] == "cart.viscous_friction ended on its bound, 1.05 times above its start"
     assert fit_plant(recording, start, ["cart.viscous_friction"]).converged
