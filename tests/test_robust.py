@@ -172,3 +172,10 @@ def test_robust_kalman_with_uncertainty_is_stable_at_every_vertex(ip01):
     for v in poly.vertices:  # the estimation error of the robust filter on each vertex's model, u = 0
         error = (np.eye(4) - robust.L @ C) @ v.F
         assert np.abs(np.linalg.eigvals(error)).max() < 1
+
+
+def test_the_filter_findings_word_each_ratio_as_measured():
+    from invpend.filter_campaign import _compared
+
+    assert _compared([0.86, 1.01]) == "lower on dx/dt, about the same on dθ/dt"  # a trial rig's: not "worse"
+    assert _compared([1.14, 1.22]) == "higher on both" and _compared([0.72, 0.9]) == "lower on both"

@@ -37,6 +37,18 @@ __all__ = ["EstimatorCampaign", "EstimatorOutcome"]
 _VELOCITIES = ((2, "dx/dt", "m/s"), (3, "dθ/dt", "rad/s"))
 
 
+SAME = 0.02
+"""Error ratios within this of 1 are "about the same" in the findings [-]."""
+
+
+def _compared(ratios) -> str:
+    """The robust filter's dx/dt and dθ/dt error ratios in words: lower, higher or about the same on each."""
+    words = ["lower" if x < 1 - SAME else "higher" if x > 1 + SAME else "about the same" for x in ratios]
+    if words[0] == words[1]:
+        return f"{words[0]} on both"
+    return f"{words[0]} on dx/dt, {words[1]} on dθ/dt"
+
+
 @dataclass(frozen=True)
 class EstimatorOutcome:
     """One estimator on the nominal plant and across the set.
@@ -153,16 +165,12 @@ class EstimatorCampaign:
         if not all(map(math.isfinite, across)):
             return out + [f"The errors cannot be compared: nothing is measured after {self.after:g} s."]
         nominal = [(r.nominal[j] - s.nominal[j]) / max(s.nominal_spread[j], 1e-300) for j, *_ in _VELOCITIES]
-        if max(across) < 1:
-            verdict = (f"The {self.robust} filter's velocity errors across the set are {across[0]:.2f}× and "
-                       f"{across[1]:.2f}× the {self.standard} filter's")
-        else:
-            verdict = (f"The {self.robust} filter does not estimate better across the set: its mean RMS dx/dt "
-                       f"and dθ/dt errors are {across[0]:.2f}× and {across[1]:.2f}× the {self.standard} filter's")
         worst = [r.worst[j] / s.worst[j] for j, *_ in _VELOCITIES]
-        out.append(f"{verdict}, its worst-case errors {worst[0]:.2f}× and {worst[1]:.2f}×; on the nominal plant "
-                   f"its errors differ from the {self.standard} filter's by {nominal[0]:+.1f} and {nominal[1]:+.1f} "
-                   "seed-to-seed standard deviations.")
+        out.append(f"Across the set the {self.robust} filter's mean RMS dx/dt and dθ/dt errors are {across[0]:.2f}× "
+                   f"and {across[1]:.2f}× the {self.standard} filter's ({_compared(across)}), its worst-case errors "
+                   f"{worst[0]:.2f}× and {worst[1]:.2f}×; on the nominal plant its errors differ from the "
+                   f"{self.standard} filter's by {nominal[0]:+.1f} and {nominal[1]:+.1f} seed-to-seed standard "
+                   "deviations.")
         harshest = self.harshest(s)
         if harshest is not None:
             i, (field, value, errs) = harshest
@@ -170,15 +178,16 @@ class EstimatorCampaign:
             grown = [errs[j] / s.nominal[j] for j, *_ in _VELOCITIES]
             out.append(f"One mismatch at a time, the {self.standard} filter errs most at {field} = {value:g} "
                        f"(its dx/dt, dθ/dt errors {grown[0]:.1f}× and {grown[1]:.1f}× its nominal ones); there the "
-                       f"{self.robust} filter's are {at[0]:.2f}× and {at[1]:.2f}× the {self.standard} filter's"
-                       + (" — lower on both." if max(at) < 1 else
-                          (" — lower on one velocity, higher on the other." if min(at) < 1 else " — not lower.")))
-        if max(across) >= 1:
-            gain = "a little in the worst case" if min(worst) < 1 else "nothing measured here"
+                       f"{self.robust} filter's are {at[0]:.2f}× and {at[1]:.2f}× the {self.standard} filter's "
+                       f"({_compared(at)}).")
+        costs = [where for where, higher in (("on average", max(across) > 1 + SAME),
+                                              ("on the nominal plant", max(nominal) > 2)) if higher]
+        if costs:
+            gain = "a little in the worst case" if min(worst) < 1 - SAME else "nothing measured here"
             out.append("Why: Sayed's filter minimises, at each step, the worst case of a regularised residual over "
                        "the whole norm-bounded set, not the error variance on the plants one meets; it shrinks the "
-                       f"model it predicts with (F̂ = (F − …)·(I − λ̂·P̂·E_FᵀE_F)), which buys {gain} and costs on "
-                       "average and on the nominal plant.")
+                       f"model it predicts with (F̂ = (F − …)·(I − λ̂·P̂·E_FᵀE_F)), which buys {gain} and costs "
+                       f"{' and '.join(costs)}.")
         return out
 
 
