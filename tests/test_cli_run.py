@@ -208,3 +208,13 @@ def test_a_set_value_wins_over_the_scenario_s_own_change_of_that_field(capsys):
     assert rig.startswith("rig: ") and "dry friction 0.3 N" in rig
     assert ideal.startswith("friction, ideal sensors: ") and "dry friction 0.3 N" in ideal
     assert none.startswith("quantisation, no dry friction: ") and "dry friction 0 N" in none
+
+
+def test_limit_cycle_findings_follow_the_swings_measured(capsys):
+    """With a tenth of the friction the quantised readings alone move the cart by most of the rig's swing, which the
+    describing function then misses: the findings say so instead of crediting the friction."""
+    main(["run", "limit_cycle", "--set", "cart.coulomb_friction=0.05", "--json", "-"])
+    text = " ".join(json.loads(capsys.readouterr().out)["findings"])
+    assert "The quantised readings make the cycle as much as the dry friction" in text
+    assert "The dry friction makes the cycle" not in text and "close to the prediction" not in text
+    assert "; the rig's swing is still -59 % off the prediction." in text

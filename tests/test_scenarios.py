@@ -318,7 +318,7 @@ def test_robust_filtering_compares_the_filters_on_the_same_plants_and_noise(resu
     at = "at cart.viscous_friction = 5"
     assert r[f"Kalman: RMS dθ/dt error {at}"].value > 10 * r["Kalman: RMS dθ/dt error, nominal plant"].value
     assert r[f"robust Kalman / Kalman: RMS dx/dt error {at}"].value < 1 < r[f"robust Kalman / Kalman: RMS dθ/dt error {at}"].value
-    assert f"the Kalman filter errs most {at}" in text and "lower on one velocity, higher on the other" in text
+    assert f"the Kalman filter errs most {at}" in text and "(lower on dx/dt, higher on dθ/dt)" in text
 
 
 def test_limit_cycle_is_made_by_the_friction_and_predicted_by_its_describing_function(results):

@@ -159,7 +159,8 @@ class LimitCycleCheck:
     def findings(self, plant: Plant, runs) -> list[str]:
         """Which of friction and quantisation makes the cycle, and how well the describing function predicts it."""
         out, dry, smooth = [], [], []
-        for (label, measured, predicted), r in zip(self.cycles(plant, runs), runs):
+        cycles = self.cycles(plant, runs)
+        for (label, measured, predicted), r in zip(cycles, runs):
             friction = plant.with_values(dict(r.scenario.plant_changes)).coulomb_limits[0]
             (dry if friction > 0 else smooth).append((label, measured, self.stuck(r.trace)))
             what = f"{label}: " if label else ""
@@ -174,18 +175,26 @@ class LimitCycleCheck:
                          f"every {predicted.period:.3g} s ({100 * (measured.amplitude / predicted.amplitude - 1):+.0f} %, "
                          f"{100 * (measured.period / predicted.period - 1):+.0f} %)")
             out.append(line + ".")
-        swings = [m.amplitude for _, m, _ in dry if math.isfinite(m.amplitude)]
-        if swings and smooth:
+        rig = cycles[0][1].amplitude  # the first run: the rig as it is, friction and quantised readings
+        if math.isfinite(rig) and rig > 0 and smooth and cycles[0][0] not in [label for label, *_ in smooth]:
             jitter = max((m.amplitude for _, m, _ in smooth if math.isfinite(m.amplitude)), default=0.0)
-            out.append(f"The dry friction makes the cycle: without it the quantised readings alone move the cart by "
-                       f"±{1000 * jitter:.2g} mm, {jitter / max(swings):.0%} of the swing with it (the relay's "
-                       "describing function makes the swing proportional to F_c and its period independent of it).")
+            share = f"±{1000 * jitter:.2g} mm, {100 * jitter / rig:.0f} % of the rig's swing"
+            if jitter < rig / 2:
+                out.append(f"The dry friction makes the cycle: without it the quantised readings alone move the cart "
+                           f"by {share} (the relay's describing function makes the swing proportional to F_c and "
+                           "its period independent of it).")
+            else:
+                out.append(f"The quantised readings make the cycle as much as the dry friction: without the friction "
+                           f"they alone move the cart by {share}.")
         if len(dry) > 1:
             (l0, m0, s0), (l1, m1, s1) = max(dry, key=lambda d: d[2]), min(dry, key=lambda d: d[2])
+            predicted = cycles[0][2]
+            off = rig / predicted.amplitude - 1 if predicted is not None else math.nan
+            close = ", which brings the rig's cycle close to the prediction." if abs(off) <= self.tolerance else \
+                f"; the rig's swing is still {100 * off:+.0f} % off the prediction." if math.isfinite(off) else "."
             if m0.period > m1.period:
                 out.append(f"Where the cart sticks longer at each reversal ({l0}: {100 * s0:.0f} % of the time, "
                            f"against {100 * s1:.0f} % for {l1}) — until the controller's force exceeds F_c — the "
                            f"period lengthens ({m0.period:.3g} s against {m1.period:.3g} s): a dwell the relay model "
-                           "does not have. The sensors' noise and quantisation keep the drive moving, which brings "
-                           "the rig's cycle close to the prediction.")
+                           "does not have. The sensors' noise and quantisation keep the drive moving" + close)
         return out
