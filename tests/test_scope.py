@@ -110,7 +110,7 @@ def test_plot_of_a_recording_draws_what_run_plot_draws(tmp_path, capsys):
             assert la.get_label() == lb.get_label()
             np.testing.assert_allclose(la.get_ydata(), lb.get_ydata(), rtol=0, atol=1e-12)
     assert main(["plot", str(tmp_path / "pp.svg"), "--out", str(tmp_path / "x.png")]) == 2
-    assert "not a readable Rerun recording" in capsys.readouterr().err
+    assert capsys.readouterr().err.startswith(f"invpend: error: {tmp_path / 'pp.svg'}: not a Rerun recording (")
 
 
 def _document(capsys, command):
@@ -215,3 +215,14 @@ def test_sweep_takes_set_as_run_does(tmp_path):
     with open(tmp_path / "sw" / "results.csv") as f:
         masses = [float(row["pendulum.mass"]) for row in csv.DictReader(f)]
     assert len(masses) == 4 and all(0.225 <= m <= 0.275 for m in masses)
+
+
+def test_plot_of_a_truncated_recording_is_one_line(tmp_path, capsys):
+    rrd = tmp_path / "pp.rrd"
+    assert main(["run", "pole_placement", "--duration", "2", "--rrd", str(rrd), "-q"]) in (0, 1)
+    cut = tmp_path / "cut.rrd"
+    cut.write_bytes(rrd.read_bytes()[: rrd.stat().st_size // 2])
+    capsys.readouterr()
+    assert main(["plot", str(cut), "--out", str(tmp_path / "cut.png")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"invpend: error: {cut}: a damaged or truncated Rerun recording (") and err.count("\n") == 1

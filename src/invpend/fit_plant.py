@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import math
 import re
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -108,17 +107,9 @@ def _read_csv(path: Path) -> Recording:
 
 
 def _read_rrd(path: Path) -> Recording:
-    from invpend.record import read_named_series  # rerun is imported only for .rrd input
+    from invpend.record import read_named_series, read_rrd  # rerun is imported only for .rrd input
 
-    try:
-        with warnings.catch_warnings():  # rerun's own notes on a damaged file ("no footer"): the error says it
-            warnings.simplefilter("ignore")
-            series = read_named_series(path)
-    except Exception as exc:  # rerun raises RuntimeError for a damaged file; any failure here is the file's
-        why = " ".join(str(exc).split()).removeprefix(f"Failed to read RRD file at {path}: ")
-        kind = "not a Rerun recording" if "Not an RRD file" in why or "too small" in why \
-            else "a damaged or truncated Rerun recording"
-        raise RecordingError(f"{path}: {kind} ({why})") from None
+    [series] = read_rrd(path, (read_named_series,), RecordingError)
     wanted = {"x": ("cart/position", "x measured"), "theta": ("pendulum/angle", "θ measured"),
               "voltage": ("input/voltage", "u applied")}
     for entity, name in wanted.values():

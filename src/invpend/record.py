@@ -611,6 +611,23 @@ def show_in_notebook(path: str | os.PathLike, *, width: int | None = None, heigh
     return viewer
 
 
+def read_rrd(path: str | os.PathLike, readers: tuple[Callable, ...], error: type[InvpendError] = InvpendError) -> list:
+    """``[read(path) for read in readers]`` (:func:`read_named_series`, :func:`read_summary`, ...), rerun's own
+    notes on a damaged file ("no footer") silenced: a file that fails is one ``error`` naming it and what it is
+    (not a Rerun recording, or a damaged or truncated one)."""
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return [read(path) for read in readers]
+    except Exception as exc:  # rerun raises RuntimeError for a damaged file; any failure here is the file's
+        why = " ".join(str(exc).split()).removeprefix(f"Failed to read RRD file at {path}: ")
+        kind = "not a Rerun recording" if "Not an RRD file" in why or "too small" in why \
+            else "a damaged or truncated Rerun recording"
+        raise error(f"{path}: {kind} ({why})") from None
+
+
 def read_summary(path: str | os.PathLike) -> str:
     """The markdown of a recording's summary document (what ran, the plant, the verdict); "" without one."""
     for chunk in rr.chunk.RrdReader(str(path)).stream():

@@ -99,14 +99,9 @@ def read_scope_data(path: str | Path) -> tuple[ScopeData, str, str | None]:
     Raises:
         InvpendError: not a recording invpend wrote (the message names the file and what is missing).
     """
-    from invpend.record import read_labels, read_named_series, read_summary
+    from invpend.record import read_labels, read_named_series, read_rrd, read_summary
 
-    try:
-        series = read_named_series(path)
-        summary = read_summary(path)
-        labels = read_labels(path)
-    except Exception as exc:  # rerun raises RuntimeError for a damaged file; any failure here is the file's
-        raise InvpendError(f"{path}: not a readable Rerun recording ({' '.join(str(exc).split())})") from None
+    series, summary, labels = read_rrd(path, (read_named_series, read_summary, read_labels))
     names = {"x": ("cart/position", "x true"), "x_measured": ("cart/position", "x measured"),
              "reference": ("cart/position", "x reference"), "theta": ("pendulum/angle", "θ true"),
              "theta_measured": ("pendulum/angle", "θ measured"), "u_commanded": ("input/voltage", "u commanded"),
