@@ -133,7 +133,7 @@ def test_a_duration_that_is_not_whole_control_periods_names_the_option(capsys):
 
 
 def test_output_paths_are_checked_before_the_run(capsys, tmp_path):
-    afile = tmp_path / "afile"
+    afile = tmp_path / "old.rrd"
     afile.write_text("precious")
     (tmp_path / "sub").mkdir()
     cases = [
@@ -143,11 +143,12 @@ def test_output_paths_are_checked_before_the_run(capsys, tmp_path):
         ("--json", afile / "deeper" / "x.json", f"{afile} is a file, not a folder"),
         ("--json", tmp_path / "sub", "is a folder, not a file"),
         ("--rrd", afile, "exists; refusing to overwrite it (use --force)"),
+        ("--rrd", tmp_path / "pp.txt", "the file must end in .rrd"),
     ]
     for option, path, what in cases:
         # A 10 s run that would print its table and then fail: the refusal comes first, stdout stays empty.
         assert refused(capsys, ["run", "pole_placement", option, str(path)]) == f"invpend: error: {option} {path}: {what}"
-    assert afile.read_text() == "precious" and sorted(p.name for p in tmp_path.iterdir()) == ["afile", "sub"]
+    assert afile.read_text() == "precious" and sorted(p.name for p in tmp_path.iterdir()) == ["old.rrd", "sub"]
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="needs Linux's /proc, where even root cannot create files")
@@ -218,3 +219,15 @@ def test_limit_cycle_findings_follow_the_swings_measured(capsys):
     assert "The quantised readings make the cycle as much as the dry friction" in text
     assert "The dry friction makes the cycle" not in text and "close to the prediction" not in text
     assert "; the rig's swing is still -59 % off the prediction." in text
+
+
+@pytest.mark.parametrize("args, what", [
+    (["view", "quanser_ip01", "--duration", "1"], "view: no display here (neither DISPLAY nor WAYLAND_DISPLAY is set); "
+     "MuJoCo's viewer needs a screen: run the scenario with --rrd, or --serve for a web viewer"),
+    (["run", "pole_placement", "--spawn"], "--spawn: no display here (neither DISPLAY nor WAYLAND_DISPLAY is set); "
+     "stream to a web viewer with --serve, or record with --rrd"),
+])
+def test_a_viewer_window_without_a_display_is_one_line(capsys, monkeypatch, args, what):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert refused(capsys, args) == f"invpend: error: {what}"

@@ -40,6 +40,12 @@ def _parse_set(items: list[str]) -> dict[str, float]:
     return changes
 
 
+def _need_display(what: str, instead: str) -> None:
+    """Refuse ``what`` (a viewer window) on a Linux machine with no display, before anything runs."""
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise InvpendError(f"{what}: no display here (neither DISPLAY nor WAYLAND_DISPLAY is set); {instead}")
+
+
 def _uncertain_option(parser) -> None:
     parser.add_argument("--uncertain", action="append", default=[], metavar="FIELD=RANGE",
                         help="declare a field of the plant uncertain over a range, replacing the plant file's, e.g. "
@@ -636,7 +642,9 @@ def run_from_args(scenario, args) -> int:
             except InvpendError as exc:  # its messages begin with "duration"
                 raise InvpendError(f"--{exc}" + (f" (variant {v.label!r})" if v.label else "")) from None
     _check_json(args)
-    rrd_paths = _variant_outputs("--rrd", args.rrd, labels, args.force)
+    if args.spawn:
+        _need_display("--spawn", "stream to a web viewer with --serve, or record with --rrd")
+    rrd_paths = _variant_outputs("--rrd", args.rrd, labels, args.force, (".rrd",))
     figures = _variant_outputs("--plot", args.plot, labels, args.force, (".png", ".svg", ".pdf"))
     tables = _variant_outputs("--csv", args.csv, labels, args.force, (".csv",))
     plant = load_plant(args.plant) if args.plant else None
@@ -742,6 +750,7 @@ def _cmd_view(args) -> int:
     from contextlib import ExitStack
 
     plant = load_plant(args.plant).with_values(_parse_set(args.set))
+    _need_display("view", "MuJoCo's viewer needs a screen: run the scenario with --rrd, or --serve for a web viewer")
     scenario = None
     if args.scenario:
         from invpend.catalogue import load_scenario
