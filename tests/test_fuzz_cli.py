@@ -181,7 +181,8 @@ def _short_or_unusable(text: str) -> bool:
 def test_run_options_never_give_a_traceback(duration, seed, every):
     with tempfile.TemporaryDirectory() as folder:
         code, _, err = _cli(["run", "pole_placement", "--duration", duration, "--seed", seed,
-                             "--rrd-every", every, "--json", str(Path(folder) / "out.json")])
+                             "--rrd-every", every, "--rrd", str(Path(folder) / "out.rrd"),
+                             "--json", str(Path(folder) / "out.json")])
     assert code in (0, 1, 2), err
     if code == 2:
         assert _one_line_refusal(err), err

@@ -57,7 +57,7 @@ def _replace(text, old, new):
 
 
 BAD = {
-    "unknown key": (_replace(GOOD_PLANT, "mass = 0.5", "mass = 0.5\ncolour = 1.0"), "unknown key cart.'colour'"),
+    "unknown key": (_replace(GOOD_PLANT, "mass = 0.5", "mass = 0.5\ncolour = 1.0"), "unknown key 'cart.colour'"),
     "unknown section": (GOOD_PLANT + "[wheels]\nn = 4\n", "unknown key 'wheels'"),
     "missing key": (_replace(GOOD_PLANT, "travel = 0.8\n", ""), "cart.travel: missing"),
     "missing section": (GOOD_PLANT.split("[pendulum]")[0] + "[motor]" + GOOD_PLANT.split("[motor]")[1], "[pendulum]: missing"),

@@ -286,7 +286,7 @@ def _cmd_identify_plant(args) -> int:
     if out.is_dir():
         raise InvpendError(f"--out {out}: is a folder; give the path of the plant file to write")
     if out.exists() and not args.force:
-        raise InvpendError(f"{out}: exists; refusing to overwrite it (use --force)")
+        raise InvpendError(f"--out {out}: exists; refusing to overwrite it (use --force)")
     folder = out.parent
     if not folder.is_dir():
         why = "is a file" if folder.exists() else "does not exist"
@@ -499,8 +499,8 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--csv", metavar="PATH", type=output_path,
                         help="write the trace as CSV with a header of names and units (one per variant)")
     parser.add_argument("--force", action="store_true", help="overwrite an existing --rrd, --json, --plot or --csv file")
-    parser.add_argument("--rrd-every", type=positive_int, default=1, metavar="N",
-                        help="record every N-th sample (thinning)")
+    parser.add_argument("--rrd-every", type=positive_int, metavar="N",
+                        help="record every N-th sample (thinning; with --rrd or a live viewer)")
     live = parser.add_mutually_exclusive_group()
     live.add_argument("--spawn", action="store_true",
                       help="start a Rerun viewer and stream the run to it as it runs (with or without --rrd)")
@@ -644,6 +644,8 @@ def run_from_args(scenario, args) -> int:
     _check_json(args)
     if args.spawn:
         _need_display("--spawn", "stream to a web viewer with --serve, or record with --rrd")
+    if args.rrd_every is not None and not (args.rrd or args.spawn or args.connect or args.serve):
+        raise InvpendError(f"--rrd-every {args.rrd_every}: thins a recording; give --rrd PATH (or a live viewer) with it")
     rrd_paths = _variant_outputs("--rrd", args.rrd, labels, args.force, (".rrd",))
     figures = _variant_outputs("--plot", args.plot, labels, args.force, (".png", ".svg", ".pdf"))
     tables = _variant_outputs("--csv", args.csv, labels, args.force, (".csv",))
@@ -667,7 +669,7 @@ def run_from_args(scenario, args) -> int:
                     Recorder,  # rerun is imported only when recording or streaming
                 )
 
-                made = {label: Recorder(rrd_paths.get(label), overwrite=args.force, every=args.rrd_every,
+                made = {label: Recorder(rrd_paths.get(label), overwrite=args.force, every=args.rrd_every or 1,
                                         stream_to=stream, chunk_seconds=0.1 if stream else 5.0)
                         for label in labels}
 

@@ -615,7 +615,7 @@ def _from_raw(raw: dict, path: Path | None, where: str | None = None) -> Plant:
             for sub in value:
                 if sub not in _SCHEMA[key]:
                     raise PlantError(
-                        f"{where}: unknown key {key}.{sub!r} (expected one of {', '.join(_SCHEMA[key])})"
+                        f"{where}: unknown key {f'{key}.{sub}'!r} (expected one of {', '.join(_SCHEMA[key])})"
                     )
     for field in _TEXT_FIELDS:
         if field not in raw:

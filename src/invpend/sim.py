@@ -260,7 +260,9 @@ def _end_stop(x: float, half: float) -> str:
 
 
 def _fell(theta: float, fall: float) -> str:
-    return f"pendulum fell: |θ| = {abs(wrap(theta)):.2f} rad > {fall:.2f} rad"
+    angle = abs(wrap(theta))
+    digits = 2 if round(angle, 2) > round(fall, 2) else 4  # one step past the limit: shown apart from it
+    return f"pendulum fell: |θ| = {angle:.{digits}f} rad > {fall:.{digits}f} rad"
 
 
 def _chunks(total: int, send_every: int, poll_every: int):
