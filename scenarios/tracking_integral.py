@@ -32,10 +32,13 @@ def findings(plant, runs):
         return ["The run is too short to judge the tracking after the push (it begins at t = 21.5 s)."]
     worst = max(rows, key=lambda r: r.value)
     plain = max(pushed)
+    without = runs[1].trace
+    stopped = f", and stopped at t = {without.t[-1]:.1f} s ({without.stop_reason})" if without.stop_reason else ""
     return [
         f"With integral action the cart ends every stretch within {100 * worst.value:.2g} % of the step "
         f"({worst.name.split(':')[0]} is the worst), also after the constant 4 N push began at t = 21.5 s; "
-        f"the same state feedback without the integrator is left {100 * plain:.0f} % of the step off by the push."
+        f"the same state feedback without the integrator is left {100 * plain:.0f} % of the step off by the "
+        f"push{stopped}."
     ]
 
 

@@ -226,3 +226,13 @@ def test_plot_of_a_truncated_recording_is_one_line(tmp_path, capsys):
     assert main(["plot", str(cut), "--out", str(tmp_path / "cut.png")]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"invpend: error: {cut}: a damaged or truncated Rerun recording (") and err.count("\n") == 1
+
+
+def test_an_informative_variant_s_figure_is_titled_so_not_with_the_verdict():
+    from invpend.scope import run_figures
+
+    result = run_scenario(scenario=replace(load_scenario("tracking_integral"), duration=2.0))
+    titles = {label: fig._suptitle.get_text() for label, fig in run_figures(result).items()}
+    verdict = "PASS" if result.passed else "FAIL"
+    assert titles == {"integral": f"tracking_integral — integral — {verdict}",
+                      "no integral": "tracking_integral — no integral — informative"}

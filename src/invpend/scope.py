@@ -210,7 +210,7 @@ def linear_prediction(trace: Trace, A: np.ndarray, B: np.ndarray, K: np.ndarray,
 
 def run_figures(result) -> dict:
     """The scope figure of each run of a scenario's result, by variant label, as ``run --plot`` draws them:
-    the verdict in the title, the spec's bands, and the linear prediction for a linear state feedback
+    the verdict in the title ("informative" for an informative variant), the spec's bands, and the linear prediction for a linear state feedback
     (with or without integral action)."""
     from invpend.controllers import IntegralTracking, StateFeedbackControl
     from invpend.recipes import design_model
@@ -225,6 +225,7 @@ def run_figures(result) -> dict:
             gain = run.controller.gain
             ki = float(np.ravel(gain.ki)[0]) if isinstance(run.controller, IntegralTracking) else 0.0
             prediction = linear_prediction(run.trace, A, B, gain.K, ki)
-        figures[run.label] = run.trace.plot(title=run_title(result.scenario.name, run.label), verdict=verdict,
+        shown = "informative" if run.informative else verdict  # an informative variant is not judged
+        figures[run.label] = run.trace.plot(title=run_title(result.scenario.name, run.label), verdict=shown,
                                             band=run.scenario.pendulum_band_floor or None, prediction=prediction)
     return figures
