@@ -870,7 +870,7 @@ def _cmd_show(args) -> int:
     else:
         derived[("largest force", "N")] = plant.force.limit
     derived[("cart mass with rotor", "kg")] = plant.cart_mass_total
-    derived[("input limit", plant.input_name)] = plant.input_limit
+    derived[("input limit", "V" if plant.motor is not None else "(force command)")] = plant.input_limit
     say("derived")
     for (name, unit), value in derived.items():
         say(f"  {name:<27}{value:.6g} {unit}")
