@@ -75,6 +75,8 @@ def test_cli_prints_estimates_warning_and_toml(capsys):
 
 BAD = {  # text of the file, the message after "invpend: error: FILE: "
     "missing column": ("voltage,current\n1,0.5\n2,0.6\n3,0.7\n", "missing column speed (header has: voltage, current)"),
+    "missing column, header quoted as written": ("Voltage [V],Current [A]\n1,0.5\n2,0.6\n3,0.7\n",
+                                                 "missing columns voltage, current, speed (header has: Voltage [V], Current [A])"),
     "non-numeric cell": ("voltage,current,speed\n1,0.5,10\n2,abc,20\n3,0.7,30\n",
                          "line 3, column current: not a number: 'abc'"),
     # The line of the file, counting comments, blank lines and the header.

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from invpend import load_plant
+from invpend import InvpendError, load_plant
 from invpend.cli import main
 from invpend.controllers import Playback
 from invpend.fit_plant import Recording, fit_plant, read_recording
@@ -278,3 +278,9 @@ def test_a_fit_that_does_not_reproduce_its_recording_is_not_converged():
     assert not fit.converged and fit.residual_after > 0.05
     assert fit.problems[-1].startswith(f"the fitted model does not reproduce the recording: its misfit is "
                                        f"{fit.residual_after:.3g} of the readings' spread")
+
+
+def test_a_zero_start_asks_for_one(recording):
+    with pytest.raises(InvpendError, match=r"^--fit cart.viscous_friction: its starting value is 0; give a positive one, "
+                                           r"e.g. --fit cart.viscous_friction=START$"):
+        fit_plant(recording, load_plant("quanser_ip01"), ["cart.viscous_friction"])

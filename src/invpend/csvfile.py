@@ -60,11 +60,12 @@ def read_columns(path: str | Path, names: tuple[str, ...], error: type[Exception
         rows = list(csv.reader(line for _, line in numbered))
     except csv.Error as exc:
         raise error(f"{path}: not a readable CSV file: {exc}") from None
-    header = [h.strip().lower() for h in rows[0]]
+    written = [h.strip() for h in rows[0]]
+    header = [h.lower() for h in written]  # matched without case; quoted as written
     missing = [c for c in names if c not in header]
     if missing:
         raise error(f"{path}: missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)} "
-                    f"(header has: {', '.join(header)})")
+                    f"(header has: {', '.join(written)})")
     index = {c: header.index(c) for c in names}
     columns: dict[str, list[float]] = {c: [] for c in names}
     for (line_number, _), row in zip(numbered[1:], rows[1:]):

@@ -191,7 +191,7 @@ def fit_plant(recording: Recording, plant: Plant, fields: list[str], *, timestep
     start = np.array([plant.value(f) for f in fields])
     for f, v in zip(fields, start):
         if v <= 0:
-            raise InvpendError(f"--fit {f}: its starting value is {v:g}; give the plant a positive first guess")
+            raise InvpendError(f"--fit {f}: its starting value is {v:g}; give a positive one, e.g. --fit {f}=START")
     h = recording.period if timestep is None else timestep
     hold = round(recording.period / h)
     u = np.repeat(recording.u[:-1], hold)
