@@ -41,7 +41,7 @@ def test_every_scenario_passes_its_verdict(results):
 
 def test_plot_draws_one_figure_per_variant_of_every_scenario_with_units_and_the_verdict(results):
     """What `run NAME --plot` saves, read back from the figure objects: one per variant, units on every
-    axis, the verdict in the title; the linear prediction drawn for the linear state feedbacks."""
+    axis, the verdict in the title ("informative" for an informative variant); the linear prediction drawn for the linear state feedbacks."""
     import matplotlib.pyplot as plt
 
     from invpend.scope import run_figures
@@ -54,7 +54,8 @@ def test_plot_draws_one_figure_per_variant_of_every_scenario_with_units_and_the_
             assert len(axes) == 3 and all(ax.get_ylabel().endswith("]") for ax in axes), (name, label)
             assert axes[-1].get_xlabel() == "time t [s]"
             heading = fig._suptitle.get_text().splitlines()[0]  # a second line says why a run stopped early
-            assert heading.endswith("PASS" if result.passed else "FAIL"), (name, label)
+            informative = next(r.informative for r in result.runs if r.label == label)
+            assert heading.endswith("informative" if informative else "PASS" if result.passed else "FAIL"), (name, label)
             plt.close(fig)
     lines = {line.get_label() for line in run_figures(results["tracking_integral"])["integral"].axes[0].get_lines()}
     assert any("linear" in line for line in lines), lines
