@@ -181,7 +181,8 @@ class RobustCampaign:
             proof = "certified on the whole set" if o.certified else "no common Lyapunov matrix found"
             out.append(f"{where}, {o.method} {verb} {o.balanced} of {o.samples} plants ({100 * o.rate:.1f} %, 95 % "
                        f"interval {100 * o.interval[0]:.1f}–{100 * o.interval[1]:.1f} %), peak |u| {o.u_peak:.3g}, "
-                       f"median cost {o.cost_median:.3g}; linear loop: worst spectral radius {o.vertex_radius:.6f} "
+                       + (f"median cost {o.cost_median:.3g}" if o.balanced else "no cost to give (none succeeded)")
+                       + f"; linear loop: worst spectral radius {o.vertex_radius:.6f} "
                        f"at the vertices, {proof}.")
         lqr, gc = outcomes.get("lqr"), outcomes.get("guaranteed_cost")
         if lqr is None or gc is None or lqr.why_not or gc.why_not:
