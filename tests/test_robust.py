@@ -179,3 +179,19 @@ def test_the_filter_findings_word_each_ratio_as_measured():
 
     assert _compared([0.86, 1.01]) == "lower on dx/dt, about the same on dθ/dt"  # a trial rig's: not "worse"
     assert _compared([1.14, 1.22]) == "higher on both" and _compared([0.72, 0.9]) == "lower on both"
+
+
+@pytest.mark.parametrize("scenario", ["robust_balance", "robust_tracking"])
+def test_the_robust_campaigns_run_on_a_plant_with_a_winding_s_inductance(scenario):
+    """ifam_lqr's motor has inductance (five states); the designs believe the four-state model, and so does the
+    campaign's linear analysis (it gave a traceback: a 5×5 F against a four-entry K)."""
+    from dataclasses import replace
+
+    from invpend.catalogue import load_scenario
+    from invpend.runner import run_scenario
+
+    sc = load_scenario(scenario)
+    few = replace(sc.checks, samples=4, methods=("lqr", "guaranteed_cost"))
+    result = run_scenario(scenario=replace(sc, checks=few, findings=None), plant=load_plant("ifam_lqr"))
+    rows = {r.name: r.value for r in result.rows}
+    assert result.plant.has_current_state and rows["guaranteed_cost: success_rate"] == 1.0

@@ -30,7 +30,7 @@ from invpend.errors import InvpendError
 from invpend.metrics import Row, figures
 from invpend.params import Plant
 from invpend.checks import TrackingSteps
-from invpend.recipes import Robust
+from invpend.recipes import Robust, design_plant
 from invpend.robust import METHODS, analyse, check_certificate, with_integrator
 from invpend.sampling import samples_for
 from invpend.sweep_stats import wilson
@@ -204,7 +204,8 @@ class RobustCampaign:
                        "this parametric uncertainty, so robust design buys a certificate by construction (V = xᵀPx "
                        f"shrinks by at least {1 - gc.contraction:.2g} a step at every vertex) rather than more "
                        f"successes; it costs {gc.cost_nominal / lqr.cost_nominal:.2f}× the LQR's cost on the nominal "
-                       "plant.")
+                       "plant" + ("." if gc.rate >= self.required else
+                                  f", and in the runs it succeeds on fewer plants than the LQR: {100 * gc.rate:.0f} %."))
         return out
 
     def outcomes(self, plant: Plant, scenario) -> list[Outcome]:
@@ -253,7 +254,8 @@ def _outcome(campaign: RobustCampaign, plant: Plant, scenario, method: str, draw
             costs.append(_cost(trace, campaign.q, campaign.r))
             if math.isfinite(values["pendulum_settling_time"]):
                 settling.append(values["pendulum_settling_time"])
-    poly = polytope(plant, sc.control_period, samples=campaign.samples, seed=campaign.seed)  # the same draws
+    # the same draws, on the model the design believes in (four states: a winding's inductance neglected)
+    poly = polytope(design_plant(plant), sc.control_period, samples=campaign.samples, seed=campaign.seed)
     K = np.atleast_2d(gain.K)
     if campaign.integral:  # the loop with its integrator: K_a = [K, −ki] on [x; ξ]
         poly = with_integrator(poly, gain.C, sc.control_period)
