@@ -19,11 +19,15 @@ CHECK = Recovery(band=0.01, within=2.0)
 def findings(plant, runs):
     rows = CHECK(plant, runs)
     peaks = [r.value for r in rows if r.name.endswith("peak |θ|")]
-    times = [r.value for r in rows if "back within" in r.name]
-    return [
-        f"Each tap or push is absorbed: the pendulum swings out at most {max(peaks):.3f} rad and is back within "
-        f"0.01 rad after at most {max(times):.2f} s."
-    ]
+    recoveries = [r for r in rows if "back within" in r.name]
+    trace = runs[0].trace
+    if all(r.passed for r in recoveries):
+        return [f"Each tap or push is absorbed: the pendulum swings out at most {max(peaks):.3f} rad and is back "
+                f"within 0.01 rad after at most {max(r.value for r in recoveries):.2f} s."]
+    missed = next(r for r in recoveries if not r.passed).name.split(":")[0]
+    stop = f"; the run stopped at t = {trace.t[-1]:.2f} s: {trace.stop_reason}" if trace.stop_reason else ""
+    return [f"Not every disturbance is absorbed: after the {missed} the pendulum is not back within 0.01 rad in "
+            f"{CHECK.within:g} s{stop}."]
 
 
 SCENARIO = Scenario(

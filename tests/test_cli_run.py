@@ -231,3 +231,11 @@ def test_a_viewer_window_without_a_display_is_one_line(capsys, monkeypatch, args
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     assert refused(capsys, args) == f"invpend: error: {what}"
+
+
+def test_disturbance_s_finding_says_when_a_tap_knocks_the_pendulum_over(capsys):
+    assert main(["run", "disturbance", "--set", "pendulum.mass=0.02", "--set", "pendulum.com_distance=0.1",
+                 "--set", "pendulum.inertia=0.0001", "--json", "-"]) == 1
+    [finding] = json.loads(capsys.readouterr().out)["findings"]
+    assert finding.startswith("Not every disturbance is absorbed: after the t = 1 s +1 N·m tap the pendulum is not "
+                              "back within 0.01 rad in 2 s; the run stopped at t = 1.05 s: pendulum fell")
