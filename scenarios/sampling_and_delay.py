@@ -7,7 +7,9 @@ continuous. Here the same continuous design runs at 1 kHz, 200 Hz, 50 Hz,
 and lower (down to 5 Hz), and at 1 kHz with a pure delay of 1 to 150 ms,
 to find where it stops balancing. A run "holds" when it completes with |θ| under
 0.01 rad over its last 0.5 s; the 1 kHz run must hold, the rest are
-the finding.
+the finding. (On quanser_ip01 the filtered derivative's piecewise-constant
+form, before the ramp-invariant one, read 1.37× a ramp's slope at 50 Hz and
+2.87× at 12.5 Hz, and the loop broke at 12.5 Hz.)
 """
 
 import functools
@@ -118,16 +120,23 @@ def findings(plant, runs):
         return run.trace.stop_reason or f"|θ| {run.values['final_theta']:.3f} rad at the end"
 
     rate = (f"it breaks at {rate_fail.label} ({why(rate_fail)})" if rate_fail else "no tested rate breaks it")
+    if rate_fail is not None:
+        slower = [label for label in held_rates if float(label.split()[0]) < rate_fail.scenario.control_period ** -1]
+        if slower:
+            rate += f", yet balances again at {', '.join(slower)}: the limit is not a single rate"
     delay = (f"it breaks with {delay_fail.label.split('+ ')[1]} ({why(delay_fail)})" if delay_fail
              else "no tested delay breaks it")
     longest = max((r.scenario.delay for r in held_delays), default=0.0)
+    period = runs[0].scenario.control_period
+    room = longest / period
+    inside = ("far inside that margin" if room >= 10 else f"within that margin, which is only {room:g} periods"
+              if room >= 1 else "not within it: even one period of delay breaks the loop")
     return [
         f"The continuous design balances at {', '.join(held_rates)}; {rate}. The velocities come from the "
-        f"ramp-invariant filtered derivative, which reads a sampled ramp's slope exactly at every rate, so this is "
-        f"the sampling's limit, not the filter's (its piecewise-constant form read 1.37× the slope at 50 Hz and "
-        f"2.87× at 12.5 Hz, and the loop broke at 12.5 Hz).",
+        "ramp-invariant filtered derivative, which reads a sampled ramp's slope exactly at every rate, so this is "
+        "the sampling's limit, not the filter's.",
         f"At 1 kHz it tolerates up to {longest * 1e3:g} ms of input delay; {delay}. "
-        f"Seed 000's 1 ms sampling is far inside the margin.",
+        f"Seed 000's {period * 1e3:g} ms sampling period is {inside}.",
     ] + _margin_finding(plant, runs)
 
 

@@ -239,3 +239,39 @@ def test_disturbance_s_finding_says_when_a_tap_knocks_the_pendulum_over(capsys):
     [finding] = json.loads(capsys.readouterr().out)["findings"]
     assert finding.startswith("Not every disturbance is absorbed: after the t = 1 s +1 N·m tap the pendulum is not "
                               "back within 0.01 rad in 2 s; the run stopped at t = 1.05 s: pendulum fell")
+
+
+TINY_RIG = """\
+name = "tiny desk toy"
+source = "trial"
+gravity = 9.81
+[cart]
+mass = 0.08
+viscous_friction = 0.05
+travel = 0.25
+[pendulum]
+mass = 0.01
+com_distance = 0.06
+viscous_friction = 0.0
+[motor]
+torque_constant = 0.004
+back_emf_constant = 0.004
+resistance = 5.0
+inductance = 0.0
+rotor_inertia = 1e-7
+gear_ratio = 10.0
+pinion_radius = 0.006
+voltage_limit = 5.0
+"""
+
+
+def test_sampling_and_delay_s_findings_are_computed_for_the_rig_run(tmp_path, capsys):
+    """A desk toy (10 g at 6 cm, a ±0.125 m track): it breaks at 50 Hz and with 20 ms of delay, and the findings say
+    so for it, not quanser_ip01's sentences."""
+    rig = tmp_path / "tiny.toml"
+    rig.write_text(TINY_RIG, encoding="utf-8")
+    main(["run", "sampling_and_delay", "--plant", str(rig), "--json", "-"])
+    rates, delays = json.loads(capsys.readouterr().out)["findings"][:2]
+    assert "it breaks at 50 Hz" in rates and "12.5 Hz" not in rates
+    assert delays.startswith("At 1 kHz it tolerates up to 5 ms of input delay; it breaks with 20 ms delay")
+    assert delays.endswith("Seed 000's 1 ms sampling period is within that margin, which is only 5 periods.")
