@@ -40,8 +40,10 @@ def findings(plant, runs):
     if mpc is not None:
         poles = PolePlacement(POLES_FINAL)(plant, mpc.scenario.control_period, SEED000_VOLTAGE)
         asked = abs(float(poles.gain.K.ravel()[0]) * SEED000_STEP)  # u at the step, from rest: K_x · r
-        out.insert(0, f"On seed 000's 0.30 m step the MPC needs at most {abs(mpc.trace.u_commanded).max():.2f} V "
-                      f"where seed 000's poles ask {asked:.2f} V at the step and are clamped.")
+        needs, limit = abs(mpc.trace.u_commanded).max(), mpc.trace.input_limit
+        poles_said = f"are clamped to {limit:g} V" if asked > limit else f"stay within the {limit:g} V limit"
+        out.insert(0, f"On seed 000's 0.30 m step the MPC needs at most {needs:.2f} V where seed 000's poles ask "
+                      f"{asked:.2f} V at the step and {poles_said}.")
     return out
 
 
