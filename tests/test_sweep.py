@@ -1,6 +1,7 @@
 """Sweeps: sampling, the same results on a process pool and on Dask, the files written."""
 
 import csv
+import math
 
 import numpy as np
 import os
@@ -351,6 +352,19 @@ def test_a_sweep_judges_the_checks_one_run_decides_and_records_the_worst(tmp_pat
         assert row["passed"] == "False" and row["margin_on"] == stretch and float(row[stretch]) > 0.4
         assert row["failed_on"].split("; ") == [stretch]
     assert (out / "worst.rrd").stat().st_size > 0  # re-run from the varied fields alone, not the check columns
+    worst = next(line for line in (out / "summary.txt").read_text(encoding="utf-8").splitlines()
+                 if line.startswith("worst sample"))
+    assert worst.startswith("worst sample #") and worst.split(": ", 1)[1].startswith("pendulum.mass = ")
+    assert worst.split("; ", 1)[0].count(" = ") == 1  # the varied field alone, not the check columns with a dot
+
+
+def test_samples_that_share_an_unmeasured_worst_margin_are_counted(tmp_path):
+    from invpend.reports import sweep_summary_lines
+
+    rows = [{"index": i, "seed": i, "pendulum.mass": 0.2 + i / 100, "passed": False, "valid": True, "stop_reason": "",
+             "margin": -math.inf, "margin_on": "caught", "failed_on": "caught"} for i in range(3)]
+    line = sweep_summary_lines("swingup", Q, summarise(rows, ["pendulum.mass"]), False, 3)[-1]
+    assert line == "worst sample #0: pendulum.mass = 0.2; failed: on caught (3 samples share it, this is the first)"
 
 
 def test_a_swingup_sample_that_is_not_caught_fails():

@@ -51,15 +51,16 @@ def sweep_summary_lines(name: str, nominal, s: dict, stopped: bool, planned: int
         lines.append(f"  {key:<20} min {lo_v:.4g}  median {med:.4g}  max {hi_v:.4g}")
     if s["worst"] is not None:
         w = s["worst"]
-        params = ", ".join(f"{k} = {v:.4g}" for k, v in w.items() if "." in k)
+        params = ", ".join(f"{k} = {w[k]:.4g}" for k in s["fields"])
         why = w["stop_reason"] or (f"on {w['failed_on']}" if w.get("failed_on") else "")
         margin = w.get("margin")
-        closest = ""
+        ties = s.get("worst_ties", 1)
+        shared = f"{ties} samples share it, this is the first" if ties > 1 else ""
         if isinstance(margin, float) and math.isfinite(margin):
             on = f" on {w['margin_on']}" if w.get("margin_on") else ""
-            ties = s.get("worst_ties", 1)
-            closest = f" (smallest spec margin {100 * margin:+.0f} %{on}" + (
-                f"; {ties} samples share it, this is the first" if ties > 1 else "") + ")"
+            closest = f" (smallest spec margin {100 * margin:+.0f} %{on}" + (f"; {shared}" if shared else "") + ")"
+        else:
+            closest = f" ({shared})" if shared else ""
         lines.append(f"worst sample #{w['index']}: {params}; "
                      f"{'passed' if w['passed'] else 'failed'}{': ' + why if why else ''}{closest}")
     return lines

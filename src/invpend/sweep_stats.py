@@ -67,4 +67,5 @@ def summarise(rows: list[dict], fields: list[str], worst_by: str = "margin") -> 
         if vals.size:
             spread[key] = (float(vals.min()), float(np.median(vals)), float(vals.max()))
     return {"samples": n, "passed": ok, "rate": ok / n if n else math.nan, "rate_ci95": (lo, hi),
-            "worst": worst, "worst_ties": ties, "spread": spread, "influence": influence, "invalid": invalid}
+            "worst": worst, "worst_ties": ties, "spread": spread, "influence": influence, "invalid": invalid,
+            "fields": list(fields)}
