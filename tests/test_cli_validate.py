@@ -210,3 +210,10 @@ def test_set_with_a_field_given_twice_exits_2(capsys, command):
     assert main(command + ["--set", "pendulum.mass=0.3", "--set", "pendulum.mass = 0.4"]) == 2
     assert capsys.readouterr().err == ("invpend: error: --set 'pendulum.mass = 0.4': pendulum.mass is already given by "
                                        "--set 'pendulum.mass=0.3'; give each field once\n")
+
+
+def test_validate_all_names_each_plant_on_its_verdict_line(capsys):
+    assert main(["validate", "--all", "-q"]) == 0
+    assert capsys.readouterr().out.splitlines() == [
+        f"verdict: {name}: analytic model and MuJoCo agree; the plant is controllable"
+        for name in ("ifam_lqr", "quanser_ip01", "usp_lasi")]

@@ -206,7 +206,7 @@ def _cmd_validate(args) -> int:
         if args.json != "-":
             if i:
                 print("\n" + "-" * 72 + "\n")
-            print_validation(report)
+            print_validation(report, named=args.all)
     ok = all(r.ok for r in reports)
     if args.json:
         data = {"plants": [r.to_json() for r in reports]} if args.all else reports[0].to_json()

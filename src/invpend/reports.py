@@ -172,8 +172,9 @@ def poles_line(poles: np.ndarray) -> str:
     return ", ".join(one(z) for z in poles)
 
 
-def print_validation(report) -> None:
-    """The matrices, the models' agreement and the plant's controllability, each with its verdict."""
+def print_validation(report, named: bool = False) -> None:
+    """The matrices, the models' agreement and the plant's controllability, each with its verdict (``named``:
+    the verdict line names the plant, as ``validate --all`` prints several)."""
     plant = report.plant
     where = f"  [{plant.path}]" if plant.path else ""
     print(f"{plant.name}{where}")
@@ -217,7 +218,8 @@ def print_validation(report) -> None:
     failed = [name for name, good in ok.items() if not good]
     models = "analytic model and MuJoCo agree" if report.agree else \
         f"analytic model and MuJoCo DISAGREE ({', '.join(failed)})"
-    print(f"verdict: {models}; the plant is {'controllable' if c.controllable else 'NOT controllable'}")
+    who = f"{plant.path.stem if plant.path else plant.name}: " if named else ""
+    print(f"verdict: {who}{models}; the plant is {'controllable' if c.controllable else 'NOT controllable'}")
 
 
 def print_comparison(comparison) -> None:
