@@ -29,21 +29,22 @@ CHECKS = MPCChecks()
 def findings(plant, runs):
     by = {r.label: r for r in runs}
     out = []
+    volts = " V" if plant.motor is not None else ""  # a force drive's input is a command, without a unit
     big = [r for r in runs if r.label.startswith(f"{LARGE:g} m")]
     for r in big:
         verdict = "completes it within the spec" if all(row.passed for row in r.scenario.spec.check(r.values)) \
             else f"does not ({r.trace.stop_reason or 'misses the spec'})"
         out.append(f"On the {LARGE:g} m step, {r.label.split(', ', 1)[1]} {verdict}; largest |x| "
                    f"{abs(r.trace.state[:, 0]).max():.3f} m of ±{plant.cart.travel / 2:.3f} m, peak |u| "
-                   f"{abs(r.trace.u_applied).max():.2f} V.")
+                   f"{abs(r.trace.u_applied).max():.2f}{volts}.")
     mpc = by.get("0.3 m, full state")
     if mpc is not None:
         poles = PolePlacement(POLES_FINAL)(plant, mpc.scenario.control_period, SEED000_VOLTAGE)
         asked = abs(float(poles.gain.K.ravel()[0]) * SEED000_STEP)  # u at the step, from rest: K_x · r
         needs, limit = abs(mpc.trace.u_commanded).max(), mpc.trace.input_limit
-        poles_said = f"are clamped to {limit:g} V" if asked > limit else f"stay within the {limit:g} V limit"
-        out.insert(0, f"On seed 000's 0.30 m step the MPC needs at most {needs:.2f} V where seed 000's poles ask "
-                      f"{asked:.2f} V at the step and {poles_said}.")
+        poles_said = f"are clamped to {limit:g}{volts}" if asked > limit else f"stay within the {limit:g}{volts} limit"
+        out.insert(0, f"On seed 000's 0.30 m step the MPC needs at most {needs:.2f}{volts} where seed 000's poles ask "
+                      f"{asked:.2f}{volts} at the step and {poles_said}.")
     return out
 
 

@@ -217,3 +217,19 @@ def test_validate_all_names_each_plant_on_its_verdict_line(capsys):
     assert capsys.readouterr().out.splitlines() == [
         f"verdict: {name}: analytic model and MuJoCo agree; the plant is controllable"
         for name in ("ifam_lqr", "quanser_ip01", "usp_lasi")]
+
+
+def test_a_nonlinear_mismatch_suggests_a_finer_step(capsys):
+    """A desk toy (10 g at 6 cm on an 80 g cart) falls fast enough that the 0.1 ms comparison misses by 1.1 mrad;
+    at the 20 µs the line suggests it agrees."""
+    toy = ["validate", "quanser_ip01", "--set", "pendulum.mass=0.01", "--set", "pendulum.com_distance=0.06",
+           "--set", "pendulum.inertia=1.2e-05", "--set", "cart.mass=0.08"]
+
+    def nonlinear_line():
+        return next(x for x in capsys.readouterr().out.splitlines() if "nonlinear, 10°" in x)
+
+    assert main(toy) == 1
+    line = nonlinear_line()
+    assert line.startswith("FAIL") and line.endswith(
+        "; a finer --nonlinear-timestep (e.g. 2e-05 s) tells the integrators' error from the models'")
+    assert main(toy + ["--nonlinear-timestep", "2e-05"]) == 0 and nonlinear_line().startswith("ok")

@@ -204,6 +204,9 @@ def print_validation(report, named: bool = False) -> None:
         f"from {report.about}, no input, {report.nonlinear_duration:g} s at h = {report.nonlinear_timestep:g} s: "
         f"max |Δx| = {report.nonlinear_x:.2e} m, max |Δθ| = {report.nonlinear_theta:.2e} rad "
         f"(tolerance {tol.position:g} m, {tol.angle:g} rad)"
+        + ("" if ok["nonlinear x"] and ok["nonlinear theta"] else
+           f"; a finer --nonlinear-timestep (e.g. {report.nonlinear_timestep / 5:g} s) tells the integrators' error "
+           "from the models'")
     )
     c = report.controllability
     pole = poles_line(np.array([c.pole]))
