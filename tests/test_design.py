@@ -120,6 +120,8 @@ def test_bad_pole_lists_are_refused(quanser):
         design.place(A, B, [-1, -2, -3])
     with pytest.raises(design.DesignError, match="complex pole .* has no conjugate"):
         design.place(A, B, [-1 + 1j, -2, -3, -4])
+    with pytest.raises(design.DesignError, match=r"^place: pole \(nan\+0j\) is not a finite number$"):
+        design.place(A, B, [-1, -2, -3, float("nan")])
 
 
 def test_uncontrollable_and_unobservable_are_refused(quanser):

@@ -86,6 +86,8 @@ def _check_poles(poles, n: int, what: str) -> np.ndarray:
     p = np.atleast_1d(np.asarray(poles, dtype=complex))
     if p.ndim != 1 or len(p) != n:
         raise DesignError(f"{what}: {len(p)} poles given for a system of order {n}")
+    if not np.all(np.isfinite(p)):
+        raise DesignError(f"{what}: pole {next(z for z in p if not np.isfinite(z))} is not a finite number")
     for z in p[np.abs(p.imag) > 1e-12 * np.maximum(1.0, np.abs(p))]:
         if np.min(np.abs(p - z.conjugate())) > 1e-9 * max(1.0, abs(z)):
             raise DesignError(f"{what}: complex pole {z:.6g} has no conjugate in the list")
