@@ -53,8 +53,8 @@ def scenario_for_samples(name: str, duration: float | None):
 
 
 def judged_on(sc) -> list[str]:
-    """The spec's bounded figures a sweep judges each sample on besides completion ([] with ``sample_checks``:
-    theirs are known only from a run)."""
+    """The spec's bounded figures a sweep judges each sample on, besides completion (the ``sample_checks``' rows
+    come on top, known only from a run)."""
     from invpend.metrics import FIGURES
 
     return [r.name for r in sc.spec.check(dict.fromkeys(FIGURES, 0.0)) if r.limit is not None and r.name != "completed"]
