@@ -70,6 +70,9 @@ def test_process_pool_and_dask_give_identical_samples():
             remote = _sweep(client.get_executor())
     assert [repr(r) for r in local] == [repr(r) for r in remote]  # bit-identical, NaN included
     assert len(local) == 4 and all(r["seed"] == 11 + r["index"] for r in local)
+    with ThreadPoolExecutor(2) as threads:  # as a default Dask worker runs tasks: two threads in one process
+        threaded = _sweep(threads)
+    assert [repr(r) for r in threaded] == [repr(r) for r in local]  # one sample at a time, not "already installed"
 
 
 def test_ctrl_c_keeps_the_finished_samples():
@@ -330,6 +333,7 @@ def test_ctrl_c_writes_what_finished_and_exits_130(tmp_path):
     with (out / "results.csv").open() as fh:
         assert len(list(csv.DictReader(fh))) == finished
     assert f"stopped: {finished} of 200 samples finished (written)" in stdout
+    assert f"verdict: INCOMPLETE ({finished} of {finished} samples pass; {finished} of 200 ran)" in stdout
 
 
 def test_the_summary_names_the_variant_a_sweep_runs(tmp_path, capsys):
@@ -398,3 +402,14 @@ def test_a_balance_window_past_the_runs_end_is_not_measured_and_a_late_catch_say
     assert all(np.isnan(r.value) and not r.passed for r in late)  # not measured: the window begins after the end
     strict = replace(check, deadline=caught - 0.5)
     assert f"caught late, at {caught:.2f} s (the deadline is {caught - 0.5:g} s)" in strict.budget(Q, short, controller)
+
+
+def test_a_sweep_stopped_before_any_sample_finished_writes_a_header_and_no_dangling_line(tmp_path):
+    from invpend.reports import sweep_summary_lines
+    from invpend.sweep import write_rows
+
+    write_rows([], tmp_path / "results.csv", ["pendulum.mass"])
+    assert (tmp_path / "results.csv").read_text(encoding="utf-8") == "index,seed,pendulum.mass,passed,valid\n"
+    lines = sweep_summary_lines("pole_placement", Q, summarise([], ["pendulum.mass"]), True, 40)
+    assert lines == ["pole_placement on Quanser IP01, long pendulum (seed 000): no valid samples",
+                     "stopped: 0 of 40 samples finished (written)"]

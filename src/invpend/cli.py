@@ -434,7 +434,7 @@ def _cmd_sweep(args) -> int:
             close()
         except KeyboardInterrupt:  # a second Ctrl-C while the running samples finish: keep what we have
             interrupted = True
-    write_rows(rows, out / "results.csv")
+    write_rows(rows, out / "results.csv", fields)
     summary = summarise(rows, fields)
     lines = sweep_summary_lines(args.scenario, nominal, summary, interrupted or failure is not None, len(samples),
                                 variant=scenario.variants[0].label if scenario.variants else "")
@@ -446,10 +446,13 @@ def _cmd_sweep(args) -> int:
     (out / "summary.txt").write_text("\n".join(lines) + "\n", encoding="utf-8")
     for stale in set(out / f for f in OUTPUTS) - set(written):  # left by an earlier sweep (--force)
         stale.unlink(missing_ok=True)
-    passed = bool(rows) and summary["passed"] == len(rows)
+    stopped = interrupted or failure is not None
+    passed = bool(rows) and summary["passed"] == len(rows) and not stopped
     if args.json != "-":
         print("\n".join(lines[:-1]))  # the files are said as they are written, below
-        print(f"verdict: {'PASS' if passed else 'FAIL'} ({summary['passed']} of {len(rows)} samples pass)")
+        verdict = "INCOMPLETE" if stopped else "PASS" if passed else "FAIL"
+        print(f"verdict: {verdict} ({summary['passed']} of {len(rows)} samples pass"
+              + (f"; {len(rows)} of {len(samples)} ran)" if stopped else ")"))
     if args.json:
         _write_json(args.json, "sweep", sweep_json(args.scenario, nominal, summary), files=written,
                     verdict=_verdict(passed))

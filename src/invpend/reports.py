@@ -44,7 +44,7 @@ def sweep_summary_lines(name: str, nominal, s: dict, stopped: bool, planned: int
                      "in the pass rate (valid = False in results.csv, with the reason)")
     if stopped:
         lines.append(f"stopped: {s['samples'] + s['invalid']} of {planned} samples finished (written)")
-    if s["influence"]:
+    if s["samples"] and s["influence"]:
         lines.append("pass rate across each parameter's range (5 bins, low to high), the most telling first: "
                      + "; ".join(f"{f} " + " ".join(f"{100 * r:.0f}%" for r in rates) for f, _, rates in s["influence"]))
     for key, (lo_v, med, hi_v) in s["spread"].items():

@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import functools
 import math
+import threading
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import replace
 from pathlib import Path
@@ -70,6 +71,11 @@ def _load_plant(name_or_path: str) -> Plant:
     return load_plant(name_or_path)
 
 
+_ONE_AT_A_TIME = threading.Lock()
+"""A process steps one sample at a time: MuJoCo's control callback is process-wide, and a design's
+linearisation steps MuJoCo too (a Dask worker runs tasks on several threads)."""
+
+
 def evaluate(scenario: str, plant: str | Plant, sample: Sample, duration: float | None = None) -> dict:
     """Run one sample (in a worker): the scenario designed on the nominal plant, run on the perturbed one.
 
@@ -81,7 +87,8 @@ def evaluate(scenario: str, plant: str | Plant, sample: Sample, duration: float 
     from invpend import kernels
 
     kernels.preload()  # every sample's loop can then take it
-    return evaluate_on(scenario_for_samples(scenario, duration), _plant(plant), sample)
+    with _ONE_AT_A_TIME:
+        return evaluate_on(scenario_for_samples(scenario, duration), _plant(plant), sample)
 
 
 def evaluate_on(sc, nominal: Plant, sample: Sample) -> dict:
@@ -192,12 +199,10 @@ def _ignore_interrupts() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def write_rows(rows: list[dict], path: Path) -> None:
-    """One CSV row per sample (an invalid sample's figures are left empty)."""
-    if not rows:
-        path.write_text("", encoding="utf-8")
-        return
-    keys = list(dict.fromkeys(k for r in rows for k in r))
+def write_rows(rows: list[dict], path: Path, fields: list[str]) -> None:
+    """One CSV row per sample (an invalid sample's figures are left empty); with no rows, the header of the
+    columns every row begins with (``fields``: the varied plant fields)."""
+    keys = list(dict.fromkeys(k for r in rows for k in r)) or ["index", "seed", *fields, "passed", "valid"]
     with path.open("w", newline="", encoding="utf-8") as fh:
         writer = csv.DictWriter(fh, fieldnames=keys, restval="")
         writer.writeheader()
