@@ -236,3 +236,12 @@ def test_an_informative_variant_s_figure_is_titled_so_not_with_the_verdict():
     verdict = "PASS" if result.passed else "FAIL"
     assert titles == {"integral": f"tracking_integral — integral — {verdict}",
                       "no integral": "tracking_integral — no integral — informative"}
+
+
+def test_plot_of_an_informative_variant_s_recording_is_titled_so(tmp_path, capsys):
+    from invpend.scope import read_scope_data
+
+    rrd = tmp_path / "ti.rrd"
+    assert main(["run", "tracking_integral", "--duration", "2", "--rrd", str(rrd), "-q"]) in (0, 1)
+    verdicts = {label: read_scope_data(tmp_path / f"ti-{label}.rrd")[2] for label in ("integral", "no-integral")}
+    assert verdicts["no-integral"] == "informative" and verdicts["integral"] in ("PASS", "FAIL")

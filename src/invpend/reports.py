@@ -109,6 +109,10 @@ def rows_markdown(rows: list[Row]) -> list[str]:
     return lines
 
 
+INFORMATIVE = "## this variant is informative: its rows do not count for the verdict"
+"""The line of an informative variant's recording summary (``invpend plot`` titles its figure so)."""
+
+
 def verdict_markdown(rows: list[Row], trace: Trace) -> str:
     """A run's rows as a markdown table, for its recording's summary."""
     lines = []

@@ -15,7 +15,7 @@ import numpy as np
 from invpend.errors import InvpendError
 from invpend.metrics import Row, figures
 from invpend.params import Plant, load_plant
-from invpend.reports import about_markdown, rows_markdown, verdict_markdown
+from invpend.reports import INFORMATIVE, about_markdown, rows_markdown, verdict_markdown
 from invpend.scenario import Scenario, Variant
 from invpend.sim import RunInterrupted, paced, run as run_loop
 from invpend.trace import Trace
@@ -205,7 +205,8 @@ def run_scenario(*, scenario: Scenario, plant: Plant | None = None,
     findings = scenario.findings(plant, runs) if scenario.findings else []
     report = scenario.report(plant, runs) if scenario.report else []
     for recorder, r in opened:  # now that the whole scenario is judged
-        tail = [f"## scenario verdict: {'PASS' if passed else 'FAIL'}", ""] + [f"- {s}" for s in findings]
+        tail = [f"## scenario verdict: {'PASS' if passed else 'FAIL'}", ""] \
+            + ([INFORMATIVE, ""] if r.informative else []) + [f"- {s}" for s in findings]
         if checked:
             tail += ["", "## scenario checks", "", *rows_markdown(checked)]
         recorder.summary(verdict_markdown(r.rows, r.trace) + "\n\n" + "\n".join(tail))

@@ -118,7 +118,9 @@ def read_scope_data(path: str | Path) -> tuple[ScopeData, str, str | None]:
                      wrap(values["theta_measured"]), values["u_commanded"], values["u_applied"],
                      float(values["half_travel"][0]), float(values["input_limit"][0]),
                      "V" if "u applied [V]" in labels.get("input/voltage", []) else "command")
-    return data, title, found.group(1) if found else None
+    from invpend.reports import INFORMATIVE
+
+    return data, title, "informative" if INFORMATIVE in summary else found.group(1) if found else None
 
 
 def _broken(theta: np.ndarray) -> np.ndarray:
