@@ -72,8 +72,10 @@ def test_connect_to_nothing_is_one_line(capsys):
     assert capsys.readouterr().err == (
         f"invpend: error: --connect rerun+http://127.0.0.1:{port}/proxy: no Rerun viewer or server is listening at "
         f"127.0.0.1:{port} (Connection refused); start one with `rerun` or use --spawn\n")
-    assert main(["run", "pole_placement", "--connect", "localhost:9876"]) == 2
-    assert "expected a Rerun gRPC URL" in capsys.readouterr().err
+    for bad in ("localhost:9876", "rerun+http://127.0.0.1:99999/proxy", "rerun+http://127.0.0.1:abc/proxy"):
+        assert main(["run", "pole_placement", "--connect", bad]) == 2
+        assert capsys.readouterr().err == (f"invpend: error: --connect {bad}: expected a Rerun gRPC URL such as "
+                                           "rerun+http://127.0.0.1:9876/proxy\n")
 
 
 def test_realtime_takes_the_simulated_time_and_keeps_the_trace():

@@ -511,8 +511,9 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
                       help="stream the run to a Rerun viewer or server already running, e.g. "
                            "rerun+http://127.0.0.1:9876/proxy")
     live.add_argument("--serve", action="store_true",
-                      help="host a web viewer on localhost (gRPC on port 9876, the page on 9090), print its "
-                           "address, stream the run to it and keep serving until Ctrl-C")
+                      help="host a web viewer (gRPC on port 9876, the page on 9090; Rerun's servers listen on "
+                           "every interface of this machine), print its localhost address, stream the run to it "
+                           "and keep serving until Ctrl-C")
     parser.add_argument("--realtime", action="store_true",
                         help="pace the simulation to the wall clock, to watch it at the rig's speed (the trace "
                              "is the same)")

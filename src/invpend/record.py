@@ -536,9 +536,13 @@ def grpc_address(url: str) -> tuple[str, int]:
     from urllib.parse import urlparse
 
     parsed = urlparse(url)
-    if not parsed.scheme.startswith("rerun") or not parsed.hostname or parsed.port is None:
+    try:
+        port = parsed.port  # urllib raises for a port out of range or not a number
+    except ValueError:
+        port = None
+    if not parsed.scheme.startswith("rerun") or not parsed.hostname or port is None:
         raise InvpendError(f"--connect {url}: expected a Rerun gRPC URL such as rerun+http://127.0.0.1:9876/proxy")
-    return parsed.hostname, parsed.port
+    return parsed.hostname, port
 
 
 def check_listening(url: str, timeout: float = 2.0) -> str:
