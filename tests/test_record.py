@@ -172,6 +172,9 @@ def test_cli_run_with_rrd_writes_a_verified_file_with_summary(tmp_path, capsys):
     assert main(["run", "pole_placement", "--rrd", str(path), "--force", "--rrd-every", "5"]) == 0
     data, _ = read_rrd(path)
     assert len(data["/cart/position"][0]) == 2001
+    assert main(["run", "pole_placement", "--rrd", str(path), "--force", "--rrd-every", "7"]) == 0
+    times = read_rrd(path)[0]["/cart/position"][0]
+    assert len(times) == 1429 + 1 and times[-2:].tolist() == [9.996, 10.0]  # every 7th, and the run's last sample
     docs = [row[0] for c in rr.chunk.RrdReader(path).stream() if c.entity_path == "/run/summary"
             for row in c.to_record_batch().column("TextDocument:text").to_pylist()]
     text = docs[-1]  # static: the last one written is what the viewer shows

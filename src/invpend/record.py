@@ -453,6 +453,9 @@ class Recorder:
         with _HeldSigint() as held:
             if first < n:
                 self._send_rows(trace, rows)
+            if final and n and (n - 1) % self.every and n > self._sent:  # thinned: the run's last sample too
+                self._send_rows(trace, slice(n - 1, n))
+            if n > self._sent:
                 self._t_end = float(trace.t[n - 1])
             self._sent = max(self._sent, n)
             if final:
