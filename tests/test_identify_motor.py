@@ -76,7 +76,9 @@ def test_cli_prints_estimates_warning_and_toml(capsys):
 BAD = {  # text of the file, the message after "invpend: error: FILE: "
     "missing column": ("voltage,current\n1,0.5\n2,0.6\n3,0.7\n", "missing column speed (header has: voltage, current)"),
     "missing column, header quoted as written": ("Voltage [V],Current [A]\n1,0.5\n2,0.6\n3,0.7\n",
-                                                 "missing columns voltage, current, speed (header has: Voltage [V], Current [A])"),
+                                                 "missing column speed (header has: Voltage [V], Current [A])"),
+    "a column in another unit": ("voltage [V],current [mA],speed [rad/s]\n1,500,10\n2,900,25\n3,1400,40\n",
+                                 "column 'current [mA]': give current in A, not mA"),
     "non-numeric cell": ("voltage,current,speed\n1,0.5,10\n2,abc,20\n3,0.7,30\n",
                          "line 3, column current: not a number: 'abc'"),
     # The line of the file, counting comments, blank lines and the header.
@@ -155,3 +157,12 @@ def test_no_inertia_when_the_fitted_friction_would_not_slow_the_motor():
     fit = fit_motor(BenchData(2.0 * i + 0.01 * w, i, w), spin_down_tau=2.0, spin_down_from=50.0)
     assert fit.coulomb.value < 0 < fit.viscous.value and fit.inertia is None
     assert any(x.startswith("No inertia: with the fitted friction") for x in fit.warnings)
+
+
+def test_a_header_may_carry_the_si_units(tmp_path):
+    plain, with_units = tmp_path / "plain.csv", tmp_path / "units.csv"
+    rows = "1,0.5,10\n2,0.9,25\n3,1.4,40\n4,1.8,55\n5,2.2,70\n"
+    plain.write_text("voltage,current,speed\n" + rows, encoding="utf-8")
+    with_units.write_text("Voltage [V], current [A], speed [rad/s]\n" + rows, encoding="utf-8")
+    a, b = read_bench_csv(plain), read_bench_csv(with_units)
+    assert all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("voltage", "current", "speed"))

@@ -2,7 +2,8 @@
 
 Lines that are blank or start with ``#`` are comments. The first other
 line is the header (names are matched case-insensitively, in any order,
-extra columns ignored). Errors name the file and the line at fault (its
+extra columns ignored; a name may carry its unit, ``voltage [V]``, which
+must then be the SI unit the column is read in). Errors name the file and the line at fault (its
 physical line in the file, counting comments and the header, from 1) or the
 column. A file that is not text (invalid UTF-8, NUL bytes: a PNG, a
 spreadsheet) is refused with one line.
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -24,9 +26,9 @@ def _line_of(data: bytes, offset: int) -> int:
     return data.count(b"\n", 0, offset) + 1
 
 
-def read_columns(path: str | Path, names: tuple[str, ...], error: type[Exception], *,
+def read_columns(path: str | Path, units: dict[str, str], error: type[Exception], *,
                  line_numbers: bool = False):
-    """The named columns of a CSV file as float arrays.
+    """The named columns of a CSV file as float arrays (``units``: each column's name and SI unit).
 
     With ``line_numbers``, returns ``(columns, lines)``: ``lines[k]`` is the
     line of the file that holds data row k.
@@ -60,8 +62,14 @@ def read_columns(path: str | Path, names: tuple[str, ...], error: type[Exception
         rows = list(csv.reader(line for _, line in numbered))
     except csv.Error as exc:
         raise error(f"{path}: not a readable CSV file: {exc}") from None
+    names = tuple(units)
     written = [h.strip() for h in rows[0]]
-    header = [h.lower() for h in written]  # matched without case; quoted as written
+    split = [re.fullmatch(r"(.*?)\s*(?:\[(.*)\])?", h) for h in written]
+    header = [m.group(1).lower() for m in split]  # matched without case; quoted as written
+    for m, cell in zip(split, written):
+        name, unit = m.group(1).lower(), m.group(2)
+        if name in units and unit is not None and unit.strip() != units[name]:
+            raise error(f"{path}: column {cell!r}: give {name} in {units[name]}, not {unit.strip()}")
     missing = [c for c in names if c not in header]
     if missing:
         raise error(f"{path}: missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)} "

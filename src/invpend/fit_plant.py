@@ -100,7 +100,8 @@ def _check(t, source, where) -> None:
 
 
 def _read_csv(path: Path) -> Recording:
-    cols, lines = read_columns(path, ("t", "voltage", "x", "theta"), RecordingError, line_numbers=True)
+    cols, lines = read_columns(path, {"t": "s", "voltage": "V", "x": "m", "theta": "rad"}, RecordingError,
+                               line_numbers=True)
     t = cols["t"]
     _check(t, path, lambda k: f"line {lines[k]}")
     return Recording(t - t[0], cols["voltage"], cols["x"], cols["theta"], str(path))

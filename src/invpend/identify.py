@@ -37,8 +37,8 @@ from invpend.errors import InvpendError
 
 __all__ = ["BenchData", "Estimate", "MotorFit", "fit_motor", "read_bench_csv"]
 
-REQUIRED = ("voltage", "current", "speed")
-"""Columns a bench file must have: V [V], i [A], ω [rad/s]."""
+REQUIRED = {"voltage": "V", "current": "A", "speed": "rad/s"}
+"""Columns a bench file must have, and their units."""
 
 
 class DataError(InvpendError):
