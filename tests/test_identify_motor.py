@@ -1,5 +1,7 @@
 """`invpend identify motor`: least squares with honest uncertainty."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -166,3 +168,16 @@ def test_a_header_may_carry_the_si_units(tmp_path):
     with_units.write_text("Voltage [V], current [A], speed [rad/s]\n" + rows, encoding="utf-8")
     a, b = read_bench_csv(plain), read_bench_csv(with_units)
     assert all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("voltage", "current", "speed"))
+
+
+def test_three_bench_rows_say_r_is_poorly_determined_with_its_95_interval(tmp_path):
+    """Quadro 1's first three rows: R's standard error is 9 %, but its 95 % interval (t with one degree of freedom)
+    reaches below zero: the warning quotes the interval and the [motor] block carries the tag."""
+    rows = [line for line in (Path("examples") / "seed001_quadro1.csv").read_text().splitlines()
+            if line and not line.startswith("#")][:4]
+    path = tmp_path / "three.csv"
+    path.write_text("\n".join(rows) + "\n", encoding="utf-8")
+    fit = fit_motor(read_bench_csv(path))
+    assert fit.resistance.low < 0 < fit.resistance.relative < 0.1
+    assert any(w.startswith(f"R is poorly determined (95 %: {fit.resistance.low:.3g} … ") for w in fit.warnings)
+    assert "(poorly determined: see the warnings)" in fit.toml(gear_ratio=1.0).splitlines()[3]

@@ -105,6 +105,12 @@ class Estimate:
     def contains(self, x: float) -> bool:
         return self.low <= x <= self.high
 
+    @property
+    def poorly_determined(self) -> bool:
+        """A standard error above 10 % of the value, or a 95 % interval that reaches zero (for a value that must
+        be positive)."""
+        return self.relative > 0.1 or self.low <= 0
+
     def text(self) -> str:
         return f"{self.value:.4g} ± {self.stderr:.2g} {self.unit} (95 %: {self.low:.4g} … {self.high:.4g})"
 
@@ -156,7 +162,7 @@ class MotorFit:
             f"torque_constant = {self.back_emf_constant.value:.4g}   # N·m/A, = Ke in SI units",
             f"back_emf_constant = {self.back_emf_constant.value:.4g} # V·s/rad, ± {self.back_emf_constant.stderr:.2g}",
             f"resistance = {self.resistance.value:.4g}        # Ω, ± {self.resistance.stderr:.2g}"
-            + ("  (poorly determined: see the warnings)" if self.resistance.relative > 0.1 else ""),
+            + ("  (poorly determined: see the warnings)" if self.resistance.poorly_determined else ""),
             f"inductance = {self.inductance if self.inductance is not None else 0.0:g}            # H",
             f"rotor_inertia = {value(self.inertia)}     # kg·m²" + ("" if self.inertia else "  (give a spin-down)"),
             f"gear_ratio = {gear_ratio:g}",
@@ -262,16 +268,17 @@ def fit_motor(data: BenchData, *, spin_down_tau: float | None = None, spin_down_
         warnings.append(f"Ke came out {Ke:.3g} V·s/rad, which is not physical (it must be > 0): check the signs of the "
                         "current and speed columns.")
     spread = float(np.std(i) / np.mean(np.abs(i)))
-    if resistance.relative > 0.1 or resistance.low <= 0:
+    if resistance.poorly_determined:
         warnings.append(
-            f"R is poorly determined (± {100 * resistance.relative:.0f} %): across the rows the current barely varies "
+            f"R is poorly determined (95 %: {resistance.low:.3g} … {resistance.high:.3g} Ω, a standard error of "
+            f"{100 * resistance.relative:.0f} %): across the rows the current barely varies "
             f"({i.min():.3g}–{i.max():.3g} A, ± {100 * spread:.0f} %) and moves with the speed (correlation {rho:.2f}), "
             "so current and back-EMF cannot be told apart; a locked-rotor test (shaft held, ω = 0, then R = V/I) "
             "would determine it."
         )
-    if back_emf.relative > 0.1:
-        warnings.append(f"Ke is poorly determined (± {100 * back_emf.relative:.0f} %): run the motor over a wider "
-                        "range of speeds.")
+    if back_emf.poorly_determined:
+        warnings.append(f"Ke is poorly determined (95 %: {back_emf.low:.3g} … {back_emf.high:.3g} V·s/rad, a standard "
+                        f"error of {100 * back_emf.relative:.0f} %): run the motor over a wider range of speeds.")
     if viscous.relative > 0.5 or coulomb.relative > 0.5:
         warnings.append("The friction split into Coulomb and viscous parts is poorly determined: the resistive "
                         "torque barely changes with speed over these rows.")
