@@ -196,6 +196,8 @@ def _plant_says(field, value):
     (["--vary", "cart.viscous_friction=0.5x..2x"],
      "--vary 'cart.viscous_friction=0.5x..2x': the nominal cart.viscous_friction is 0, so a relative range is "
      "empty; give an absolute one, e.g. 0.1..0.3"),
+    (["--vary", "pendulum.mass=±5%", "--dask-timeout", "2"],
+     "--dask-timeout 2: waits for a Dask scheduler; give --dask ADDRESS with it"),
 ])
 def test_bad_specs_are_refused_before_any_sample_runs(tmp_path, capsys, args, expected):
     out = tmp_path / "sw"

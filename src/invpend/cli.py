@@ -391,6 +391,8 @@ def _cmd_sweep(args) -> int:
         plant_ref = nominal = nominal.with_values(_parse_set(args.set))
     elif nominal.path:
         plant_ref = str(nominal.path)
+    if args.dask_timeout is not None and not args.dask:
+        raise InvpendError(f"--dask-timeout {args.dask_timeout:g}: waits for a Dask scheduler; give --dask ADDRESS with it")
     refuse_repeated_fields(args.vary, args.grid)
     if bool(args.vary) == bool(args.grid):
         raise InvpendError("sweep: give --vary FIELD=SPEC ... (random samples) or --grid FIELD=a..b:n (a grid)")
@@ -414,7 +416,7 @@ def _cmd_sweep(args) -> int:
     if not isinstance(batched, str):
         desc, close = f"sweep {args.scenario} (batched, {batched.threads} threads)", lambda: None
     elif args.dask:
-        desc, (executor, close) = f"sweep {args.scenario}", dask_executor(args.dask, args.dask_timeout)
+        desc, (executor, close) = f"sweep {args.scenario}", dask_executor(args.dask, args.dask_timeout or 5.0)
     else:
         desc, executor = f"sweep {args.scenario}", local_executor(args.workers)
         close = functools.partial(executor.shutdown, cancel_futures=True)
@@ -1011,7 +1013,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-batch", action="store_true",
                    help="run the samples on the local process pool even when they could run batched")
     p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://scheduler:8786")
-    p.add_argument("--dask-timeout", type=positive_float, default=5.0, metavar="SECONDS",
+    p.add_argument("--dask-timeout", type=positive_float, metavar="SECONDS",
                    help="how long to try reaching the --dask scheduler [s] (default 5)")
     p.add_argument("--out", type=output_path, metavar="FOLDER",
                    help="folder for results.csv, summary.txt, scatter.png, worst.rrd (default sweep-SCENARIO); "
