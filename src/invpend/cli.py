@@ -245,6 +245,8 @@ def _cmd_identify_motor(args) -> int:
         print(f"warning: {warning}")
     print()
     print(fit.toml(gear_ratio=args.gear_ratio, pinion_radius=args.pinion_radius, voltage_limit=args.voltage_limit), end="")
+    print("verdict: " + ("a physical motor" if fit.physical else "not a physical motor (R and Ke must be > 0)")
+          + (f", {len(fit.warnings)} warning{'s' if len(fit.warnings) > 1 else ''}" if fit.warnings else ""))
     return 0 if fit.physical else 1  # a negative R or Ke: a negative verdict on the data
 
 
