@@ -284,3 +284,15 @@ def test_a_zero_start_asks_for_one(recording):
     with pytest.raises(InvpendError, match=r"^--fit cart.viscous_friction: its starting value is 0; give a positive one, "
                                            r"e.g. --fit cart.viscous_friction=START$"):
         fit_plant(recording, load_plant("quanser_ip01"), ["cart.viscous_friction"])
+
+
+def test_a_trace_csv_written_by_run_is_a_recording(tmp_path, capsys):
+    """`invpend run --csv`'s trace (t, the applied input, the measured x and θ by name and unit) feeds the fit."""
+    trace = tmp_path / "ol.csv"
+    main(["run", "open_loop_step", "--csv", str(trace), "-q"])
+    recording = read_recording(trace)
+    assert recording.t[0] == 0 and len(recording.t) == 501  # the 0.5 s open-loop step
+    truth = load_plant("quanser_ip01").pendulum.com_distance
+    fit = fit_plant(recording, load_plant("quanser_ip01").with_values({"pendulum.com_distance": 0.3}),
+                    ["pendulum.com_distance"])
+    assert fit.converged and abs(fit.value[0] - truth) < 1e-3 * truth

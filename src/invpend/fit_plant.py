@@ -99,9 +99,22 @@ def _check(t, source, where) -> None:
                              f"(t = {t[k - 1]:g}, then {t[k]:g} s)")
 
 
+RECORDING_COLUMNS = {"t": "s", "voltage": "V", "x": "m", "theta": "rad"}
+"""A recording's CSV columns and units: the applied voltage and what the sensors read."""
+
+TRACE_COLUMNS = {"t": "s", "u_applied": "V", "x_measured": "m", "theta_measured": "rad"}
+"""The same in a trace written by ``invpend run --csv`` (whose x and theta are the true state)."""
+
+
 def _read_csv(path: Path) -> Recording:
-    cols, lines = read_columns(path, {"t": "s", "voltage": "V", "x": "m", "theta": "rad"}, RecordingError,
-                               line_numbers=True)
+    try:
+        cols, lines = read_columns(path, RECORDING_COLUMNS, RecordingError, line_numbers=True)
+    except RecordingError as plain:
+        try:
+            trace, lines = read_columns(path, TRACE_COLUMNS, RecordingError, line_numbers=True)
+        except RecordingError:
+            raise plain from None
+        cols = {"t": trace["t"], "voltage": trace["u_applied"], "x": trace["x_measured"], "theta": trace["theta_measured"]}
     t = cols["t"]
     _check(t, path, lambda k: f"line {lines[k]}")
     return Recording(t - t[0], cols["voltage"], cols["x"], cols["theta"], str(path))
