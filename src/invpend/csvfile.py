@@ -3,9 +3,9 @@
 Lines that are blank or start with ``#`` are comments. The first other
 line is the header (names are matched case-insensitively, in any order,
 extra columns ignored; a name may carry its unit, ``voltage [V]``, which
-must then be the SI unit the column is read in). Errors name the file and the line at fault (its
-physical line in the file, counting comments and the header, from 1) or the
-column. A file that is not text (invalid UTF-8, NUL bytes: a PNG, a
+must then be the SI unit the column is read in). Errors name the file and
+the line at fault (its physical line in the file, counting comments and the
+header, from 1) or the column. A file that is not text (invalid UTF-8, NUL bytes: a PNG, a
 spreadsheet) is refused with one line.
 """
 
