@@ -51,4 +51,8 @@ def make(path: Path) -> None:
 
 
 if __name__ == "__main__":
-    make(Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).with_name("rig_trajectory.csv"))
+    out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).with_name("rig_trajectory.csv")
+    if not out.parent.is_dir():
+        sys.exit(f"make_rig_trajectory.py: {out}: folder {out.parent} does not exist")
+    make(out)
+    print(f"wrote {out}")
