@@ -152,7 +152,9 @@ def test_json_of_every_command_parses_has_one_shape_and_carries_numbers(tmp_path
     assert all(len(z) == 2 and isinstance(z[0], float) for z in gains["poles"])
     assert all(isinstance(m["value"], (float, int, str)) and "unit" in m for m in run["metrics"])
     assert main(["plot", run["files"][0], "--out", str(tmp_path / "ti.png"), "--json"]) == 0
-    assert _document(capsys, "plot")["files"] == [str(tmp_path / "ti.png")]
+    plotted = _document(capsys, "plot")
+    assert plotted["files"] == [str(tmp_path / "ti.png")] and plotted["verdict"] is None  # plot judges nothing
+    assert plotted["recorded_verdict"] == run["verdict"].upper()  # the run's, as the figure's title says
     assert main(["sweep", "pole_placement", "--grid", "pendulum.mass=0.04..0.3:3", "--duration", "3",
                  "--out", str(tmp_path / "sw"), "--json", "-"]) == 1
     sweep = _document(capsys, "sweep")
