@@ -102,3 +102,19 @@ def test_the_recipe_follows_the_plant_and_refuses_a_period_off_the_grid(plant):
     assert MPC()(plant, 1e-3, 3.5).step(0.0, np.zeros(4), 0.0) == pytest.approx(0.0, abs=1e-6)
     sc = replace(load_scenario("mpc_step"), variants=(), duration=1.0, reference=Step(0.1))
     assert run_scenario(scenario=sc).runs[0].trace.completed
+
+
+def test_a_force_drive_s_mpc_speaks_of_a_command_not_volts():
+    force = load_plant("usp_lasi")  # a [force] plant: u is a command, F = gain·u
+    assert force.motor is None
+    lines = MPC()(force, 1e-3, 5.0).describe()
+    assert "|u| ≤ 5 hard" in lines[0] and " V " not in lines[0]
+    assert "|u| ≤ 3.5 V hard" in MPC()(load_plant("quanser_ip01"), 1e-3, 3.5).describe()[0]
+
+
+def test_a_force_drive_s_mpc_check_rows_carry_no_volts():
+    sc = load_scenario("mpc_step")
+    result = run_scenario(scenario=replace(sc, duration=1.0, variants=sc.variants[:1], findings=None),
+                          plant=load_plant("usp_lasi"))
+    units = {r.name: r.unit for r in result.rows}
+    assert "V" not in units.values() and any("|u|" in name for name in units)

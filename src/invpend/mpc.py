@@ -69,6 +69,7 @@ class MPCDesign:
     x_max: float
     theta_max: float | None
     slack_weight: float = 1e4
+    u_unit: str = "V"  # "" for a force drive's command
 
 
 def mpc_design(plant: Plant, period: float, *, horizon: int, Q, R: float, S: float = 0.0, u_max: float,
@@ -92,7 +93,7 @@ def mpc_design(plant: Plant, period: float, *, horizon: int, Q, R: float, S: flo
     Q = np.atleast_2d(np.asarray(Q, float))
     K, P, _ = control.dlqr(F, G, Q, np.atleast_2d(R))
     return MPCDesign(F, G, Q, float(R), float(S), np.asarray(P), np.asarray(K).ravel(), horizon, period,
-                     float(u_max), float(x_max), theta_max, slack_weight)
+                     float(u_max), float(x_max), theta_max, slack_weight, "V" if plant.motor is not None else "")
 
 
 def qp_matrices(d: MPCDesign):
@@ -233,7 +234,7 @@ class MPCControl:
 
     def describe(self) -> list[str]:
         d = self.design
-        limits = f"|u| ≤ {d.u_max:g} V hard, |x| ≤ {d.x_max:g} m soft" + (
+        limits = f"|u| ≤ {d.u_max:g}{' ' + d.u_unit if d.u_unit else ''} hard, |x| ≤ {d.x_max:g} m soft" + (
             f", |θ| ≤ {d.theta_max:g} rad soft" if d.theta_max is not None else "")
         return [f"MPC (OSQP, sparse QP): horizon {d.horizon} × {d.period * 1e3:g} ms = {d.horizon * d.period:g} s, "
                 f"{limits}; Q = diag({', '.join(f'{q:g}' for q in np.diag(d.Q))}), R = {d.R:g}, S = {d.S:g}; "

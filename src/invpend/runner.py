@@ -196,6 +196,8 @@ def run_scenario(*, scenario: Scenario, plant: Plant | None = None,
         checked = scenario.checks(plant, runs) if scenario.checks is not None else []
     except RunInterrupted:  # in a check's own runs (a swing-up campaign): their time is not the scenario's
         raise KeyboardInterrupt from None
+    if plant.motor is None:  # as each run's rows: a force drive's input is a command, not volts
+        checked = [replace(r, unit="") if r.unit == "V" else r for r in checked]
     rows += checked
     expected = set(scenario.expect_fail)
     unknown = expected - {r.name for r in rows}
