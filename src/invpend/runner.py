@@ -152,12 +152,16 @@ def judge(sc: Scenario, trace: Trace) -> tuple[dict[str, float], list[Row]]:
     return values, sc.spec.check(values)
 
 
+def _in_input_units(plant: Plant, rows: list[Row]) -> list[Row]:
+    """The rows with a force drive's input as a command, not volts (a motor's rows as they are)."""
+    return rows if plant.motor is not None else [replace(r, unit="") if r.unit == "V" else r for r in rows]
+
+
 def _run_one(sc: Scenario, plant: Plant, label: str, informative: bool, recorder, realtime: bool) -> VariantRun:
     trace, controller, estimator, design = simulate(sc, plant, recorder=recorder, label=label,
                                                     between=paced() if realtime else None)
     values, rows = judge(sc, trace)
-    if plant.motor is None:  # a force drive's input is a command, not volts
-        rows = [replace(r, unit="") if r.unit == "V" else r for r in rows]
+    rows = _in_input_units(plant, rows)
     if label:
         rows = [replace(r, name=f"{label}: {r.name}") for r in rows]
     if informative:
@@ -196,8 +200,7 @@ def run_scenario(*, scenario: Scenario, plant: Plant | None = None,
         checked = scenario.checks(plant, runs) if scenario.checks is not None else []
     except RunInterrupted:  # in a check's own runs (a swing-up campaign): their time is not the scenario's
         raise KeyboardInterrupt from None
-    if plant.motor is None:  # as each run's rows: a force drive's input is a command, not volts
-        checked = [replace(r, unit="") if r.unit == "V" else r for r in checked]
+    checked = _in_input_units(plant, checked)
     rows += checked
     expected = set(scenario.expect_fail)
     unknown = expected - {r.name for r in rows}

@@ -212,8 +212,8 @@ def linear_prediction(trace: Trace, A: np.ndarray, B: np.ndarray, K: np.ndarray,
 
 def run_figures(result) -> dict:
     """The scope figure of each run of a scenario's result, by variant label, as ``run --plot`` draws them:
-    the verdict in the title ("informative" for an informative variant), the spec's bands, and the linear prediction for a linear state feedback
-    (with or without integral action)."""
+    the verdict in the title ("informative" for an informative variant), the spec's bands, and the linear
+    prediction for a linear state feedback (with or without integral action)."""
     from invpend.controllers import IntegralTracking, StateFeedbackControl
     from invpend.recipes import design_model
     from invpend.reports import run_title
