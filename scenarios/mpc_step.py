@@ -29,7 +29,7 @@ CHECKS = MPCChecks()
 def findings(plant, runs):
     by = {r.label: r for r in runs}
     out = []
-    volts = " V" if plant.motor is not None else ""  # a force drive's input is a command, without a unit
+    volts = f" {plant.input_unit}" if plant.input_unit else ""  # a force drive's command has no unit
     big = [r for r in runs if r.label.startswith(f"{LARGE:g} m")]
     for r in big:
         verdict = "completes it within the spec" if all(row.passed for row in r.scenario.spec.check(r.values)) \

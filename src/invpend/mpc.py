@@ -93,7 +93,7 @@ def mpc_design(plant: Plant, period: float, *, horizon: int, Q, R: float, S: flo
     Q = np.atleast_2d(np.asarray(Q, float))
     K, P, _ = control.dlqr(F, G, Q, np.atleast_2d(R))
     return MPCDesign(F, G, Q, float(R), float(S), np.asarray(P), np.asarray(K).ravel(), horizon, period,
-                     float(u_max), float(x_max), theta_max, slack_weight, "V" if plant.motor is not None else "")
+                     float(u_max), float(x_max), theta_max, slack_weight, plant.input_unit)
 
 
 def qp_matrices(d: MPCDesign):

@@ -251,6 +251,11 @@ class Plant:
         return self.force.limit / self.force.gain
 
     @property
+    def input_unit(self) -> str:
+        """The unit of u: "V" for a motor, "" for a force drive's command."""
+        return "V" if self.motor is not None else ""
+
+    @property
     def input_name(self) -> str:
         """What u is: "voltage [V]" or "force command [N/gain]"."""
         return "voltage [V]" if self.motor is not None else "force command [-]"

@@ -133,7 +133,7 @@ def print_result(result: ScenarioResult, out=None, set_changes: dict[str, float]
     where += "".join(f", {field} = {value:g} {field_spec(field).unit} (the scenario's)"
                      for field, value in first.scenario.plant_changes)
     print(f"plant: {result.plant.name}{where}; {sc.duration:g} s at {1 / first.scenario.control_period:g} Hz, "
-          f"|u| ≤ {first.trace.input_limit:g} {'V' if result.plant.motor else ''}".rstrip(), file=out)
+          f"|u| ≤ {first.trace.input_limit:g} {result.plant.input_unit}".rstrip(), file=out)
     same_design = all(r.design == first.design for r in result.runs)
     for i, r in enumerate(result.runs):
         prefix = f"  [{r.label}] " if r.label and not same_design else "  "

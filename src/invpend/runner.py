@@ -154,7 +154,7 @@ def judge(sc: Scenario, trace: Trace) -> tuple[dict[str, float], list[Row]]:
 
 def _in_input_units(plant: Plant, rows: list[Row]) -> list[Row]:
     """The rows with a force drive's input as a command, not volts (a motor's rows as they are)."""
-    return rows if plant.motor is not None else [replace(r, unit="") if r.unit == "V" else r for r in rows]
+    return [replace(r, unit=plant.input_unit) if r.unit == "V" else r for r in rows]
 
 
 def _run_one(sc: Scenario, plant: Plant, label: str, informative: bool, recorder, realtime: bool) -> VariantRun:
