@@ -105,9 +105,10 @@ def figures(trace: Trace, *, step_time: float = 0.0, tail: float = 0.5, pendulum
     if len(t) == 0:
         return out
     u = trace.u_commanded
-    out["u_peak_commanded"] = float(np.nanmax(np.abs(u)))
-    out["u_peak_applied"] = float(np.nanmax(np.abs(trace.u_applied)))
-    out["saturation_time"] = float(trace.saturated.sum() * trace.control_period)
+    # fmax skips NaN (a stopped sample's) in one pass; nanmax copies first: a sweep sample's 40 µs
+    out["u_peak_commanded"] = float(np.fmax.reduce(np.abs(u)))
+    out["u_peak_applied"] = float(np.fmax.reduce(np.abs(trace.u_applied)))
+    out["saturation_time"] = float(np.count_nonzero(trace.saturated) * trace.control_period)
     out["x_peak"] = float(np.abs(x).max())
     mag = np.abs(wrap(th))  # |θ| from upright, whatever the turns: computed once for the three figures
     out["pendulum_peak"] = float(mag.max())

@@ -670,8 +670,8 @@ def _to_raw(plant: Plant) -> dict:
     raw: dict = {"name": plant.name, "source": plant.source, "gravity": plant.gravity}
     for section in ("cart", "pendulum", "motor", "force"):
         part = getattr(plant, section)
-        if part is not None:
-            raw[section] = dataclasses.asdict(part)
+        if part is not None:  # fields() not asdict(): its deep copy of the numbers was a sweep sample's 0.1 ms
+            raw[section] = {f.name: getattr(part, f.name) for f in dataclasses.fields(part)}
     return raw
 
 

@@ -547,7 +547,7 @@ class ClosedLoop:
         self._pull()
         taken, s, n = self.k_next, self.settings, self.smap.size
         u_cmd = self.log[:taken, n + 2]
-        applied = self.u_app[:taken] if s.delay_steps else np.clip(u_cmd, -s.limit, s.limit)
+        applied = self.u_app[:taken] if s.delay_steps else np.minimum(np.maximum(u_cmd, -s.limit), s.limit)  # np.clip: 4×
         return assemble(self.plant, self.times, self.log[:, :n], self.log[:, n:n + 2], self.estimate, self.ref,
                         u_cmd, applied, taken, reason, s.control_period, s.timestep, s.limit, s.disturbances,
                         self.controller.mode_switches())

@@ -14,6 +14,13 @@ import numpy as np
 __all__ = ["StateMap"]
 
 
+def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
+    index = mujoco.mj_name2id(model, kind, name)
+    if index < 0:  # as the named accessors say it
+        raise KeyError(f"the model has no {kind.name.removeprefix('mjOBJ_').lower()} named {name!r}")
+    return index
+
+
 @dataclass(frozen=True)
 class StateMap:
     """Where each state entry lives in a compiled cart-pole model.
@@ -35,14 +42,17 @@ class StateMap:
 
     @classmethod
     def of(cls, model: mujoco.MjModel) -> StateMap:
-        slider, hinge, drive = model.joint("slider"), model.joint("hinge"), model.actuator("drive")
-        act = int(model.actuator_actadr[drive.id])
+        # by id into the model's arrays: the named accessors (model.joint("slider")) cost a run 30 µs
+        slider, hinge, drive = (_id(model, kind, name) for kind, name in
+                                ((mujoco.mjtObj.mjOBJ_JOINT, "slider"), (mujoco.mjtObj.mjOBJ_JOINT, "hinge"),
+                                 (mujoco.mjtObj.mjOBJ_ACTUATOR, "drive")))
+        act = int(model.actuator_actadr[drive])
         return cls(
-            x_qpos=int(slider.qposadr[0]),
-            theta_qpos=int(hinge.qposadr[0]),
-            x_dof=int(slider.dofadr[0]),
-            theta_dof=int(hinge.dofadr[0]),
-            drive=int(drive.id),
+            x_qpos=int(model.jnt_qposadr[slider]),
+            theta_qpos=int(model.jnt_qposadr[hinge]),
+            x_dof=int(model.jnt_dofadr[slider]),
+            theta_dof=int(model.jnt_dofadr[hinge]),
+            drive=drive,
             current_act=act if act >= 0 else None,
         )
 

@@ -82,6 +82,8 @@ class Trace:
 
 def spans(flags: np.ndarray, merge: int) -> list[tuple[int, int]]:
     """[start, stop) index spans where ``flags`` is set, gaps shorter than ``merge`` samples bridged."""
+    if not flags.any():  # the usual case, in a pass instead of four
+        return []
     padded = np.concatenate([[0], flags.astype(np.int8), [0]])
     edges = np.flatnonzero(np.diff(padded))
     out: list[list[int]] = []
