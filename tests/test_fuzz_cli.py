@@ -32,7 +32,7 @@ BASE = {
     "motor": {"torque_constant": 0.008, "back_emf_constant": 0.008, "resistance": 2.5, "inductance": 0.0,
               "rotor_inertia": 4e-7, "gear_ratio": 4.0, "pinion_radius": 0.006, "voltage_limit": 6.0},
 }
-FORCE = {"gain": 8.0, "limit": 40.0}
+FORCE = {"gain": 8.0, "command_limit": 5.0}
 FIELDS = [(s, f) for s, t in BASE.items() if isinstance(t, dict) for f in t] + [("", "gravity")] + \
     [("force", f) for f in FORCE] + [("pendulum", "inertia")]
 

@@ -58,7 +58,7 @@ def test_force_plant_gets_a_plain_motor():
     model = build_model(plant)
     drive = model.actuator("drive")
     assert model.na == 0 and drive.gear[0] == 1.0 and drive.gainprm[0] == plant.force.gain
-    assert drive.ctrlrange[1] == pytest.approx(plant.force.limit / plant.force.gain)
+    assert drive.ctrlrange[1] == pytest.approx(plant.force.command_limit)
 
 
 def test_scene_compiles():

@@ -5,6 +5,7 @@ import pytest
 
 from conftest import GOOD_PLANT
 from invpend import PlantError, load_plant, plant_names
+from invpend.paths import plants_dir
 from invpend.cli import main
 
 
@@ -25,7 +26,7 @@ def test_quanser_values_and_derived_quantities():
 def test_usp_lasi_is_force_driven_with_gain_8():
     p = load_plant("usp_lasi")
     assert p.motor is None and p.force.gain == 8.0
-    assert p.input_limit == pytest.approx(p.force.limit / 8.0)
+    assert p.input_limit == p.force.command_limit == 5.0
 
 
 def test_ifam_has_inductance_so_current_is_a_state():
@@ -79,7 +80,7 @@ BAD = {
                            "motor.voltage_limit: must be in (0, 100000] V, got 0"),
     "negative friction": (_replace(GOOD_PLANT, "viscous_friction = 0.1", "viscous_friction = -1.131e-5"),
                           "cart.viscous_friction: must be in [0, 10000] N·s/m, got -1.131e-05"),
-    "both drives": (GOOD_PLANT + "[force]\ngain = 1.0\nlimit = 5.0\n", "exactly one of [motor] or [force], found both"),
+    "both drives": (GOOD_PLANT + "[force]\ngain = 1.0\ncommand_limit = 5.0\n", "exactly one of [motor] or [force], found both"),
     "neither drive": (GOOD_PLANT.split("[motor]")[0], "exactly one of [motor] or [force], found neither"),
     "missing name": (GOOD_PLANT.replace('name = "test rig"\n', ""), "name: missing"),
     "not TOML": (GOOD_PLANT + "this is = = not toml\n", "not valid TOML"),
@@ -149,3 +150,20 @@ def test_an_uncertainty_table_is_a_known_section_and_leaves_the_values(write_pla
     assert ranged == plain and [r.field for r in ranged.uncertainty] == ["pendulum.mass"]
     with pytest.raises(PlantError, match=r"unknown key 'wheels' \(expected one of .*uncertainty"):
         load_plant(write_plant(GOOD_PLANT + "[wheels]\nn = 4\n"))
+
+
+def test_a_force_drive_is_limited_in_its_command_so_less_gain_is_less_force():
+    """A worn drive (a sweep's or a campaign's sample with less gain) keeps |u| ≤ command_limit: its force falls."""
+    p = load_plant("usp_lasi")
+    worn = p.with_values({"force.gain": 0.15 * p.force.gain})
+    assert worn.input_limit == p.input_limit == 5.0
+    assert worn.force.gain * worn.input_limit == pytest.approx(0.15 * 40.0)
+
+
+def test_an_old_force_limit_is_refused_with_the_command_limit_that_keeps_it(tmp_path):
+    text = (plants_dir() / "usp_lasi.toml").read_text().replace("command_limit = 5.0", "limit = 40.0")
+    path = tmp_path / "old.toml"
+    path.write_text(text)
+    with pytest.raises(PlantError, match=r"old.toml: force.limit \(a force, N\) is no longer read: give "
+                                         r"force.command_limit.*; command_limit = 5 keeps 40 N at gain 8$"):
+        load_plant(path)

@@ -16,7 +16,7 @@ def _frictionless(plant):
     return dataclasses.replace(
         plant,
         motor=None,
-        force=ForceDrive(gain=1.0, limit=1.0),
+        force=ForceDrive(gain=1.0, command_limit=1.0),
         cart=dataclasses.replace(plant.cart, mass=plant.cart_mass_total, viscous_friction=0.0),
         pendulum=dataclasses.replace(plant.pendulum, viscous_friction=0.0),
     )

@@ -288,7 +288,8 @@ def test_robust_balance_needs_an_uncertainty_set(write_plant, capsys):
 
 
 def test_robust_tracking_with_integral_action_across_the_set(results):
-    """The integral designs on the stressed set: the certified one tracks every plant, the LQR fewer, intervals apart."""
+    """The integral designs on the stressed set: the certified one tracks at least 95 % of the plants, the LQR fewer,
+    intervals apart."""
     r = rows(results["robust_tracking"])
     gc, lqr = "stressed set, guaranteed_cost: success_rate", "stressed set, lqr: success_rate"
     assert r[gc].value >= 0.95 and r[lqr].value < r[gc].value

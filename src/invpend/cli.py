@@ -877,7 +877,7 @@ def _cmd_show(args) -> int:
             / mot.resistance,
             ("no-load speed at the limit", "m/s"): mot.voltage_limit / (mot.back_emf_constant * mot.transmission)})
     else:
-        derived[("largest force", "N")] = plant.force.limit
+        derived[("largest force", "N")] = plant.force.gain * plant.force.command_limit
     derived[("cart mass with rotor", "kg")] = plant.cart_mass_total
     derived[("input limit", "V" if plant.motor is not None else "(force command)")] = plant.input_limit
     say("derived")

@@ -41,8 +41,11 @@ friction is MuJoCo's joint ``frictionloss``; see :mod:`invpend.model` for
 the law both models follow.
 
 Instead of ``[motor]`` a plant may have ``[force]`` (``gain`` [N per unit
-of u], ``limit`` [N]): the input u then acts on the cart as a force
-``gain·u``.
+of u], ``command_limit`` [units of u]): the input u, at most
+``command_limit`` in magnitude, then acts on the cart as a force ``gain·u``.
+The limit is on the command, as a voltage limit is on a motor: a plant with
+less gain (a worn drive, a sweep's sample) has less force, not a wider
+command range.
 
 An optional ``[uncertainty]`` table says which fields are uncertain and
 over what range; its keys are dotted fields (quoted, or as dotted keys),
@@ -192,11 +195,11 @@ class ForceDrive:
 
     Attributes:
         gain: force per unit of input [N/unit].
-        limit: largest force magnitude [N].
+        command_limit: largest |u| the drive accepts [units of u]; the largest force is ``gain·command_limit``.
     """
 
     gain: float
-    limit: float
+    command_limit: float
 
 
 @dataclass(frozen=True)
@@ -248,7 +251,7 @@ class Plant:
         """Largest |u| the drive accepts [V for a motor, units of u for a force drive]."""
         if self.motor is not None:
             return self.motor.voltage_limit
-        return self.force.limit / self.force.gain
+        return self.force.command_limit
 
     @property
     def input_unit(self) -> str:
@@ -404,7 +407,7 @@ _SCHEMA: dict[str, dict[str, FieldSpec]] = {
         "coulomb_friction": FieldSpec("N·m", 0.0, 100.0, required=False),
     },
     "force": {"gain": FieldSpec("N per unit of u", 0.0, 1e7, low_open=True),
-              "limit": FieldSpec("N", 0.0, 1e7, low_open=True)},
+              "command_limit": FieldSpec("units of u", 0.0, 1e7, low_open=True)},
 }
 _TEXT_FIELDS = ("name", "source")
 
@@ -610,6 +613,17 @@ def _section(where: str, raw: dict, section: str) -> dict[str, float]:
     return out
 
 
+_FORCE_LIMIT_GONE = ("{where}: force.limit (a force, N) is no longer read: give force.command_limit, the largest |u| "
+                     "the drive accepts (its largest force is then gain·command_limit){example}")
+
+
+def _command_for(force: dict) -> str:
+    """The command limit that keeps an old file's force range at its nominal gain, as a hint."""
+    limit, gain = force.get("limit"), force.get("gain")
+    numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (limit, gain))
+    return f"; command_limit = {limit / gain:g} keeps {limit:g} N at gain {gain:g}" if numbers and gain else ""
+
+
 def _from_raw(raw: dict, path: Path | None, where: str | None = None) -> Plant:
     where = where or (str(path) if path else "plant")
     known_top = set(_TEXT_FIELDS) | set(_SCHEMA[""]) | {s for s in _SCHEMA if s} | {"uncertainty", "uncertainty_sets"}
@@ -618,6 +632,8 @@ def _from_raw(raw: dict, path: Path | None, where: str | None = None) -> Plant:
             raise PlantError(f"{where}: unknown key {key!r} (expected one of {', '.join(sorted(known_top))})")
         if isinstance(value, dict) and key in _SCHEMA:  # a section (a text or number given as a table is caught below)
             for sub in value:
+                if key == "force" and sub == "limit":  # the old field: a force limit, where the limit is now on the command
+                    raise PlantError(_FORCE_LIMIT_GONE.format(where=where, example=_command_for(value)))
                 if sub not in _SCHEMA[key]:
                     raise PlantError(
                         f"{where}: unknown key {f'{key}.{sub}'!r} (expected one of {', '.join(_SCHEMA[key])})"

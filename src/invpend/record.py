@@ -500,7 +500,7 @@ class Recorder:
         quaternion = np.column_stack([zeros, np.sin(theta / 2), zeros, np.cos(theta / 2)])  # about +y, xyzw
         plant = trace.plant
         if plant.motor is None:
-            force, biggest = plant.force.gain * trace.u_applied[frames], plant.force.limit
+            force, biggest = plant.force.gain * trace.u_applied[frames], plant.force.gain * plant.force.command_limit
         else:
             mot = plant.motor
             force = mot.torque_constant * mot.transmission * trace.current[frames]

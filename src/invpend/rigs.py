@@ -32,7 +32,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "motor.gear_ratio": (1.0, 10.0, "log"),                   # -
     "motor.pinion_radius": (0.005, 0.02, "uniform"),          # m
     "motor.voltage_limit": (6.0, 24.0, "uniform"),            # V
-    "force.limit": (10.0, 60.0, "uniform"),                   # N
+    "force.command_limit": (10.0, 60.0, "uniform"),           # units of u (N: the gain is 1)
 }
 """Each field's range ``(low, high, how it is drawn)``."""
 
@@ -62,7 +62,7 @@ def random_rig(rng: np.random.Generator | int, *, drive: str = "motor", name: st
                       rotor_inertia=draw("motor.rotor_inertia"), gear_ratio=draw("motor.gear_ratio"),
                       pinion_radius=draw("motor.pinion_radius"), voltage_limit=draw("motor.voltage_limit"))
     elif drive == "force":
-        force = ForceDrive(gain=1.0, limit=draw("force.limit"))
+        force = ForceDrive(gain=1.0, command_limit=draw("force.command_limit"))
     else:
         raise InvpendError(f"drive must be 'motor' or 'force', got {drive!r}")
     label = name or f"random rig {int(rng.integers(1_000_000))}"
