@@ -1,6 +1,7 @@
 """`invpend identify plant`: fit plant fields so MuJoCo reproduces a recorded trajectory."""
 
 import importlib.util
+import json
 import math
 
 import numpy as np
@@ -296,3 +297,28 @@ def test_a_trace_csv_written_by_run_is_a_recording(tmp_path, capsys):
     fit = fit_plant(recording, load_plant("quanser_ip01").with_values({"pendulum.com_distance": 0.3}),
                     ["pendulum.com_distance"])
     assert fit.converged and abs(fit.value[0] - truth) < 1e-3 * truth
+
+
+def test_a_force_drives_trace_csv_is_a_recording_too(tmp_path):
+    """A force drive's trace writes its command as ``u_applied [-]``, not in V: the fit reads it all the same."""
+    trace = tmp_path / "ol.csv"
+    assert main(["run", "open_loop_step", "--plant", "usp_lasi", "--csv", str(trace), "-q"]) in (0, 1)
+    assert "u_applied [-]" in trace.read_text().splitlines()[0]
+    recording = read_recording(trace)
+    assert len(recording.t) > 1 and recording.u.max() > 0
+
+
+def test_a_trace_replays_exactly_at_the_physics_step_of_its_run(tmp_path, capsys):
+    """open_loop_step steps at 0.1 ms: with --timestep 1e-4 the fit of its own trace lands on the truth."""
+    trace = tmp_path / "ol.csv"
+    main(["run", "open_loop_step", "--csv", str(trace), "-q"])
+    out = tmp_path / "fit.toml"
+    args = ["identify", "plant", str(trace), "--plant", "quanser_ip01", "--fit", "pendulum.com_distance=0.3",
+            "--out", str(out), "--json", "-"]
+    capsys.readouterr()
+    assert main([*args, "--timestep", "1e-4"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["fields"]["pendulum.com_distance"]["value"] == pytest.approx(0.305, rel=1e-9)
+    assert data["rms_x"] < 1e-10 and data["rms_theta"] < 1e-10
+    assert main([*args, "--timestep", "3e-4", "--force"]) == 2
+    assert "--timestep 0.0003: must divide the recording's sample period, 0.001 s" in capsys.readouterr().err

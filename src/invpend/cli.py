@@ -299,7 +299,10 @@ def _cmd_identify_plant(args) -> int:
     except OSError as exc:
         raise InvpendError(f"--out {out}: cannot write in {folder}: {exc.strerror}") from None
     recording = read_recording(args.recording)
-    fit = fit_plant(recording, plant, fields, max_evaluations=args.max_evaluations)
+    h = recording.period if args.timestep is None else args.timestep
+    if abs(recording.period / h - round(recording.period / h)) > 1e-6:
+        raise InvpendError(f"--timestep {h:g}: must divide the recording's sample period, {recording.period:g} s")
+    fit = fit_plant(recording, plant, fields, timestep=h, max_evaluations=args.max_evaluations)
     write = fit.converged or args.force
     if write:
         write_fitted_plant(fit, Path(plant.path), out, args.recording)
@@ -314,7 +317,7 @@ def _cmd_identify_plant(args) -> int:
         if args.json == "-":
             return 0 if write else 1
     print(f"{args.recording}: {len(recording.t)} samples over {recording.t[-1]:g} s; fitting {', '.join(fields)} "
-          f"of {plant.name} by MuJoCo rollouts")
+          f"of {plant.name} by MuJoCo rollouts at a {h:g} s physics step")
     print(f"{'field':<28}{'start':>12}{'fitted':>12}   95 % interval")
     for f, s0, v, lo, hi in zip(fit.fields, fit.start, fit.value, fit.low, fit.high):
         print(f"{f:<28}{s0:>12.5g}{v:>12.5g}   {lo:.5g} … {hi:.5g}")
@@ -1056,6 +1059,9 @@ def _parser() -> argparse.ArgumentParser:
     q.add_argument("--out", type=output_path, help="where to write the fitted plant file (default PLANT-fitted.toml)")
     q.add_argument("--max-evaluations", type=positive_int, metavar="N",
                    help="budget of misfit evaluations of least_squares (max_nfev; default 100 per fitted field)")
+    q.add_argument("--timestep", type=physics_step, metavar="S",
+                   help="physics step of the rollouts [s], dividing the sample period (default the sample period); "
+                        "a run's own trace replays exactly at the step it ran with (e.g. open_loop_step's 0.0001)")
     q.add_argument("--force", action="store_true",
                    help="overwrite --out, and write the fitted file even when the fit has not converged")
     _json_option(q)

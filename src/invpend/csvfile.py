@@ -26,9 +26,10 @@ def _line_of(data: bytes, offset: int) -> int:
     return data.count(b"\n", 0, offset) + 1
 
 
-def read_columns(path: str | Path, units: dict[str, str], error: type[Exception], *,
+def read_columns(path: str | Path, units: dict[str, str | tuple[str, ...]], error: type[Exception], *,
                  line_numbers: bool = False):
-    """The named columns of a CSV file as float arrays (``units``: each column's name and SI unit).
+    """The named columns of a CSV file as float arrays (``units``: each column's name and SI unit, or the
+    units it may be written in).
 
     With ``line_numbers``, returns ``(columns, lines)``: ``lines[k]`` is the
     line of the file that holds data row k.
@@ -68,8 +69,9 @@ def read_columns(path: str | Path, units: dict[str, str], error: type[Exception]
     header = [m.group(1).lower() for m in split]  # matched without case; quoted as written
     for m, cell in zip(split, written):
         name, unit = m.group(1).lower(), m.group(2)
-        if name in units and unit is not None and unit.strip() != units[name]:
-            raise error(f"{path}: column {cell!r}: give {name} in {units[name]}, not {unit.strip()}")
+        accepted = (units[name],) if isinstance(units.get(name), str) else units.get(name, ())
+        if name in units and unit is not None and unit.strip() not in accepted:
+            raise error(f"{path}: column {cell!r}: give {name} in {' or '.join(accepted)}, not {unit.strip()}")
     missing = [c for c in names if c not in header]
     if missing:
         raise error(f"{path}: missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)} "

@@ -102,8 +102,9 @@ def _check(t, source, where) -> None:
 RECORDING_COLUMNS = {"t": "s", "voltage": "V", "x": "m", "theta": "rad"}
 """A recording's CSV columns and units: the applied voltage and what the sensors read."""
 
-TRACE_COLUMNS = {"t": "s", "u_applied": "V", "x_measured": "m", "theta_measured": "rad"}
-"""The same in a trace written by ``invpend run --csv`` (whose x and theta are the true state)."""
+TRACE_COLUMNS = {"t": "s", "u_applied": ("V", "-"), "x_measured": "m", "theta_measured": "rad"}
+"""The same in a trace written by ``invpend run --csv`` (whose x and theta are the true state; u in V, or
+``[-]``: a force drive's command)."""
 
 
 def _read_csv(path: Path) -> Recording:
