@@ -53,26 +53,49 @@ def slowest_pole(plant, model, derivative=False) -> float:
     return float(np.linalg.eigvals(closed).real.max())
 
 
+BARELY = -0.5
+"""A stable closed loop whose slowest pole is above this [1/s] (a time constant over 2 s) is called barely stable."""
+
+
 def _held(run) -> bool:
     return run.trace.completed and run.values["final_theta"] < 0.05
 
 
+def _clamp(plant, run) -> str:
+    """How hard the run leaned on the clamp: its limit, the largest command and the time held there."""
+    t = run.trace
+    unit = f" {plant.input_unit}".rstrip()
+    held = f", held there for {run.values['saturation_time']:.2f} s" if run.values["saturation_time"] > 0 else ""
+    return f"the ±{t.input_limit:g}{unit} clamp (commanded up to {run.values['u_peak_commanded']:.3g}{unit}{held})"
+
+
 def findings(plant, runs):
     out = []
+    correct = runs[0]
+    if not _held(correct):  # nothing to blame the mistakes against
+        out.append(f"The correct model's design fails too on this rig ({correct.trace.stop_reason or 'it does not settle'}; "
+                   f"slowest closed-loop pole {slowest_pole(plant, MODELS['correct model']):+.2f} 1/s, "
+                   f"{_clamp(plant, correct)}): the mistakes' runs below say nothing about the mistakes.")
     for run in runs[1:]:
         model = MODELS[run.label.replace(", derivative", "")]
         derivative = run.label.endswith("derivative")
         pole = slowest_pole(plant, model, derivative)
         how = "the filtered derivative" if derivative else "the observer"
         name = run.label[0].upper() + run.label[1:]
+        if model.back_emf_kg and plant.motor is None:
+            name += " (no motor on this rig: the back-EMF mistake does not apply)"
         if _held(run):
             out.append(f"{name}, with {how}: still balances (slowest closed-loop pole {pole:+.2f} 1/s).")
         elif pole > 0:
             out.append(f"{name}, with {how}: unstable — the real closed loop has a pole at {pole:+.2f} 1/s "
                        f"({run.trace.stop_reason or 'it does not settle'}).")
         else:
-            out.append(f"{name}, with {how}: fails ({run.trace.stop_reason or 'it does not settle'}) — its closed loop is "
-                       f"barely stable (slowest pole {pole:+.2f} 1/s) and the 3.5 V clamp and the step take it over the edge.")
+            margin = "barely stable" if pole > BARELY else "stable"
+            out.append(f"{name}, with {how}: fails ({run.trace.stop_reason or 'it does not settle'}) though its linear "
+                       f"closed loop is {margin} (slowest pole {pole:+.2f} 1/s): {_clamp(plant, run)} and the step take "
+                       "it over the edge.")
+    if not _held(correct):
+        return out
     alone = {r.label: _held(r) for r in runs[1:3]}
     culprits = [label for label, held in alone.items() if not held]
     if culprits:
