@@ -25,21 +25,39 @@ def _stretch_errors(plant, run):
     return [r for r in CHECK(plant, [run]) if r.name.startswith("r = ")]
 
 
+def _end(row) -> float:
+    """When a stretch's row ends [s] (its name: "r = +0.20 m until t = 6.0 s: ...")."""
+    return float(row.name.split("t = ")[1].split(" s")[0])
+
+
+def _stopped(trace) -> str:
+    return f", and stopped at t = {trace.t[-1]:.1f} s ({trace.stop_reason})" if trace.stop_reason else ""
+
+
 def findings(plant, runs):
+    push = runs[0].scenario.disturbances[0]
+    out = []
+    if abs(push.force) >= plant.largest_force:
+        out.append(f"The {abs(push.force):g} N push from t = {push.time:g} s is more than this drive's largest force "
+                   f"({plant.largest_force:.3g} N): no controller can hold the cart against it.")
     rows = _stretch_errors(plant, runs[0])
-    pushed = [r.value for r in _stretch_errors(plant, runs[1]) if float(r.name.split("t = ")[1].split(" s")[0]) > 22]
-    if not rows or not pushed:
-        return ["The run is too short to judge the tracking after the push (it begins at t = 21.5 s)."]
+    pushed = [r.value for r in _stretch_errors(plant, runs[1]) if _end(r) > push.time]
+    if not rows:
+        ended = runs[0].trace
+        why = f"it stopped at t = {ended.t[-1]:.1f} s ({ended.stop_reason})" if ended.stop_reason else "the run is too short"
+        return out + [f"The tracking with integral action is not judged: {why}."]
     worst = max(rows, key=lambda r: r.value)
-    plain = max(pushed)
-    without = runs[1].trace
-    stopped = f", and stopped at t = {without.t[-1]:.1f} s ({without.stop_reason})" if without.stop_reason else ""
-    return [
-        f"With integral action the cart ends every stretch within {100 * worst.value:.2g} % of the step "
-        f"({worst.name.split(':')[0]} is the worst), also after the constant 4 N push began at t = 21.5 s; "
-        f"the same state feedback without the integrator is left {100 * plain:.0f} % of the step off by the "
-        f"push{stopped}."
-    ]
+    every = "every stretch it reached" if runs[0].trace.stop_reason else "every stretch"
+    after = any(_end(r) > push.time for r in rows)
+    within = (f"ends {every} within {100 * worst.value:.2g} % of the step ({worst.name.split(':')[0]} is the worst)"
+              + (f", also after the constant {push.force:g} N push began at t = {push.time:g} s" if after else "")
+              if worst.passed else
+              f"misses the {100 * CHECK.tolerance:g} % tolerance: {100 * worst.value:.2g} % of the step at "
+              f"{worst.name.split(':')[0]}")
+    plain = (f"is left {100 * max(pushed):.0f} % of the step off by the push{_stopped(runs[1].trace)}" if pushed else
+             f"is not judged after the push{_stopped(runs[1].trace) or ' (the run ends before a stretch does)'}")
+    return out + [f"With integral action the cart {within}{_stopped(runs[0].trace)}; the same state feedback without "
+                  f"the integrator {plain}."]
 
 
 SCENARIO = Scenario(

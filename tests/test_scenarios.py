@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from conftest import GOOD_PLANT
+from invpend import load_plant
 from invpend.cli import main
 from invpend.catalogue import load_scenario, scenario_names
 from invpend.runner import run_scenario
@@ -380,3 +381,15 @@ def test_robust_findings_do_not_claim_the_lqr_suffices_when_nothing_succeeds():
     result = run_scenario(scenario=scenario)
     assert rows(result)["lqr: success_rate"].value == 0 and not result.passed
     assert "no design reaches 95 %" in result.findings[-1] and "already succeeds" not in " ".join(result.findings)
+
+
+def test_tracking_integral_says_when_the_push_is_beyond_the_drive(write_plant, capsys):
+    """A drive whose largest force is below the 4 N push: the finding says no controller can hold it, and the
+    integral run's sentence says where it stopped, not that it tracked every stretch."""
+    path = write_plant(GOOD_PLANT.replace("voltage_limit = 6.0", "voltage_limit = 1.8"))
+    assert load_plant(path).largest_force == pytest.approx(0.008 * 4 / 0.006 * 1.8 / 2.5)
+    main(["run", "tracking_integral", "--plant", str(path), "--duration", "30", "--json", "-"])
+    findings = json.loads(capsys.readouterr().out)["findings"]
+    assert findings[0] == ("The 4 N push from t = 21.5 s is more than this drive's largest force (3.84 N): "
+                           "no controller can hold the cart against it.")
+    assert "ends every stretch it reached within" in findings[1] and ", and stopped at t = " in findings[1]

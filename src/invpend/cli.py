@@ -875,12 +875,12 @@ def _cmd_show(args) -> int:
         derived.update({
             ("transmission Kg/r", "rad/m"): mot.transmission,
             ("reflected rotor inertia", "kg"): mot.reflected_mass,
-            ("stall force at the limit", "N"): mot.torque_constant * mot.transmission * mot.voltage_limit / mot.resistance,
+            ("stall force at the limit", "N"): plant.largest_force,
             ("back-EMF damping", "N·s/m"): mot.torque_constant * mot.back_emf_constant * mot.transmission**2
             / mot.resistance,
             ("no-load speed at the limit", "m/s"): mot.voltage_limit / (mot.back_emf_constant * mot.transmission)})
     else:
-        derived[("largest force", "N")] = plant.force.gain * plant.force.command_limit
+        derived[("largest force", "N")] = plant.largest_force
     derived[("cart mass with rotor", "kg")] = plant.cart_mass_total
     derived[("input limit", "V" if plant.motor is not None else "(force command)")] = plant.input_limit
     say("derived")

@@ -254,6 +254,15 @@ class Plant:
         return self.force.command_limit
 
     @property
+    def largest_force(self) -> float:
+        """The largest force the drive holds on a standing cart [N]: a motor's stall force at its voltage limit
+        (Kt·(Kg/r)·V/R), a force drive's gain·command_limit."""
+        if self.motor is not None:
+            mot = self.motor
+            return mot.torque_constant * mot.transmission * mot.voltage_limit / mot.resistance
+        return self.force.gain * self.force.command_limit
+
+    @property
     def input_unit(self) -> str:
         """The unit of u: "V" for a motor, "" for a force drive's command."""
         return "V" if self.motor is not None else ""

@@ -500,12 +500,10 @@ class Recorder:
         quaternion = np.column_stack([zeros, np.sin(theta / 2), zeros, np.cos(theta / 2)])  # about +y, xyzw
         plant = trace.plant
         if plant.motor is None:
-            force, biggest = plant.force.gain * trace.u_applied[frames], plant.force.gain * plant.force.command_limit
+            force = plant.force.gain * trace.u_applied[frames]
         else:
-            mot = plant.motor
-            force = mot.torque_constant * mot.transmission * trace.current[frames]
-            biggest = mot.torque_constant * mot.transmission * mot.voltage_limit / mot.resistance  # stall force
-        length = 0.15 * force / biggest  # the drive's largest force draws 0.15 m
+            force = plant.motor.torque_constant * plant.motor.transmission * trace.current[frames]
+        length = 0.15 * force / plant.largest_force  # the drive's largest force draws 0.15 m
         _send_batch(self._rec, {
             "rig/cart": rr.Transform3D.columns(translation=np.column_stack([x, zeros, zeros])),
             "rig/cart/pendulum": rr.Transform3D.columns(quaternion=quaternion),
