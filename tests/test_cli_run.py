@@ -275,3 +275,16 @@ def test_sampling_and_delay_s_findings_are_computed_for_the_rig_run(tmp_path, ca
     assert "it breaks at 50 Hz" in rates and "12.5 Hz" not in rates
     assert delays.startswith("At 1 kHz it tolerates up to 5 ms of input delay; it breaks with 20 ms delay")
     assert delays.endswith("Seed 000's 1 ms sampling period is within that margin, which is only 5 periods.")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["pole_placement", "--rrd", "a.rrd", "--json", "a.rrd"], "--json a.rrd: is also the file of --rrd a.rrd"),
+    (["pole_placement", "--csv", "same.csv", "--plot", "x.png", "--json", "same.csv"],
+     "--json same.csv: is also the file of --csv same.csv"),
+    (["lqr_balance", "--csv", "a.csv", "--json", "a-5deg.csv"], "--json a-5deg.csv: is also the file of --csv a-5deg.csv"),
+])
+def test_two_outputs_naming_one_file_are_refused_before_the_run(tmp_path, monkeypatch, capsys, args, message):
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", *args]) == 2
+    assert capsys.readouterr().err == f"invpend: error: {message}; give each output its own file\n"
+    assert not list(tmp_path.iterdir())

@@ -415,3 +415,12 @@ def test_a_sweep_stopped_before_any_sample_finished_writes_a_header_and_no_dangl
     lines = sweep_summary_lines("pole_placement", Q, summarise([], ["pendulum.mass"]), True, 40)
     assert lines == ["pole_placement on Quanser IP01, long pendulum (seed 000): no valid samples",
                      "stopped: 0 of 40 samples finished (written)"]
+
+
+def test_a_json_naming_one_of_the_sweeps_files_is_refused(tmp_path, capsys):
+    out = tmp_path / "s"
+    assert main(["sweep", "pole_placement", "--vary", "pendulum.mass=0.9x..1.1x", "--samples", "3", "--out", str(out),
+                 "--json", str(out / "results.csv")]) == 2
+    assert capsys.readouterr().err == (f"invpend: error: --json {out / 'results.csv'}: is also the file of the "
+                                       f"sweep's {out / 'results.csv'}; give each output its own file\n")
+    assert not out.exists()

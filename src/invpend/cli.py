@@ -405,6 +405,11 @@ def _cmd_sweep(args) -> int:
     dims = [parse_vary(v, nominal) for v in args.vary]
     out = Path(args.out or f"sweep-{args.scenario}")
     check_out_folder(out, args.force)
+    if args.json and args.json != "-":
+        from invpend.sweep import OUTPUTS
+
+        _distinct_outputs([(f"the sweep's {out / name}", out / name) for name in OUTPUTS]
+                          + [(f"--json {args.json}", args.json)])
     _check_json(args)
     if args.grid:
         samples, fields = grid_samples(axes, args.seed), [f for f, _ in axes]
@@ -556,6 +561,19 @@ def _variant_outputs(option: str, path, labels: list[str], overwrite: bool, suff
             for label in labels}
 
 
+def _distinct_outputs(outputs: list[tuple[str, object]]) -> None:
+    """Refuse two outputs that name one file (``(what, path)`` pairs, ``what`` as "--rrd a.rrd"): the second
+    written would destroy the first."""
+    import os
+
+    seen: dict[str, str] = {}
+    for what, path in outputs:
+        key = os.path.realpath(path)
+        if key in seen:
+            raise InvpendError(f"{what}: is also the file of {seen[key]}; give each output its own file")
+        seen[key] = what
+
+
 def _write_pictures(result, figures: dict, tables: dict) -> list:
     """The scope figure and the CSV of each variant, where asked for; the paths written."""
     written = []
@@ -660,6 +678,9 @@ def run_from_args(scenario, args) -> int:
     rrd_paths = _variant_outputs("--rrd", args.rrd, labels, args.force, (".rrd",))
     figures = _variant_outputs("--plot", args.plot, labels, args.force, (".png", ".svg", ".pdf"))
     tables = _variant_outputs("--csv", args.csv, labels, args.force, (".csv",))
+    _distinct_outputs([(f"{option} {p}", p) for option, paths in (("--rrd", rrd_paths), ("--plot", figures),
+                                                                  ("--csv", tables)) for p in paths.values()]
+                      + ([(f"--json {args.json}", args.json)] if args.json and args.json != "-" else []))
     plant = load_plant(args.plant) if args.plant else None
     user = _parse_set(args.set)
     if user:
