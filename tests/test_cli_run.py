@@ -288,3 +288,12 @@ def test_two_outputs_naming_one_file_are_refused_before_the_run(tmp_path, monkey
     assert main(["run", *args]) == 2
     assert capsys.readouterr().err == f"invpend: error: {message}; give each output its own file\n"
     assert not list(tmp_path.iterdir())
+
+
+def test_plot_and_csv_are_written_with_json_on_standard_output(tmp_path, capsys):
+    """`--json -` keeps standard output for the JSON, and still writes the figure and the trace it lists."""
+    plot, table = tmp_path / "p.png", tmp_path / "p.csv"
+    assert main(["run", "pole_placement", "--plot", str(plot), "--csv", str(table), "--json", "-"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["files"] == [str(plot), str(table)]
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and table.read_text().startswith("t [s],x [m]")

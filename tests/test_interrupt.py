@@ -243,3 +243,30 @@ def test_sigint_sent_at_points_spread_over_a_run(tmp_path):
                 complete += m[2] == "complete"
     print(f"{cut} of {tried} runs cut short, {complete} complete (span {span:.2f} s)")
     assert cut >= 10 and cut + complete == tried
+
+
+def test_ctrl_c_while_the_outputs_are_written_leaves_no_truncated_file(tmp_path, capsys, monkeypatch):
+    """The runs have finished; Ctrl-C comes while the second CSV is written: the first is whole (a header, 501
+    samples) and named, the second and the rest are not written (no part of them left), and the line says so."""
+    from invpend.trace import Trace
+
+    write = Trace.to_csv
+    calls = []
+
+    def interrupted_midway(self, path):
+        calls.append(path)
+        if len(calls) == 2:
+            from invpend.paths import written_whole
+
+            with written_whole(path) as part:
+                part.write_text("t [s],x [m]\n")  # a header, then the Ctrl-C
+                raise KeyboardInterrupt
+        return write(self, path)
+
+    monkeypatch.setattr(Trace, "to_csv", interrupted_midway)
+    csv = tmp_path / "v.csv"
+    assert main(["run", "lqr_balance", "--duration", "0.5", "--csv", str(csv), "-q"]) == 130
+    first, second, third, fourth = (tmp_path / f"v-{d}deg.csv" for d in (2, 5, 10, 15))
+    assert capsys.readouterr().err == (f"invpend: interrupted while writing the outputs, after the run had finished; "
+                                       f"written: {first}; not written: {second}, {third}, {fourth}\n")
+    assert first.read_text().count("\n") == 502 and sorted(p.name for p in tmp_path.iterdir()) == ["v-2deg.csv"]

@@ -80,8 +80,11 @@ def _write_json(target: str, command: str, data: dict, *, verdict: str | None = 
     if target == "-":
         print(text)
         return
+    from invpend.paths import written_whole
+
     try:
-        Path(target).write_text(text + "\n", encoding="utf-8")
+        with written_whole(target) as part:
+            Path(part).write_text(text + "\n", encoding="utf-8")
     except OSError as exc:  # checked before the work; the disk may still be full
         raise InvpendError(f"--json {target}: cannot be written ({exc.strerror or exc})") from None
     print(f"wrote {target}")
@@ -574,19 +577,39 @@ def _distinct_outputs(outputs: list[tuple[str, object]]) -> None:
         seen[key] = what
 
 
-def _write_pictures(result, figures: dict, tables: dict) -> list:
-    """The scope figure and the CSV of each variant, where asked for; the paths written."""
-    written = []
-    if figures:
-        from invpend.scope import run_figures
+class _OutputsInterrupted(Interrupted):
+    """Ctrl-C while the outputs were written, after the runs had finished."""
 
-        for label, fig in run_figures(result).items():
-            fig.savefig(figures[label])
-            written.append(figures[label])
-    for run in result.runs:
-        if run.label in tables:
-            written.append(run.trace.to_csv(tables[run.label]))
-    return written
+
+def _write_pictures(result, figures: dict, tables: dict, *, say: bool) -> None:
+    """The scope figure and the CSV of each variant, where asked for, each written whole or not at all ("wrote
+    PATH" once it is, with ``say``). Ctrl-C meanwhile: :class:`_OutputsInterrupted` naming what was written."""
+    from invpend.paths import written_whole
+
+    todo = [(p, label) for label, p in figures.items()] + [(p, run.label) for run in result.runs
+                                                            if (p := tables.get(run.label)) is not None]
+    written = []
+    try:
+        pictures = {}
+        if figures:
+            from invpend.scope import run_figures
+
+            pictures = run_figures(result)
+        traces = {run.label: run.trace for run in result.runs}
+        for path, label in todo:
+            if path in figures.values():
+                with written_whole(path) as part:
+                    pictures[label].savefig(part, format=path.suffix.lstrip(".").lower())
+            else:
+                traces[label].to_csv(path)
+            written.append(path)
+            if say:
+                print(f"wrote {path}")
+    except KeyboardInterrupt:
+        left = [str(p) for p, _ in todo if p not in written]
+        raise _OutputsInterrupted("interrupted while writing the outputs, after the run had finished"
+                                  + (f"; written: {', '.join(map(str, written))}" if written else "")
+                                  + f"; not written: {', '.join(left)}") from None
 
 
 def check_output(option: str, path, *, overwrite: bool = True):
@@ -712,11 +735,14 @@ def run_from_args(scenario, args) -> int:
         files = [*rrd_paths.values(), *figures.values(), *tables.values()]
         if args.json != "-":
             print_result(result, set_changes=user)
-            for path in (*rrd_paths.values(), *_write_pictures(result, figures, tables)):
+            for path in rrd_paths.values():
                 print(f"wrote {path}")
+        _write_pictures(result, figures, tables, say=args.json != "-")
         if args.json:
             _write_json(args.json, "run", {**result.to_json(), "set": user}, verdict=_verdict(result.passed),
                         files=files)
+    except _OutputsInterrupted:
+        raise
     except (KeyboardInterrupt, Interrupted) as exc:
         raise _interrupted(exc, made) from None
     if server is not None:

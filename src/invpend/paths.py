@@ -5,6 +5,8 @@ repository. An editable install finds them there; a wheel carries a copy
 inside the package (``invpend/models``).
 """
 
+import contextlib
+import os
 from pathlib import Path
 
 from invpend.errors import InvpendError
@@ -31,3 +33,17 @@ def scenarios_dir() -> Path:
         if candidate.is_dir():
             return candidate
     raise InvpendError(f"invpend's scenarios/ folder is missing (looked beside {_PACKAGE})")
+
+
+@contextlib.contextmanager
+def written_whole(path: str | Path):
+    """A temporary path beside ``path`` (same suffix) to write into; it replaces ``path`` only when the block
+    ends without an error, so an interrupted or failed write leaves no truncated file (and an earlier one whole).
+    """
+    path = Path(path)
+    part = path.with_name(f".{path.stem}.partial{path.suffix}")
+    try:
+        yield part
+        os.replace(part, path)
+    finally:
+        part.unlink(missing_ok=True)

@@ -20,6 +20,7 @@ import numpy as np
 
 from invpend.errors import InvpendError
 from invpend.model import wrap
+from invpend.paths import written_whole
 from invpend.trace import Trace
 
 __all__ = ["CSV_COLUMNS", "ScopeData", "linear_prediction", "read_csv", "read_scope_data", "scope_figure", "write_csv"]
@@ -45,7 +46,7 @@ def write_csv(trace: Trace, path: str | Path) -> Path:
     path = Path(path)
     unit_u = "V" if trace.plant.motor is not None else "-"
     header = [f"{name} [{unit_u if unit == 'V' else unit}]" for name, unit in CSV_COLUMNS]
-    with path.open("w", newline="", encoding="utf-8") as f:
+    with written_whole(path) as part, part.open("w", newline="", encoding="utf-8") as f:
         out = csv.writer(f)
         out.writerow(header)
         out.writerows([[f"{v:.17g}" for v in row] for row in _columns(trace)])
