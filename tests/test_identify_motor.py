@@ -90,6 +90,7 @@ BAD = {  # text of the file, the message after "invpend: error: FILE: "
     "constant column": ("voltage,current,speed\n5,0.5,10\n5,0.6,20\n5,0.7,30\n",
                         "column voltage is constant (5); it must vary across the rows"),
     "empty cell": ("voltage,current,speed\n1,0.5,10\n2,0.6\n3,0.7,30\n", "line 3, column speed: not a number: ''"),
+    "extra cell": ("voltage,current,speed\n1,0.5,10\n2,0.6,20,7\n3,0.7,30\n", "line 3: 4 cells, the header has 3 (a shifted row?)"),
     "PNG": (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\x00\x00", "line 3: a NUL byte; not a text (CSV) file"),
     "NUL": (b"voltage,current,speed\n1,0.5,10\n2,0.6\x00,20\n", "line 3: a NUL byte; not a text (CSV) file"),
     "not UTF-8": (b"voltage,current,speed\n1,0.5,10\n# r\xe9sistance\n", "line 3: not UTF-8 text (byte 0xe9); "

@@ -3,6 +3,7 @@
 import importlib.util
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -84,6 +85,10 @@ def test_cli_writes_a_usable_fitted_plant(tmp_path, capsys):
     fitted = load_plant(out)
     assert fitted.cart.viscous_friction == pytest.approx(2.0, rel=0.05)
     assert fitted.pendulum.com_distance == pytest.approx(0.33, rel=0.05)
+    # each interval's ends written with the digits that keep them apart (0.33 … 0.33 said nothing)
+    com = next(line for line in out.read_text().splitlines() if line.startswith("com_distance ="))
+    low, high = (float(v) for v in re.search(r"95 % (\S+) … (\S+)$", com).groups())
+    assert low < fitted.pendulum.com_distance < high and (high - low) / high < 1e-3
     assert main(["identify", "plant", str(csv), "--plant", "quanser_ip01", "--fit", "cart.viscous_friction=1",
                  "--out", str(out)]) == 2
     assert "refusing to overwrite" in capsys.readouterr().err

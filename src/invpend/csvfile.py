@@ -79,6 +79,9 @@ def read_columns(path: str | Path, units: dict[str, str | tuple[str, ...]], erro
     index = {c: header.index(c) for c in names}
     columns: dict[str, list[float]] = {c: [] for c in names}
     for (line_number, _), row in zip(numbered[1:], rows[1:]):
+        if len(row) > len(written) and any(cell.strip() for cell in row[len(written):]):
+            raise error(f"{path}: line {line_number}: {len(row)} cells, the header has {len(written)} "
+                        "(a shifted row?)")
         for c, i in index.items():
             cell = row[i].strip() if i < len(row) else ""
             try:

@@ -305,26 +305,36 @@ def hac_covariance(J: np.ndarray, r: np.ndarray, n: int, lags: int | None = None
     return (cov + cov.T) / 2
 
 
+def _digits(low: float, high: float) -> int:
+    """Significant digits that resolve an interval to a tenth of its width (4 at least, 12 at most)."""
+    size, width = max(abs(low), abs(high)), high - low
+    if not (math.isfinite(size) and math.isfinite(width)) or size == 0 or width <= 0:
+        return 6
+    return min(12, max(4, math.floor(math.log10(size)) - math.floor(math.log10(width / 10)) + 1))
+
+
 def write_fitted_plant(fit: PlantFit, source: Path, target: Path, recording: str) -> None:
-    """Copy the plant file ``source`` to ``target`` with the fitted values in place, comments kept."""
+    """Copy the plant file ``source`` to ``target`` with the fitted values in place, comments kept; each value
+    and its interval with the digits that keep the interval's ends apart."""
     lines = source.read_text(encoding="utf-8").splitlines()
     for field, value, low, high in zip(fit.fields, fit.value, fit.low, fit.high):
         section, _, key = field.partition(".")
-        note = f"# fitted to {recording}: 95 % {low:.4g} … {high:.4g}"
+        n = _digits(low, high)
+        note = f"{key} = {value:.{max(6, n + 1)}g}  # fitted to {recording}: 95 % {low:#.{n}g} … {high:#.{n}g}"
         current, done = "", False
         for k, line in enumerate(lines):
             header = re.match(r"\s*\[(\w+)\]", line)
             if header:
                 if current == section and not done:
-                    lines.insert(k, f"{key} = {value:.6g}  {note}")
+                    lines.insert(k, note)
                     done = True
                     break
                 current = header.group(1)
                 continue
             if current == section and re.match(rf"\s*{re.escape(key)}\s*=", line):
-                lines[k] = f"{key} = {value:.6g}  {note}"
+                lines[k] = note
                 done = True
                 break
         if not done:
-            lines.append(f"{key} = {value:.6g}  {note}")
+            lines.append(note)
     target.write_text("\n".join(lines) + "\n", encoding="utf-8")
