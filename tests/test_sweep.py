@@ -2,6 +2,7 @@
 
 import csv
 import math
+import re
 
 import numpy as np
 import os
@@ -149,9 +150,14 @@ def test_samples_as_bad_as_the_worst_are_counted():
 def test_cli_bad_input_exits_2(capsys):
     assert main(["sweep", "pole_placement", "--vary", "pendulum.mass=heavy"]) == 2
     assert main(["sweep", "pole_placement"]) == 2
+    assert main(["sweep", "pole_placement", "--vary", "pendulum.mass=±10%", "--grid", "cart.mass=0.4..0.5:3"]) == 2
+    assert main(["sweep", "pole_placement", "--grid", "cart.mass=0.4..0.5:3", "--samples", "7"]) == 2
     assert capsys.readouterr().err == (
         "invpend: error: --vary 'pendulum.mass=heavy': SPEC must be a..b, 0.8x..1.2x, ±10%, ±0.02 or a list a,b,c\n"
-        "invpend: error: sweep: give --vary FIELD=SPEC ... (random samples) or --grid FIELD=a..b:n (a grid)\n")
+        "invpend: error: sweep: give --vary FIELD=SPEC ... (random samples) or --grid FIELD=a..b:n (a grid)\n"
+        "invpend: error: sweep: --vary (random samples) and --grid (a grid) do not mix; give one or the other\n"
+        "invpend: error: --samples 7: a --grid makes its own samples (the product of its counts); "
+        "give --samples with --vary\n")
 
 
 @pytest.mark.parametrize("option, value, expected", [
@@ -424,3 +430,13 @@ def test_a_json_naming_one_of_the_sweeps_files_is_refused(tmp_path, capsys):
     assert capsys.readouterr().err == (f"invpend: error: --json {out / 'results.csv'}: is also the file of the "
                                        f"sweep's {out / 'results.csv'}; give each output its own file\n")
     assert not out.exists()
+
+
+def test_the_summary_gives_units_and_says_when_a_parameter_has_fewer_bins(tmp_path, capsys):
+    """A grid of 4 values has 4 bins, and says so; the spreads carry their units."""
+    out = tmp_path / "g"
+    main(["sweep", "pole_placement", "--grid", "cart.viscous_friction=0..10:4", "--duration", "2", "--out", str(out)])
+    text = (out / "summary.txt").read_text()
+    assert re.search(r"cart\.viscous_friction( \d+%){4} \(4 bins\)", text)
+    assert re.search(r"x_peak +min \S+ m  median \S+ m  max \S+ m", text)
+    assert re.search(r"u_peak_commanded +min \S+ V  median", text)

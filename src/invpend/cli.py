@@ -46,6 +46,10 @@ def _need_display(what: str, instead: str) -> None:
         raise InvpendError(f"{what}: no display here (neither DISPLAY nor WAYLAND_DISPLAY is set); {instead}")
 
 
+SAMPLES = 100
+"""A sweep's random samples when --samples is not given."""
+
+
 def _uncertain_option(parser) -> None:
     parser.add_argument("--uncertain", action="append", default=[], metavar="FIELD=RANGE",
                         help="declare a field of the plant uncertain over a range, replacing the plant file's, e.g. "
@@ -402,8 +406,13 @@ def _cmd_sweep(args) -> int:
     if args.dask_timeout is not None and not args.dask:
         raise InvpendError(f"--dask-timeout {args.dask_timeout:g}: waits for a Dask scheduler; give --dask ADDRESS with it")
     refuse_repeated_fields(args.vary, args.grid)
-    if bool(args.vary) == bool(args.grid):
+    if args.vary and args.grid:
+        raise InvpendError("sweep: --vary (random samples) and --grid (a grid) do not mix; give one or the other")
+    if not (args.vary or args.grid):
         raise InvpendError("sweep: give --vary FIELD=SPEC ... (random samples) or --grid FIELD=a..b:n (a grid)")
+    if args.grid and args.samples is not None:
+        raise InvpendError(f"--samples {args.samples}: a --grid makes its own samples (the product of its counts); "
+                           "give --samples with --vary")
     axes = [parse_grid(g, nominal) for g in args.grid]
     dims = [parse_vary(v, nominal) for v in args.vary]
     out = Path(args.out or f"sweep-{args.scenario}")
@@ -417,7 +426,7 @@ def _cmd_sweep(args) -> int:
     if args.grid:
         samples, fields = grid_samples(axes, args.seed), [f for f, _ in axes]
     else:  # drawn after the checks: the Latin hypercube loads scipy.stats (0.6 s)
-        samples, fields = samples_for(dims, args.samples, args.seed), [d.field for d in dims]
+        samples, fields = samples_for(dims, args.samples or SAMPLES, args.seed), [d.field for d in dims]
     as_run = scenario_for_samples(args.scenario, args.duration)  # bad scenario input fails here, before any worker
     if as_run.sample_checks is None and not judged_on(as_run):
         warnings.warn(f"sweep: {args.scenario} bounds none of a run's figures and has no per-sample checks (its verdict "
@@ -1055,7 +1064,7 @@ def _parser() -> argparse.ArgumentParser:
                         "field once)")
     p.add_argument("--grid", action="append", default=[], metavar="FIELD=a..b:n",
                    help="a grid axis (one or two, each field once)")
-    p.add_argument("--samples", type=positive_int, default=100, help="random samples (Latin hypercube; default 100)")
+    p.add_argument("--samples", type=positive_int, help=f"random samples of --vary (Latin hypercube; default {SAMPLES})")
     p.add_argument("--seed", type=nonneg_int, default=0, help="seed (>= 0) of the samples and of their noise")
     p.add_argument("--plant", help="the nominal plant the controller is designed on (default: the scenario's)")
     _set_option(p, "change a value of the nominal plant (designed on and perturbed), in SI units, e.g. "

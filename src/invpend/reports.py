@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from invpend.metrics import Row
+from invpend.metrics import FIGURES, Row
 from invpend.params import field_spec
 from invpend.trace import Trace
 
@@ -45,10 +45,14 @@ def sweep_summary_lines(name: str, nominal, s: dict, stopped: bool, planned: int
     if stopped:
         lines.append(f"stopped: {s['samples'] + s['invalid']} of {planned} samples finished (written)")
     if s["samples"] and s["influence"]:
-        lines.append("pass rate across each parameter's range (5 bins, low to high), the most telling first: "
-                     + "; ".join(f"{f} " + " ".join(f"{100 * r:.0f}%" for r in rates) for f, _, rates in s["influence"]))
+        lines.append("pass rate across each parameter's range (5 bins, low to high; fewer for a parameter with fewer "
+                     "values), the most telling first: "
+                     + "; ".join(f"{f} " + " ".join(f"{100 * r:.0f}%" for r in rates)
+                                 + (f" ({len(rates)} bins)" if len(rates) < 5 else "") for f, _, rates in s["influence"]))
     for key, (lo_v, med, hi_v) in s["spread"].items():
-        lines.append(f"  {key:<20} min {lo_v:.4g}  median {med:.4g}  max {hi_v:.4g}")
+        unit = FIGURES[key][0] if key in FIGURES else ""
+        unit = f" {nominal.input_unit if unit == 'V' else unit}".rstrip()  # a force drive's input has no unit
+        lines.append(f"  {key:<20} min {lo_v:.4g}{unit}  median {med:.4g}{unit}  max {hi_v:.4g}{unit}")
     if s["worst"] is not None:
         w = s["worst"]
         params = ", ".join(f"{k} = {w[k]:.4g}" for k in s["fields"])
