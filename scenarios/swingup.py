@@ -31,7 +31,11 @@ CHECK = SwingUpChecks()
 def findings(plant, runs):
     run = runs[0]
     t_catch = CHECK.catch_time(run.trace)
-    campaign = [CHECK.campaign_finding(plant, run)] if CHECK.campaign else []
+    ended = float(run.trace.t[-1])
+    if t_catch == math.inf and run.trace.completed and ended < CHECK.deadline:
+        return [f"The {ended:g} s run is too short to judge the swing-up: it is allowed {CHECK.deadline:g} s "
+                "(give a longer --duration); the random starts, run as long, fail for the same reason."]
+    campaign = [CHECK.campaign_finding(plant, run)] if CHECK.campaign else []  # after: the starts run as long
     if CHECK.caught(plant, run.trace):
         turns = len([e for e in run.trace.events if e[1] == "mode"])
         how = "from the sensors alone, through one nonlinear observer for both modes" if run.estimator else "full state"

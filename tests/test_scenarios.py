@@ -393,3 +393,10 @@ def test_tracking_integral_says_when_the_push_is_beyond_the_drive(write_plant, c
     assert findings[0] == ("The 4 N push from t = 21.5 s is more than this drive's largest force (3.84 N): "
                            "no controller can hold the cart against it.")
     assert "ends every stretch it reached within" in findings[1] and ", and stopped at t = " in findings[1]
+
+
+def test_swingup_says_a_run_shorter_than_its_deadline_is_too_short(capsys):
+    """A 3 s run against the 10 s deadline: no physical diagnosis (the energy budget was not the matter)."""
+    main(["run", "swingup", "--duration", "3", "--json", "-"])
+    [finding] = json.loads(capsys.readouterr().out)["findings"]
+    assert finding.startswith("The 3 s run is too short to judge the swing-up: it is allowed 10 s")

@@ -377,8 +377,12 @@ class SwingUpChecks:
         guard = swing.guard_steps / max(1, swing.steps) if swing is not None else 0.0
         saturated = float(tr.saturated.mean())
         t_catch = self.catch_time(tr)
+        ended = float(tr.t[-1]) if len(tr) else 0.0
         if self.deadline < t_catch < math.inf:
             budget = f"caught late, at {t_catch:.2f} s (the deadline is {self.deadline:g} s)"
+        elif t_catch == math.inf and tr.completed and ended < self.deadline:
+            budget = (f"the run ends at {ended:.3g} s, before the {self.deadline:g} s a swing-up is allowed: too short "
+                      "to say (give a longer --duration)")
         elif guard > 0.2:
             budget = (f"track budget: the track guard braked the cart {100 * guard:.0f} % of the time to keep it within "
                       f"{swing.x_soft:.2f} m of the centre")
