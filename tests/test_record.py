@@ -306,3 +306,27 @@ def test_a_recorder_given_straight_to_run_begins_itself(plant, tmp_path):
         run(plant, controller, x0=[0, 0.05, 0, 0], duration=1.0, recorder=recorder,
             estimator=Observer((-20, -21, -22, -23))(plant, 1e-3))
     assert "/estimation_error/theta" in read_series(tmp_path / "observed.rrd")
+
+
+def test_a_long_run_opens_whole_with_its_peaks_kept(plant, tmp_path):
+    """Every time-series panel of a closed recording spans the run (Rerun's default is a minute around the
+    cursor), and every series aggregates min-max, so a zoomed-out panel keeps a saturation's extremes."""
+    from invpend.record import _blueprint
+
+    def views(container):
+        for item in getattr(container, "contents", []):
+            yield from ([item] if hasattr(item, "properties") else views(item))
+
+    series = [v for v in views(_blueprint(plant, True, None, False, 100.0).root_container)
+              if type(v).__name__ == "TimeSeriesView"]
+    assert len(series) == len(PANELS)
+    assert all(v.properties["TimeAxis"].view_range.as_arrow_array().to_pylist() == [{"start": 0, "end": 100 * 10**9}]
+               for v in series)
+    path = tmp_path / "r.rrd"
+    with Recorder(path) as rec:
+        _observer_run(plant, rec, duration=0.2)
+    policies = {chunk.entity_path: chunk.to_record_batch().column("SeriesLines:aggregation_policy").to_pylist()[-1]
+                for chunk in rr.chunk.RrdReader(path).stream()
+                if "SeriesLines:aggregation_policy" in chunk.to_record_batch().schema.names}
+    assert set(policies) == {f"/{s.entity}" for s in recorded_series(plant, estimated=True)}
+    assert all(p == [rr.components.AggregationPolicy.MinMax.value] for p in policies.values())

@@ -226,18 +226,24 @@ def ground_height(plant: Plant) -> float:
 
 
 def _blueprint(plant: Plant, estimated: bool, ranges: dict[str, tuple[float, float]] | None = None,
-               stopped: bool = False) -> rrb.Blueprint:
+               stopped: bool = False, duration: float | None = None) -> rrb.Blueprint:
     """The file's default layout.
 
     With ``ranges`` (entity -> data min, max), each panel's y axis fits its data;
-    with ``stopped`` (the run ended early), the event log is the tab shown.
+    with ``stopped`` (the run ended early), the event log is the tab shown; with
+    ``duration`` [s], the time axes show the whole run (Rerun's own default is a
+    minute around the time cursor, which hides most of a long run).
     """
     entities = {s.entity for s in recorded_series(plant, estimated)}
+    whole = None
+    if duration:
+        edge = rr.encodings.TimeRangeBoundary.absolute
+        whole = rrb.TimeAxis(view_range=rr.encodings.TimeRange(start=edge(seconds=0.0), end=edge(seconds=duration)))
 
     def series(entity, name):
         span = (ranges or {}).get(entity)
         axis = rrb.ScalarAxis(range=_padded(*span)) if span else None
-        return rrb.TimeSeriesView(origin="/", contents=[entity], name=name, axis_y=axis,
+        return rrb.TimeSeriesView(origin="/", contents=[entity], name=name, axis_y=axis, axis_x=whole,
                                   plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightTop))
 
     views = [series(entity, name) for entity, name in PANELS if entity in entities]
@@ -382,7 +388,7 @@ class Recorder:
                 doc = [self._about, "", "## plant", "", f"{self._plant.name}", "", *_plant_table(self._plant), "",
                        self._verdict]
                 rec.log("run/summary", rr.TextDocument("\n".join(doc), media_type=rr.MediaType.MARKDOWN), static=True)
-                rec.send_blueprint(_blueprint(self._plant, self._estimated, self._ranges, self._stopped))
+                rec.send_blueprint(_blueprint(self._plant, self._estimated, self._ranges, self._stopped, self._t_end))
                 if held.caught:
                     self._mark_interrupted()
             finally:
@@ -418,8 +424,11 @@ class Recorder:
         self._series, self._estimated = recorded_series(plant, estimated), estimated
         self._ranges: dict[str, tuple[float, float]] = {}  # entity -> (min, max) of what was sent
         entities = dict.fromkeys(s.entity for s in self._series)
+        # min-max aggregation: zoomed out over a long run, a panel keeps each pixel's extremes (a saturation, a
+        # peak of current) where Rerun's default averages them away
         styles = {e: rr.SeriesLines(names=[s.label for s in self._series if s.entity == e],
-                                    colors=[s.colour for s in self._series if s.entity == e]) for e in entities}
+                                    colors=[s.colour for s in self._series if s.entity == e],
+                                    aggregation_policy=rr.components.AggregationPolicy.MinMax) for e in entities}
         with _HeldSigint() as held:
             rec = rr.RecordingStream("invpend")
             sinks = [] if self.stream_to is None else [rr.GrpcSink(self.stream_to)]
