@@ -247,3 +247,18 @@ def test_plot_of_an_informative_variant_s_recording_is_titled_so(tmp_path, capsy
     assert main(["run", "tracking_integral", "--duration", "2", "--rrd", str(rrd), "-q"]) in (0, 1)
     verdicts = {label: read_scope_data(tmp_path / f"ti-{label}.rrd")[2] for label in ("integral", "no-integral")}
     assert verdicts["no-integral"] == "informative" and verdicts["integral"] in ("PASS", "FAIL")
+
+
+def test_the_csv_gives_theta_from_upright_and_a_fit_reads_it_back_continuous(tmp_path):
+    """A pendulum that turns over: the CSV's θ stays in [−π, π) (as the figure's), and the recording the fit
+    reads from it is the continuous angle again."""
+    from invpend import load_plant, sim
+    from invpend.controllers import OpenLoop
+    from invpend.fit_plant import read_recording
+
+    plant = load_plant("quanser_ip01")
+    trace = sim.run(plant, OpenLoop(0.0), x0=[0, 3.0, 0, 12.0], duration=1.0, stop=sim.StopRules(fall_angle=None))
+    assert trace.state[:, 1].max() > 3 * np.pi  # over the top more than once
+    columns = read_csv(trace.to_csv(tmp_path / "spin.csv"))
+    assert columns["theta"].min() >= -np.pi and columns["theta"].max() < np.pi
+    assert np.allclose(read_recording(tmp_path / "spin.csv").theta, trace.measured[:, 1], atol=1e-12)

@@ -72,7 +72,7 @@ class Recording:
         t: sample times [s], evenly spaced from 0.
         u: input applied over each sample period [V or force command].
         x: measured cart position [m].
-        theta: measured pendulum angle [rad].
+        theta: measured pendulum angle [rad], continuous: a file's angle wrapped to [−π, π) is unwrapped.
         source: where it came from.
     """
 
@@ -118,7 +118,7 @@ def _read_csv(path: Path) -> Recording:
         cols = {"t": trace["t"], "voltage": trace["u_applied"], "x": trace["x_measured"], "theta": trace["theta_measured"]}
     t = cols["t"]
     _check(t, path, lambda k: f"line {lines[k]}")
-    return Recording(t - t[0], cols["voltage"], cols["x"], cols["theta"], str(path))
+    return Recording(t - t[0], cols["voltage"], cols["x"], np.unwrap(cols["theta"]), str(path))
 
 
 def _read_rrd(path: Path) -> Recording:
@@ -141,7 +141,7 @@ def _read_rrd(path: Path) -> Recording:
             k = int(np.argmax(~np.isfinite(values)))
             raise RecordingError(f"{path}: sample {k + 1} (t = {t[k]:g} s): {name} is not finite")
     _check(t, path, lambda k: f"sample {k + 1}")
-    return Recording(t - t[0], columns["voltage"], columns["x"], columns["theta"], str(path))
+    return Recording(t - t[0], columns["voltage"], columns["x"], np.unwrap(columns["theta"]), str(path))
 
 
 def read_recording(path: str | Path) -> Recording:

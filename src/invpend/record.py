@@ -12,7 +12,7 @@ one quantity and one unit per entity):
 ===============================  ===============================================
 ``cart/position``                the track ends ±travel/2 as constant series,
                                  x reference, measured, estimated, true [m]
-``pendulum/angle``               θ measured, estimated, true [rad]
+``pendulum/angle``               θ measured, estimated, true [rad], from upright in [−π, π)
 ``input/voltage``                the limits ±limit, u commanded, applied [V]
 ``motor/current``                i [A] (motor plants)
 ``cart/velocity``                dx/dt estimated, true [m/s]
@@ -65,7 +65,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from invpend.errors import Interrupted, InvpendError
-from invpend.model import pendulum_energy
+from invpend.model import pendulum_energy, wrap
 from invpend.params import Plant, field_spec
 
 __all__ = ["Recorder", "SERIES", "Series", "TIMELINE", "WebViewerServer", "check_listening", "read_labels",
@@ -162,9 +162,10 @@ SERIES: tuple[Series, ...] = (
     Series("cart/position", "x measured", "m", _MEAS, lambda r: r.trace.measured[r.rows, 0]),
     Series("cart/position", "x estimated", "m", _EST, lambda r: r.estimate(0), "estimate"),
     Series("cart/position", "x true", "m", _TRUE, lambda r: r.state(0)),
-    Series("pendulum/angle", "θ measured", "rad", _MEAS, lambda r: r.trace.measured[r.rows, 1]),
-    Series("pendulum/angle", "θ estimated", "rad", _EST, lambda r: r.estimate(1), "estimate"),
-    Series("pendulum/angle", "θ true", "rad", _TRUE, lambda r: r.state(1)),
+    # θ from upright, whatever the turns (a swing-up's would end at 2π): as the scope figure and the metrics read it
+    Series("pendulum/angle", "θ measured", "rad", _MEAS, lambda r: wrap(r.trace.measured[r.rows, 1])),
+    Series("pendulum/angle", "θ estimated", "rad", _EST, lambda r: wrap(r.estimate(1)), "estimate"),
+    Series("pendulum/angle", "θ true", "rad", _TRUE, lambda r: wrap(r.state(1))),
     Series("input/voltage", "−limit", "u", _LIMIT, lambda r: -r.limit),
     Series("input/voltage", "+limit", "u", _LIMIT, lambda r: r.limit),
     Series("input/voltage", "u commanded", "u", _EST, lambda r: r.trace.u_commanded[r.rows]),

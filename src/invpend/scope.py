@@ -34,7 +34,10 @@ CSV_COLUMNS: tuple[tuple[str, str], ...] = (
 
 
 def _columns(trace: Trace) -> np.ndarray:
-    return np.column_stack([trace.t, trace.state[:, :4], trace.measured[:, :2], trace.reference,
+    """The CSV's columns; theta and theta_measured from upright in [−π, π), whatever the turns."""
+    state = trace.state[:, :4].copy()
+    state[:, 1] = wrap(state[:, 1])
+    return np.column_stack([trace.t, state, trace.measured[:, 0], wrap(trace.measured[:, 1]), trace.reference,
                             trace.u_commanded, trace.u_applied, trace.current, trace.saturated.astype(float)])
 
 
