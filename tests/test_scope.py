@@ -1,5 +1,6 @@
 """Scope figures and CSV traces: a run to look at without Rerun."""
 
+import json
 from dataclasses import replace
 from importlib.metadata import version
 
@@ -9,7 +10,7 @@ import pytest
 from invpend.catalogue import load_scenario
 from invpend.cli import main
 from invpend.runner import run_scenario
-from invpend.scope import read_csv
+from invpend.scope import read_csv, read_scope_data, scope_figure
 
 
 @pytest.fixture(scope="module")
@@ -262,3 +263,17 @@ def test_the_csv_gives_theta_from_upright_and_a_fit_reads_it_back_continuous(tmp
     columns = read_csv(trace.to_csv(tmp_path / "spin.csv"))
     assert columns["theta"].min() >= -np.pi and columns["theta"].max() < np.pi
     assert np.allclose(read_recording(tmp_path / "spin.csv").theta, trace.measured[:, 1], atol=1e-12)
+
+
+def test_plot_of_a_recording_says_how_its_run_ended(tmp_path, capsys):
+    """A stopped run's recording: `plot` names the stop in the title and in its JSON, as `run --plot` does."""
+    rrd = tmp_path / "l.rrd"
+    main(["run", "lqr_balance", "--rrd", str(rrd), "-q"])
+    capsys.readouterr()
+    assert main(["plot", str(tmp_path / "l-15deg.rrd"), "--out", str(tmp_path / "l.png"), "--json", "-"]) == 0
+    plotted = json.loads(capsys.readouterr().out)
+    assert plotted["stop_reason"].startswith("hit the end stop at x = ")
+    data, _, _ = read_scope_data(tmp_path / "l-15deg.rrd")
+    assert scope_figure(data)._suptitle.get_text().endswith(f"stopped at t = {data.t[-1]:.3f} s: {plotted['stop_reason']}")
+    assert main(["plot", str(tmp_path / "l-2deg.rrd"), "--out", str(tmp_path / "l2.png"), "--json", "-"]) == 0
+    assert json.loads(capsys.readouterr().out)["stop_reason"] is None

@@ -810,8 +810,8 @@ def _cmd_plot(args) -> int:
     if args.json != "-":
         print(f"wrote {out}")
     if args.json:
-        _write_json(args.json, "plot", {"recording": args.recording, "title": title,
-                                        "recorded_verdict": verdict}, files=[out])  # the run's, not plot's
+        _write_json(args.json, "plot", {"recording": args.recording, "title": title, "recorded_verdict": verdict,
+                                        "stop_reason": data.stop_reason}, files=[out])  # the run's, not plot's
     return 0
 
 

@@ -672,6 +672,19 @@ def read_series(path: str | os.PathLike) -> dict[str, tuple[np.ndarray, np.ndarr
     return out
 
 
+def read_events(path: str | os.PathLike) -> list[tuple[float, str, str]]:
+    """The recording's events as ``(t [s], kind, text)`` in time order (kind: stop, interrupted, mode, ...)."""
+    events = []
+    for chunk in rr.chunk.RrdReader(str(path)).stream():
+        batch = chunk.to_record_batch()
+        if chunk.entity_path.lstrip("/") == "events" and "TextLog:text" in batch.schema.names:
+            times = batch.column(TIMELINE).cast("int64").to_numpy() * 1e-9
+            for t, text in zip(times, batch.column("TextLog:text").to_pylist()):
+                kind, _, body = (text[0] if isinstance(text, list) else text).partition(": ")
+                events.append((float(t), kind, body))
+    return sorted(events, key=lambda e: e[0])
+
+
 def read_labels(path: str | os.PathLike) -> dict[str, list[str]]:
     """Each series entity's labels as the recording styles them, units included: ``{"input/voltage":
     ["u commanded [V]", ...]}``."""

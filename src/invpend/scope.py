@@ -74,7 +74,7 @@ class ScopeData:
             upright); u_commanded, u_applied [V or command units].
         half_travel: the end stops at ±this [m]; input_limit: the clamp [V or command units].
         input_unit: "V" or "command".
-        stop_reason: why the run ended early, or None (a recording keeps it as an event, not read here).
+        stop_reason: why the run ended early, or None (from a recording: its first stop or interrupted event).
     """
 
     t: np.ndarray
@@ -103,9 +103,9 @@ def read_scope_data(path: str | Path) -> tuple[ScopeData, str, str | None]:
     Raises:
         InvpendError: not a recording invpend wrote (the message names the file and what is missing).
     """
-    from invpend.record import read_labels, read_named_series, read_rrd, read_summary
+    from invpend.record import read_events, read_labels, read_named_series, read_rrd, read_summary
 
-    series, summary, labels = read_rrd(path, (read_named_series, read_summary, read_labels))
+    series, summary, labels, events = read_rrd(path, (read_named_series, read_summary, read_labels, read_events))
     names = {"x": ("cart/position", "x true"), "x_measured": ("cart/position", "x measured"),
              "reference": ("cart/position", "x reference"), "theta": ("pendulum/angle", "θ true"),
              "theta_measured": ("pendulum/angle", "θ measured"), "u_commanded": ("input/voltage", "u commanded"),
@@ -118,10 +118,13 @@ def read_scope_data(path: str | Path) -> tuple[ScopeData, str, str | None]:
     values = {key: series[which][1] for key, which in names.items()}
     title = summary.partition("\n")[0].lstrip("# ").strip()
     found = re.search(r"## scenario verdict: (PASS|FAIL)", summary)
+    ended = [text if kind == "stop" else "interrupted (Ctrl-C)" for _, kind, text in events
+             if kind in ("stop", "interrupted")]
     data = ScopeData(t, values["x"], values["x_measured"], values["reference"], wrap(values["theta"]),
                      wrap(values["theta_measured"]), values["u_commanded"], values["u_applied"],
                      float(values["half_travel"][0]), float(values["input_limit"][0]),
-                     "V" if "u applied [V]" in labels.get("input/voltage", []) else "command")
+                     "V" if "u applied [V]" in labels.get("input/voltage", []) else "command",
+                     ended[0] if ended else None)
     from invpend.reports import INFORMATIVE
 
     return data, title, "informative" if INFORMATIVE in summary else found.group(1) if found else None
