@@ -81,6 +81,15 @@ class Outcome:
         return self.balanced / self.samples if self.samples else math.nan
 
 
+def _outside_certificate(plant: Plant, lqr: Outcome) -> str:
+    """Why a gain certified for the linear loop still fails plants: what the certificate leaves out."""
+    limit = plant.input_limit
+    clamp = (f"here the ±{limit:g}{f' {plant.input_unit}'.rstrip()} clamp, which its command reaches (peak |u| "
+             f"{lqr.u_peak:.3g})" if lqr.u_peak >= 0.999 * limit else "the sensors, the estimator or the track")
+    return (f" Both gains are certified for the linear loop on the whole set: the LQR's failures come from what a "
+            f"linear certificate leaves out, {clamp}.")
+
+
 def _cost(trace, q, r) -> float:
     """``Σ (eᵀ·diag(q)·e + r·u²)·Ts`` with ``e = x − [r(t), 0, 0, 0]`` (the first four weights of q)."""
     e = trace.state[:, :4].copy()
@@ -193,19 +202,22 @@ class RobustCampaign:
             out.append(f"{where} the nominal LQR {how}: {100 * lqr.rate:.0f} % against {100 * gc.rate:.0f} %, "
                        f"95 % intervals apart; the certified gain asks for up to |u| = {gc.u_peak:.3g} (the LQR "
                        f"{lqr.u_peak:.3g}) and costs {gc.cost_nominal / lqr.cost_nominal:.2f}× the LQR's on the "
-                       "nominal plant.")
+                       "nominal plant." + (_outside_certificate(plant, lqr) if lqr.certified else ""))
         elif lqr.rate < self.required:
             out.append(f"{where} no design reaches {100 * self.required:.0f} %: the nominal LQR succeeds on "
                        f"{100 * lqr.rate:.0f} % of the plants, the certified design on {100 * gc.rate:.0f} % "
                        "(see the rows for which condition they miss: the run, the final angle or the tracking).")
         else:
+            buys = ("a common Lyapunov matrix certifies the LQR on the whole set too, so robust design buys neither "
+                    "a certificate nor more successes here, only its guaranteed contraction" if lqr.certified else
+                    "so robust design buys a certificate by construction rather than more successes")
             out.append(f"{where} the nominal LQR already succeeds on {100 * lqr.rate:.0f} % of the plants: its own "
                        "margins (gain margin from ½ up, 60° of phase at the input, for the continuous LQR) cover "
-                       "this parametric uncertainty, so robust design buys a certificate by construction (V = xᵀPx "
-                       f"shrinks by at least {1 - gc.contraction:.2g} a step at every vertex) rather than more "
-                       f"successes; it costs {gc.cost_nominal / lqr.cost_nominal:.2f}× the LQR's cost on the nominal "
-                       "plant" + ("." if gc.rate >= self.required else
-                                  f", and in the runs it succeeds on fewer plants than the LQR: {100 * gc.rate:.0f} %."))
+                       f"this parametric uncertainty, {buys} (V = xᵀPx shrinks by at least {1 - gc.contraction:.2g} "
+                       f"a step at every vertex); it costs {gc.cost_nominal / lqr.cost_nominal:.2f}× the LQR's cost "
+                       "on the nominal plant" + ("." if gc.rate >= self.required else
+                                                 f", and in the runs it succeeds on fewer plants than the LQR: "
+                                                 f"{100 * gc.rate:.0f} %."))
         return out
 
     def outcomes(self, plant: Plant, scenario) -> list[Outcome]:
