@@ -440,3 +440,22 @@ def test_the_summary_gives_units_and_says_when_a_parameter_has_fewer_bins(tmp_pa
     assert re.search(r"cart\.viscous_friction( \d+%){4} \(4 bins\)", text)
     assert re.search(r"x_peak +min \S+ m  median \S+ m  max \S+ m", text)
     assert re.search(r"u_peak_commanded +min \S+ V  median", text)
+
+
+def test_a_row_the_clamp_guarantees_is_not_the_worst_samples_margin():
+    """swingup's "largest |u| applied / limit" is 1 whenever the input saturates: it ranks nothing."""
+    from dataclasses import replace
+
+    from invpend import sim
+    from invpend.catalogue import load_scenario
+    from invpend.metrics import Row
+    from invpend.recipes import LQR
+    from invpend.sampling import Sample
+
+    plant = load_plant("quanser_ip01")
+    trace = sim.run(plant, LQR()(plant, 1e-3, 6.0), x0=[0, 0.05, 0, 0], duration=0.1)
+    clamp = Row.bound("largest |u| applied / limit", 1.0, 1.0, guaranteed=True)
+    track = Row.bound("largest |x| / (travel/2)", 0.5, 0.9)
+    sc = replace(load_scenario("pole_placement"), sample_checks=lambda plant, tr: [clamp, track])
+    row = sweep.judged_row(sc, Sample(0, {}, 0), trace)
+    assert row["margin_on"] != clamp.name

@@ -302,7 +302,8 @@ class SwingUpChecks:
             Row.bound(f"max |θ| from {self.settle:g} s after the catch", late_th, self.angle, "rad"),
             Row.bound(f"max |x| from {self.settle:g} s after the catch", late_x, self.position, "m"),
             Row.bound("largest |x| / (travel/2)", np.abs(trace.state[:, 0]).max() / (plant.cart.travel / 2), self.margin),
-            Row.bound("largest |u| applied / limit", np.abs(trace.u_applied).max() / trace.input_limit, 1.0),
+            Row.bound("largest |u| applied / limit", np.abs(trace.u_applied).max() / trace.input_limit, 1.0,
+                      guaranteed=True),
         ]
 
     def caught(self, plant: Plant, trace) -> bool:

@@ -173,7 +173,8 @@ class Row:
     """One line of a verdict: a figure, its value, its limit and whether it passes.
 
     ``limit`` is None for informative rows (they always pass); ``at_least``
-    marks a lower bound.
+    marks a lower bound; ``guaranteed`` a bound the loop itself keeps (the
+    clamp keeps |u applied| within its limit), which has no margin to rank.
     """
 
     name: str
@@ -182,13 +183,15 @@ class Row:
     unit: str
     passed: bool
     at_least: bool = False
+    guaranteed: bool = False
 
     @classmethod
-    def bound(cls, name: str, value: float, limit: float, unit: str = "", *, at_least: bool = False) -> Row:
+    def bound(cls, name: str, value: float, limit: float, unit: str = "", *, at_least: bool = False,
+              guaranteed: bool = False) -> Row:
         """A checked row: passes when value ≤ limit (≥ with ``at_least``)."""
         value = float(value)
         passed = value >= limit if at_least else value <= limit
-        return cls(name, value, float(limit), unit, bool(passed), at_least)
+        return cls(name, value, float(limit), unit, bool(passed), at_least, guaranteed)
 
     @classmethod
     def info(cls, name: str, value: float, unit: str = "") -> Row:

@@ -119,10 +119,12 @@ def spec_margin(row) -> float:
 
 def _has_margin(row, trace) -> bool:
     """False for a row that holds by construction when it passes: completion (yes or no; a failure is −100 %),
-    and the applied input's peak against a limit the clamp already keeps (0 % whenever the input saturates)."""
+    the applied input's peak against a limit the clamp already keeps (0 % whenever the input saturates), and a
+    row marked ``guaranteed``."""
     if not row.passed:
         return True
-    return row.name != "completed" and not (row.name == "u_peak_applied" and row.limit >= trace.input_limit)
+    return not row.guaranteed and row.name != "completed" and not (row.name == "u_peak_applied"
+                                                                   and row.limit >= trace.input_limit)
 
 
 def judged_row(sc, sample: Sample, trace) -> dict:
