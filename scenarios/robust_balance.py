@@ -36,6 +36,7 @@ SCENARIO = Scenario(
     spec=Spec(final_theta=0.05, info=("u_peak_applied", "pendulum_settling_time")),
     checks=CAMPAIGN,
     findings=CAMPAIGN.findings,
+    uses_uncertainty=True,
 )
 
 if __name__ == "__main__":

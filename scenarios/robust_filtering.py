@@ -31,6 +31,7 @@ SCENARIO = replace(
     ),
     checks=CAMPAIGN,
     findings=CAMPAIGN.findings,
+    uses_uncertainty=True,
 )
 
 if __name__ == "__main__":

@@ -38,6 +38,7 @@ SCENARIO = Scenario(
     spec=Spec(info=("u_peak_applied", "x_peak")),
     checks=CAMPAIGN,
     findings=CAMPAIGN.findings,
+    uses_uncertainty=True,
 )
 
 if __name__ == "__main__":

@@ -371,3 +371,11 @@ def test_figures_per_shipped_plant(name):
     poly = polytope(load_plant(name), 1e-3)
     cover = covers(norm_bounded(poly), poly)
     assert cover.largest_delta <= 1 + 1e-9 and cover.largest_residual < 1e-12
+
+
+def test_uncertain_on_a_scenario_that_reads_no_uncertainty_is_refused(capsys):
+    """`--uncertain` changes nothing for pole_placement: refused (exit 2), naming the scenarios it serves."""
+    assert main(["run", "pole_placement", "--uncertain", "pendulum.mass=0.9x..1.1x"]) == 2
+    assert capsys.readouterr().err == ("invpend: error: --uncertain: pole_placement does not use the plant's "
+                                       "uncertainty (its runs would be the same); the scenarios that do: "
+                                       "robust_balance, robust_filtering, robust_tracking\n")

@@ -673,6 +673,15 @@ def _interrupted(exc: BaseException, recorders: dict) -> Interrupted:
     return Interrupted(where)
 
 
+def _scenario_uses_uncertainty(name: str) -> bool:
+    from invpend.catalogue import load_scenario
+
+    try:
+        return load_scenario(name).uses_uncertainty
+    except InvpendError:
+        return False
+
+
 def run_from_args(scenario, args) -> int:
     """Run with command-line overrides, print the verdict; 0 pass, 1 fail.
 
@@ -720,6 +729,12 @@ def run_from_args(scenario, args) -> int:
         # the user's value wins over the scenario's own change of the same field (not over a variant's)
         scenario = replace(scenario, plant_changes=tuple((f, v) for f, v in scenario.plant_changes if f not in user))
     if args.uncertain:
+        if not scenario.uses_uncertainty:
+            from invpend.catalogue import scenario_names
+
+            users = [n for n in scenario_names() if _scenario_uses_uncertainty(n)]
+            raise InvpendError(f"--uncertain: {scenario.name} does not use the plant's uncertainty (its runs would "
+                               f"be the same); the scenarios that do: {', '.join(users)}")
         from invpend.params import with_uncertainty
 
         plant = with_uncertainty(plant or load_plant(scenario.plant), args.uncertain)

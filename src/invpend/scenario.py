@@ -84,6 +84,8 @@ class Scenario:
             need every variant, or a campaign of runs). For a scenario whose verdict is in its checks.
         findings: ``findings(plant, runs) -> sentences`` stating the result.
         report: ``report(plant, runs) -> lines`` printed above the table.
+        uses_uncertainty: the scenario reads the plant's ``[uncertainty]`` (a robust design or a campaign over
+            the set), so ``--uncertain`` changes what it does; ``run`` refuses ``--uncertain`` for any other.
     """
 
     name: str
@@ -112,6 +114,7 @@ class Scenario:
     sample_checks: Callable[[Plant, Trace], list[Row]] | None = None
     findings: Callable[[Plant, list], list[str]] | None = None
     report: Callable[[Plant, list], list[str]] | None = None
+    uses_uncertainty: bool = False
 
 
 def main(scenario: Scenario, argv: list[str] | None = None) -> None:
