@@ -1,12 +1,15 @@
 """Model-predictive control: the limits hold at every sample, the fallback, warm starts, a peer solver."""
 
+import json
 from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import GOOD_PLANT
 
 from invpend import load_plant
 from invpend.catalogue import load_scenario
+from invpend.cli import main
 from invpend.mpc import MPC, MPCControl, mpc_design
 from invpend.recipes import Step
 from invpend.runner import run_scenario
@@ -118,3 +121,14 @@ def test_a_force_drive_s_mpc_check_rows_carry_no_volts():
                           plant=load_plant("usp_lasi"))
     units = {r.name: r.unit for r in result.rows}
     assert "V" not in units.values() and any("|u|" in name for name in units)
+
+
+def test_mpc_step_on_a_short_track_says_its_targets_lie_beyond_the_soft_limit(write_plant, capsys):
+    """A ±0.35 m track: the 0.30 m target is past the MPC's 85 % soft limit, and seed 000's |x| ≤ 0.45 m is
+    looser than the track itself; the findings say both."""
+    path = write_plant(GOOD_PLANT.replace("travel = 0.8", "travel = 0.7"))
+    main(["run", "mpc_step", "--plant", str(path), "--duration", "3", "--json", "-"])
+    findings = json.loads(capsys.readouterr().out)["findings"]
+    assert ("On this rig's ±0.35 m track the MPC keeps |x| ≤ 0.297 m (soft, 85 % of half the travel): the 0.30 m "
+            "step's target 0.3 m lies beyond it, so the cart stops short.") in findings
+    assert "Seed 000's |x| ≤ 0.45 m is looser than this ±0.35 m track: the end stop decides instead." in findings
