@@ -105,9 +105,20 @@ def margin_rows(plant, runs) -> list[Row]:
     measured, predicted = margins
     rows = [Row.info("delay_margin_measured", measured, "s")]
     if predicted is not None:
+        gap = abs(measured - predicted.margin)
         rows += [Row.info("delay_margin_predicted", predicted.margin, "s"),
-                 Row.bound("delay margin, |measured − predicted|", abs(measured - predicted.margin), 0.002, "s")]
+                 # a linear prediction is held to the measurement only where the loop is linear: not clamped
+                 Row.info("delay margin, |measured − predicted|", gap, "s") if _clamped(runs[0]) > CLAMPED else
+                 Row.bound("delay margin, |measured − predicted|", gap, 0.002, "s")]
     return rows
+
+
+CLAMPED = 0.05
+"""Above this fraction of the 1 kHz run at the clamp, the linear delay margin is shown, not checked."""
+
+
+def _clamped(run) -> float:
+    return run.values["saturation_time"] / run.scenario.duration
 
 
 def findings(plant, runs):
@@ -117,7 +128,8 @@ def findings(plant, runs):
     held_delays = [r for r in runs if r.label in {_label_delay(d) for d in DELAYS} and _holds(r)]
 
     def why(run):
-        return run.trace.stop_reason or f"|θ| {run.values['final_theta']:.3f} rad at the end"
+        return run.trace.stop_reason or f"|θ| {run.values['final_theta']:.3g} rad at the end, over the {HOLD:g} rad " \
+            "it must end within"
 
     rate = (f"it breaks at {rate_fail.label} ({why(rate_fail)})" if rate_fail else "no tested rate breaks it")
     if rate_fail is not None:
@@ -148,10 +160,16 @@ def _margin_finding(plant, runs) -> list[str]:
     if predicted is None:
         return [f"Bisected in MuJoCo, the delay margin is {measured * 1e3:.0f} ms; the linear loop's gain never "
                 "crosses 1 on this plant, so it gives no phase margin to predict it from."]
+    base = runs[0]
+    unit = f" {plant.input_unit}".rstrip()
+    caveat = (f" The prediction is of the linear loop; here the input sits at its ±{base.trace.input_limit:g}{unit} "
+              f"clamp {100 * _clamped(base):.0f} % of the time even without delay (commanded up to "
+              f"{base.values['u_peak_commanded']:.3g}{unit}), so the two need not agree: their gap is shown, not "
+              "checked." if _clamped(base) > CLAMPED else "")
     return [f"Bisected in MuJoCo, the delay margin is {measured * 1e3:.0f} ms (the longest whole-ms delay with "
             f"|θ| under {MARGIN_AMPLITUDE:g} rad over the last 10 s of {MARGIN_RUN:g} s); the linear loop predicts {predicted.margin * 1e3:.1f} ms "
             f"(phase margin {predicted.phase_margin:.1f}° at the {predicted.crossover:.2f} rad/s crossover, "
-            f"python-control's stability_margins; PM/ω)."]
+            f"python-control's stability_margins; PM/ω)." + caveat]
 
 
 SCENARIO = Scenario(

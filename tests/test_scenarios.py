@@ -400,3 +400,20 @@ def test_swingup_says_a_run_shorter_than_its_deadline_is_too_short(capsys):
     main(["run", "swingup", "--duration", "3", "--json", "-"])
     [finding] = json.loads(capsys.readouterr().out)["findings"]
     assert finding.startswith("The 3 s run is too short to judge the swing-up: it is allowed 10 s")
+
+
+HEAVY_RIG = GOOD_PLANT.replace("mass = 0.5", "mass = 1.2").replace("travel = 0.8", "travel = 1.6") \
+    .replace("mass = 0.2", "mass = 0.6").replace("com_distance = 0.3", "com_distance = 0.5") \
+    .replace("torque_constant = 0.008", "torque_constant = 0.005").replace("back_emf_constant = 0.008",
+                                                                        "back_emf_constant = 0.005") \
+    .replace("resistance = 2.5", "resistance = 4.0").replace("voltage_limit = 6.0", "voltage_limit = 5.0")
+"""A heavy, long pendulum on a weak motor (a new-user trial's rig): seed 000's 3.5 V clamp holds it half the time."""
+
+
+def test_sampling_and_delay_shows_but_does_not_check_a_linear_margin_on_a_clamped_loop(write_plant, capsys):
+    path = write_plant(HEAVY_RIG)
+    main(["run", "sampling_and_delay", "--plant", str(path), "--json", "-"])
+    data = json.loads(capsys.readouterr().out)
+    gap = next(m for m in data["metrics"] if m["metric"] == "delay margin, |measured − predicted|")
+    assert gap["limit"] is None and gap["value"] > 0.002
+    assert "so the two need not agree: their gap is shown, not checked." in data["findings"][-1]
