@@ -297,3 +297,14 @@ def test_plot_and_csv_are_written_with_json_on_standard_output(tmp_path, capsys)
     data = json.loads(capsys.readouterr().out)
     assert data["files"] == [str(plot), str(table)]
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and table.read_text().startswith("t [s],x [m]")
+
+
+def test_a_slow_winding_the_designs_neglect_is_noted(write_plant, capsys):
+    """L/R = 80 ms on a rig whose mechanics are ~0.2 s: the four-state designs are a poor model, and the run
+    says so under the plant line; ifam_lqr's 4.9 ms winding is not noted."""
+    path = write_plant(GOOD_PLANT.replace("inductance = 0.0", "inductance = 0.2"))
+    main(["run", "lqr_balance", "--plant", str(path), "--duration", "1"])
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[2].startswith("  note: the designs neglect the winding's L/R = 80 ms, ")
+    main(["run", "lqr_balance", "--duration", "1"])
+    assert "note: the designs neglect" not in capsys.readouterr().out

@@ -125,6 +125,28 @@ def verdict_markdown(rows: list[Row], trace: Trace) -> str:
     return "\n".join(lines + ["## metrics", ""] + rows_markdown(rows))
 
 
+SLOW_WINDING = 0.1
+"""A winding whose L/R is above this fraction of the rig's fastest mechanical time constant is noted."""
+
+
+def slow_winding_note(plant: Plant) -> str:
+    """A sentence when the designs' four-state model (the winding's L neglected) is a poor one for this rig: its
+    electrical time constant L/R is not small against the mechanics' fastest (the four-state model's largest
+    eigenvalue); "" otherwise."""
+    if not plant.has_current_state:
+        return ""
+    from invpend.recipes import design_model
+
+    A, _ = design_model(plant)
+    mechanical = 1 / float(np.abs(np.linalg.eigvals(A)).max())
+    electrical = plant.motor.inductance / plant.motor.resistance
+    if electrical <= SLOW_WINDING * mechanical:
+        return ""
+    return (f"the designs neglect the winding's L/R = {electrical * 1e3:.3g} ms, {100 * electrical / mechanical:.0f} % "
+            f"of the rig's fastest mechanical time constant ({mechanical * 1e3:.3g} ms): the runs, on the five-state "
+            "physics, may stray from what the designs predict")
+
+
 def print_result(result: ScenarioResult, out=None, set_changes: dict[str, float] | None = None) -> None:
     """The design, the verdict table and the findings, as the command line prints them (``set_changes``: the
     plant values the user's ``--set`` changed, named on the plant's line)."""
@@ -138,6 +160,9 @@ def print_result(result: ScenarioResult, out=None, set_changes: dict[str, float]
                      for field, value in first.scenario.plant_changes)
     print(f"plant: {result.plant.name}{where}; {sc.duration:g} s at {1 / first.scenario.control_period:g} Hz, "
           f"|u| ≤ {first.trace.input_limit:g} {result.plant.input_unit}".rstrip(), file=out)
+    note = slow_winding_note(result.plant)
+    if note:
+        print(f"  note: {note}", file=out)
     same_design = all(r.design == first.design for r in result.runs)
     for i, r in enumerate(result.runs):
         prefix = f"  [{r.label}] " if r.label and not same_design else "  "
