@@ -202,7 +202,7 @@ after the event log and the summary, under the 3D view."""
 
 def recorded_series(plant: Plant, estimated: bool) -> list[Series]:
     """The series a run of ``plant`` records (with or without an estimator), units filled in."""
-    unit = "V" if plant.motor is not None else "unit"
+    unit = "V" if plant.motor is not None else "command"  # as the scope figure labels a force drive's input
     chosen = [s for s in SERIES if (s.needs != "estimate" or estimated) and (s.needs != "motor" or plant.motor)]
     return [replace(s, unit=unit) if s.unit == "u" else s for s in chosen]
 
