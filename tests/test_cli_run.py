@@ -308,3 +308,11 @@ def test_a_slow_winding_the_designs_neglect_is_noted(write_plant, capsys):
     assert lines[2].startswith("  note: the designs neglect the winding's L/R = 80 ms, ")
     main(["run", "lqr_balance", "--duration", "1"])
     assert "note: the designs neglect" not in capsys.readouterr().out
+
+
+def test_an_informative_rows_pass_is_null_in_json(capsys):
+    """The terminal says "info" for a row without a limit; its JSON says it is judged by nothing (null)."""
+    main(["run", "pole_placement", "--json", "-"])
+    rows = {m["metric"]: m for m in json.loads(capsys.readouterr().out)["metrics"]}
+    assert rows["u_peak_commanded"]["limit"] is None and rows["u_peak_commanded"]["pass"] is None
+    assert rows["cart_rise_time"]["pass"] is True

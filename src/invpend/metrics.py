@@ -200,7 +200,7 @@ class Row:
 
     def to_json(self) -> dict:
         return {"metric": self.name, "value": json_number(self.value), "limit": self.limit,
-                "unit": self.unit, "pass": self.passed}
+                "unit": self.unit, "pass": None if self.limit is None else self.passed}  # info: judged by nothing
 
 
 def json_number(v: float):
