@@ -595,27 +595,26 @@ def _write_pictures(result, figures: dict, tables: dict, *, say: bool) -> None:
     PATH" once it is, with ``say``). Ctrl-C meanwhile: :class:`_OutputsInterrupted` naming what was written."""
     from invpend.paths import written_whole
 
-    todo = [(p, label) for label, p in figures.items()] + [(p, run.label) for run in result.runs
-                                                            if (p := tables.get(run.label)) is not None]
+    traces = {run.label: run.trace for run in result.runs}
+    jobs = [(path, label, "figure") for label, path in figures.items()] + [(path, label, "csv") for label, path
+                                                                        in tables.items()]
     written = []
     try:
-        pictures = {}
         if figures:
             from invpend.scope import run_figures
 
             pictures = run_figures(result)
-        traces = {run.label: run.trace for run in result.runs}
-        for path, label in todo:
-            if path in figures.values():
+        for path, label, kind in jobs:
+            if kind == "figure":
                 with written_whole(path) as part:
-                    pictures[label].savefig(part, format=path.suffix.lstrip(".").lower())
+                    pictures[label].savefig(part)
             else:
                 traces[label].to_csv(path)
             written.append(path)
             if say:
                 print(f"wrote {path}")
     except KeyboardInterrupt:
-        left = [str(p) for p, _ in todo if p not in written]
+        left = [str(path) for path, _, _ in jobs[len(written):]]
         raise _OutputsInterrupted("interrupted while writing the outputs, after the run had finished"
                                   + (f"; written: {', '.join(map(str, written))}" if written else "")
                                   + f"; not written: {', '.join(left)}") from None
