@@ -320,21 +320,21 @@ def write_fitted_plant(fit: PlantFit, source: Path, target: Path, recording: str
     for field, value, low, high in zip(fit.fields, fit.value, fit.low, fit.high):
         section, _, key = field.partition(".")
         n = _digits(low, high)
-        note = f"{key} = {value:.{max(6, n + 1)}g}  # fitted to {recording}: 95 % {low:#.{n}g} … {high:#.{n}g}"
+        entry = f"{key} = {value:.{max(6, n + 1)}g}  # fitted to {recording}: 95 % {low:#.{n}g} … {high:#.{n}g}"
         current, done = "", False
         for k, line in enumerate(lines):
             header = re.match(r"\s*\[(\w+)\]", line)
             if header:
                 if current == section and not done:
-                    lines.insert(k, note)
+                    lines.insert(k, entry)
                     done = True
                     break
                 current = header.group(1)
                 continue
             if current == section and re.match(rf"\s*{re.escape(key)}\s*=", line):
-                lines[k] = note
+                lines[k] = entry
                 done = True
                 break
         if not done:
-            lines.append(note)
+            lines.append(entry)
     target.write_text("\n".join(lines) + "\n", encoding="utf-8")

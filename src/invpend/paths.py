@@ -1,4 +1,4 @@
-"""Where the shipped data lives.
+"""Where the shipped data lives, and how an output file is written whole (:func:`written_whole`).
 
 The MJCF files and plant files live in ``models/`` at the top of the
 repository. An editable install finds them there; a wheel carries a copy
