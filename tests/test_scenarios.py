@@ -254,7 +254,7 @@ def test_runs_too_short_for_their_figures_say_so_without_warnings(name, duration
     if name in ("pole_placement", "pole_placement_slow", "pole_placement_rig", "observer"):
         assert {"cart_rise_time", "cart_settling_time", "steady_state_error"} <= nan and code == 1
     if name in ("open_loop_step", "open_loop_tilt"):  # the 0.5 s comparison cannot be made
-        assert code == 1 and "nothing is measured" in data["findings"][0]
+        assert code == 1 and "the checks need: they are not measured" in data["findings"][0]
     if name == "observer":
         assert {"RMS error of θ estimate", "RMS error of dθ/dt estimate"} <= nan
         main(["run", name, "--duration", duration])
@@ -417,3 +417,13 @@ def test_sampling_and_delay_shows_but_does_not_check_a_linear_margin_on_a_clampe
     gap = next(m for m in data["metrics"] if m["metric"] == "delay margin, |measured − predicted|")
     assert gap["limit"] is None and gap["value"] > 0.002
     assert "so the two need not agree: their gap is shown, not checked." in data["findings"][-1]
+
+
+def test_open_loop_step_stopped_by_a_short_track_still_says_which_way_things_went(write_plant, capsys):
+    """The end stop at 0.498 s of the 0.5 s window: no check is measured, but the finding gives the directions
+    over the part that ran."""
+    path = write_plant(GOOD_PLANT.replace("travel = 0.8", "travel = 0.1"))
+    main(["run", "open_loop_step", "--plant", str(path), "--json", "-"])
+    [finding, *_] = json.loads(capsys.readouterr().out)["findings"]
+    assert "the checks need: they are not measured; over the " in finding
+    assert "the pendulum has fallen to the left" in finding and "the cart has moved right" in finding

@@ -70,19 +70,27 @@ class OpenLoopChecks:
 
     def findings(self, plant: Plant, runs) -> list[str]:
         """The directions and the model agreement in two sentences."""
+        tr = runs[0].trace
         if not self.long_enough(runs[0]):
-            return [f"The run ({runs[0].trace.t[-1]:g} s) is shorter than the {self.window:g} s the comparison "
-                    f"needs: nothing is measured."]
+            out = (f"The run ({tr.t[-1]:g} s{f', {tr.stop_reason}' if tr.stop_reason else ''}) is shorter than the "
+                   f"{self.window:g} s the checks need: they are not measured")
+            if len(tr) < 2:
+                return [out + "."]
+            return [out + f"; over the {tr.t[-1]:g} s it ran, " + self._directions(tr.state[-1] - tr.state[0])]
         physics, nonlinear, linear = self.models(plant, runs[0])
-        dth, dx = physics[-1, 1] - physics[0, 1], physics[-1, 0] - physics[0, 0]
-        side = "to the left" if dth < 0 else "on, the way it leant"
-        as_seed = dth * self.theta_sign > 0 and dx * self.x_sign > 0
         return [
-            f"After {self.window:g} s the pendulum has fallen {side} (θ {dth:+.3f} rad) and the cart has moved "
-            f"{'right' if dx > 0 else 'left'} ({dx:+.4f} m), {'as' if as_seed else 'not as'} seed 000 reports.",
+            f"After {self.window:g} s, " + self._directions(physics[-1] - physics[0]),
             f"The nonlinear model stays within {abs(nonlinear[:, 1] - physics[:, 1]).max():.1e} rad of MuJoCo; the "
             f"linear one drifts {abs(linear[:, 1] - physics[:, 1]).max():.1e} rad away as the angle grows.",
         ]
+
+    def _directions(self, change) -> str:
+        """The pendulum's and the cart's change (``change``: the state's end minus its start), against seed 000."""
+        dth, dx = change[1], change[0]
+        side = "to the left" if dth < 0 else "on, the way it leant"
+        as_seed = dth * self.theta_sign > 0 and dx * self.x_sign > 0
+        return (f"the pendulum has fallen {side} (θ {dth:+.3f} rad) and the cart has moved "
+                f"{'right' if dx > 0 else 'left'} ({dx:+.4f} m), {'as' if as_seed else 'not as'} seed 000 reports.")
 
     def __call__(self, plant: Plant, runs) -> list[Row]:
         w = f"{self.window:g} s"
