@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from invpend import design, load_plant
+from invpend import InvpendError, design, load_plant
 from invpend.controllers import IntegralTracking
 from invpend.estimators import DirtyDerivative, LinearObserver, ramp_coefficients
 from invpend.recipes import design_model, measured_outputs
@@ -95,3 +95,18 @@ def test_integral_anti_windup_holds_the_integrator_while_saturated():
 
 def test_ideal_channel_is_the_identity():
     assert Channel().read(0.123, 0.0) == 0.123
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: adc(12, 1.0, -1.0), "sensor channel: the range must have low < high, got [1, -1]"),
+    (lambda: Channel(noise_std=-0.01), "sensor channel: noise_std and quantum must be >= 0, got -0.01 and 0"),
+    (lambda: Channel(offset=float("nan")), "sensor channel: offset must be a finite number, got nan"),
+    (lambda: adc(0, -1, 1), "adc: bits must be a whole number in 1..32, got 0"),
+    (lambda: adc(12.5, -1, 1), "adc: bits must be a whole number in 1..32, got 12.5"),
+    (lambda: encoder(0), "encoder: counts_per_unit must be a finite number > 0, got 0"),
+    (lambda: encoder(-100), "encoder: counts_per_unit must be a finite number > 0, got -100"),
+])
+def test_a_sensor_that_cannot_be_is_refused(make, message):
+    with pytest.raises(InvpendError) as info:
+        make()
+    assert str(info.value) == message

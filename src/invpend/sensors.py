@@ -9,9 +9,13 @@ also clips). Noise comes only from the ``numpy.random.Generator`` given to
 from __future__ import annotations
 
 import functools
+import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
+
+from invpend.errors import InvpendError
 
 __all__ = ["Channel", "Readout", "Sensors", "adc", "encoder", "ideal"]
 
@@ -33,6 +37,19 @@ class Channel:
     low: float | None = None
     high: float | None = None
 
+    def __post_init__(self):
+        for name in ("noise_std", "offset", "quantum", "low", "high"):
+            value = getattr(self, name)
+            if value is None and name in ("low", "high"):
+                continue
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+                raise InvpendError(f"sensor channel: {name} must be a finite number, got {value!r}")
+        if self.low is not None and self.high is not None and not self.low < self.high:
+            raise InvpendError(f"sensor channel: the range must have low < high, got [{self.low:g}, {self.high:g}]")
+        if self.noise_std < 0 or self.quantum < 0:
+            raise InvpendError(f"sensor channel: noise_std and quantum must be >= 0, got {self.noise_std:g} and "
+                               f"{self.quantum:g}")
+
     def read(self, value: float, noise: float) -> float:
         v = value + self.offset + noise
         if self.low is not None and v < self.low:
@@ -44,6 +61,9 @@ class Channel:
         return v
 
 
+_IDEAL = Channel()
+
+
 def ideal() -> Channel:
     """A perfect channel: no noise, offset or quantisation."""
     return Channel()
@@ -51,11 +71,16 @@ def ideal() -> Channel:
 
 def encoder(counts_per_unit: float, *, noise_std: float = 0.0, offset: float = 0.0) -> Channel:
     """An incremental encoder: ``counts_per_unit`` counts per metre or per radian."""
+    if isinstance(counts_per_unit, bool) or not isinstance(counts_per_unit, numbers.Real) \
+            or not math.isfinite(counts_per_unit) or counts_per_unit <= 0:
+        raise InvpendError(f"encoder: counts_per_unit must be a finite number > 0, got {counts_per_unit!r}")
     return Channel(noise_std=noise_std, offset=offset, quantum=1.0 / counts_per_unit)
 
 
 def adc(bits: int, low: float, high: float, *, noise_std: float = 0.0, offset: float = 0.0) -> Channel:
     """A potentiometer read by an ADC of ``bits`` bits spanning ``[low, high]`` [unit]."""
+    if isinstance(bits, bool) or not isinstance(bits, (int, np.integer)) or not 1 <= bits <= 32:
+        raise InvpendError(f"adc: bits must be a whole number in 1..32, got {bits!r}")
     return Channel(noise_std=noise_std, offset=offset, quantum=(high - low) / 2**bits, low=low, high=high)
 
 
@@ -106,7 +131,7 @@ class Readout:
         self.channels = (sensors.position, sensors.angle)
         self.noise = np.ascontiguousarray(noise, dtype=float)
         self.noise.flags.writeable = False
-        self.ideal = sensors.position == Channel() and sensors.angle == Channel()
+        self.ideal = sensors.position == _IDEAL and sensors.angle == _IDEAL
 
     def measure(self, k: int, x: float, theta: float, out: list) -> list:
         """Sample ``k``'s reading of the true cart position and angle, into ``out``."""
