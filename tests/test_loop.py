@@ -266,3 +266,35 @@ def test_a_plant_with_other_values_reuses_a_finished_runs_mjdata_and_runs_as_on_
     fresh = trace(other)
     assert made == [sim.loop_model(plant, 1e-3), sim.loop_model(other, 1e-3)]
     assert np.array_equal(reused.state, fresh.state) and np.array_equal(reused.u_applied, fresh.u_applied)
+
+
+def test_a_piece_that_is_not_one_or_was_designed_for_another_period_is_refused():
+    """A recipe not yet designed, a duck without the protocol, a design made at 10 ms run at 1 ms, a channel given
+    as the sensors: each one line (InvpendError), before anything runs."""
+    from invpend.recipes import LQR, Observer
+    from invpend.sensors import adc
+
+    plant = load_plant("quanser_ip01")
+    lqr = LQR()(plant, 1e-3, 6.0)
+
+    class Duck:
+        def step(self, t, x, r):
+            return 0.0
+
+    cases = [
+        (dict(controller=LQR()), "controller: got LQR, a recipe, not a designed controller: design it first, "
+                                 "LQR(...)(plant, dt, limit)"),
+        (dict(controller=Duck()), "controller: got Duck, not a controller: subclass invpend.interfaces.Controller "
+                                  "(step, reset, describe, mode_switches)"),
+        (dict(controller=lqr, estimator=Observer((-20, -21, -22, -23))(plant, 1e-2)),
+         "estimator: designed for a 10 ms period, and this run samples every 1 ms: design it at the run's period"),
+        (dict(controller=LQR(digital=True)(plant, 1e-2, 6.0)),
+         "controller: designed for a 10 ms period, and this run samples every 1 ms: design it at the run's period"),
+        (dict(controller=lqr, sensors=adc(12, -1, 1)),
+         "sensors: got Channel; give invpend.sensors.Sensors(position=..., angle=...)"),
+    ]
+    for kwargs, message in cases:
+        controller = kwargs.pop("controller")
+        with pytest.raises(InvpendError) as info:
+            run(plant, controller, x0=[0, 0.05, 0, 0], duration=0.1, **kwargs)
+        assert str(info.value) == message

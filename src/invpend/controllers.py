@@ -92,6 +92,9 @@ class StateFeedbackControl(Controller):
     def describe(self) -> list[str]:
         return describe_gain(self.gain)
 
+    def sample_period(self) -> float | None:
+        return self.gain.dt  # None for a continuous gain: it runs at any period
+
     def program(self) -> LinearProgram:
         """``kind="feedback"``: ``u = c + k0·r − K·x`` (see :meth:`affine`)."""
         return LinearProgram("feedback", c=self._c, k0=self._k0, K=self._K)
@@ -147,6 +150,9 @@ class IntegralTracking(Controller):
     def describe(self) -> list[str]:
         return describe_gain(self.gain)
 
+    def sample_period(self) -> float:
+        return self._dt  # the integrator's step
+
     def program(self) -> LinearProgram:
         """``kind="integral"``: u0 (as ``c``), K, ki, the output row C, x0, dt [s] and the anti-windup limit [V]."""
         return LinearProgram("integral", c=self._u0, K=self._K, ki=self._ki, C=self._c, x0=self._x0, dt=self._dt,
@@ -192,6 +198,9 @@ class Switching(Controller):
 
     def mode_switches(self) -> list[tuple[float, str, str]]:
         return list(self.switches)
+
+    def sample_period(self) -> float | None:
+        return next((p for c in self.modes.values() if (p := c.sample_period()) is not None), None)
 
     def step(self, t: float, x, r: float) -> float:
         new = self.rule(t, x, self.mode)

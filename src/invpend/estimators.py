@@ -88,6 +88,9 @@ class DirtyDerivative(Estimator):
     def describe(self) -> list[str]:
         return [f"velocities by s/({self.tau:g}·s + 1)"]
 
+    def sample_period(self) -> float:
+        return self.dt
+
     def program(self) -> LinearProgram:
         """``kind="derivative"``: tau, dt [s], ``decay = e^(−dt/τ)`` and the estimate's length n."""
         return LinearProgram("derivative", tau=self.tau, dt=self.dt, decay=self._a, n=self._out.size)
@@ -144,6 +147,9 @@ class LinearObserver(Estimator):
 
     def describe(self) -> list[str]:
         return [f"estimator poles (s-plane): {poles_text(self.design.poles, self.design.dt)}"]
+
+    def sample_period(self) -> float:
+        return self.design.dt
 
     def program(self) -> LinearProgram:
         """``kind="observer"``: the folded ``M``, ``L``, ``C``, the operating point ``x0``, ``u0``,
@@ -241,6 +247,9 @@ class NonlinearObserver(Estimator):
 
     def reset(self) -> None:
         self._x = None
+
+    def sample_period(self) -> float:
+        return self.dt
 
     def step(self, y, u_prev: float) -> np.ndarray:
         if self._x is None:

@@ -10,11 +10,12 @@ controller → loop without the loop probing attributes.
                        before a run; ``describe()`` its design in lines;
                        ``mode_switches()`` the ``(t, from, to)`` changes it made;
                        ``affine()`` its ``u = c + k0·r − K·x̂`` when it is linear
-                       state feedback, else None
+                       state feedback, else None; ``sample_period()`` the period
+                       it was designed for, or None
 ``Estimator``          ``step(y, u_prev) -> x̂`` from the measurement ``y = [x, θ]``
                        [m, rad] and the previous input; ``reset()``; ``describe()``;
                        ``fuse(controller)``: one step for itself followed by a
-                       linear state feedback, or None
+                       linear state feedback, or None; ``sample_period()``
 ``LinearPiece``        a piece whose per-sample work is linear algebra (state
                        feedback, integral tracking with anti-windup, the fused
                        observer + feedback, the filtered derivative): ``program()``
@@ -92,6 +93,11 @@ class Controller(LinearPiece, Protocol):
         """``(c, k0, K)`` when the controller is a linear state feedback, else None."""
         return None
 
+    def sample_period(self) -> float | None:
+        """The control period it was designed for [s] when its arithmetic depends on one (a digital gain, an
+        integrator), else None (the default): a run at another period is refused."""
+        return None
+
 
 class Estimator(LinearPiece, Protocol):
     """Estimates the state from the sensors only, once per control period."""
@@ -109,6 +115,10 @@ class Estimator(LinearPiece, Protocol):
 
     def fuse(self, controller: Controller) -> FusedStep | None:
         """One step for this estimator followed by ``controller``, or None when they cannot be fused."""
+        return None
+
+    def sample_period(self) -> float | None:
+        """The sample period it was designed for [s] (an observer's, a filter's discretisation), or None."""
         return None
 
 

@@ -36,6 +36,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from invpend.errors import InvpendError
+from invpend.interfaces import Controller
 from invpend.params import Plant
 
 __all__ = ["MPC", "MPCChecks", "MPCControl", "MPCDesign", "mpc_design", "qp_matrices"]
@@ -145,7 +146,7 @@ def _linear_cost(d: MPCDesign, r: float, u_prev: float, ns: int) -> np.ndarray:
     return np.concatenate([qx, qu, np.full(ns, 10 * d.slack_weight)])
 
 
-class MPCControl:
+class MPCControl(Controller):
     """The MPC as the loop's controller: a QP every MPC period, the input held in between.
 
     Args:
@@ -162,6 +163,7 @@ class MPCControl:
         import osqp
 
         self.design, self.limit = design, limit
+        self._control_period = control_period
         self.every = round(design.period / control_period)
         if self.every < 1 or not np.isclose(self.every * control_period, design.period):
             raise InvpendError(f"MPC period {design.period:g} s is not a whole number of "
@@ -229,6 +231,9 @@ class MPCControl:
             self._switches.append((t, self.mode, mode if mode == "mpc" else f"{mode} (OSQP: {status})"))
             self.mode = mode
 
+    def sample_period(self) -> float:
+        return self._control_period  # a QP every `every` samples
+
     def mode_switches(self) -> list[tuple[float, str, str]]:
         return list(self._switches)
 
@@ -240,12 +245,6 @@ class MPCControl:
                 f"{limits}; Q = diag({', '.join(f'{q:g}' for q in np.diag(d.Q))}), R = {d.R:g}, S = {d.S:g}; "
                 "terminal cost: the dlqr's P",
                 f"fallback (OSQP not solved): LQR K = [{', '.join(f'{k:.5g}' for k in d.K)}] with the clamp"]
-
-    def program(self):
-        return None  # a QP per sample: the Python loop
-
-    def affine(self):
-        return None
 
 
 @dataclass(frozen=True)

@@ -413,6 +413,30 @@ def _no_reference(samples: int) -> np.ndarray:
     return _read_only(np.zeros(samples))
 
 
+def _check_pieces(controller, estimator, sensors, control_period: float) -> None:
+    """Refuse, in one line, a piece that is not one (a recipe not yet designed, a duck) or one designed for
+    another control period."""
+    for what, piece, base, design in (("controller", controller, Controller, "(plant, dt, limit)"),
+                                      ("estimator", estimator, Estimator, "(plant, dt)")):
+        if piece is None and what == "estimator":
+            continue
+        if base not in type(piece).__mro__:
+            hint = (f"a recipe, not a designed {what}: design it first, {type(piece).__name__}(...){design}"
+                    if callable(piece) else f"not a {what}: subclass invpend.interfaces.{base.__name__} "
+                                            f"({', '.join(_METHODS[what])})")
+            raise InvpendError(f"{what}: got {type(piece).__name__}, {hint}")
+        period = piece.sample_period()
+        if period is not None and not math.isclose(period, control_period, rel_tol=1e-9):
+            raise InvpendError(f"{what}: designed for a {period * 1e3:g} ms period, and this run samples every "
+                               f"{control_period * 1e3:g} ms: design it at the run's period")
+    if not isinstance(sensors, Sensors):
+        raise InvpendError(f"sensors: got {type(sensors).__name__}; give invpend.sensors.Sensors(position=..., "
+                           "angle=...)")
+
+
+_METHODS = {"controller": ("step", "reset", "describe", "mode_switches"), "estimator": ("step", "reset", "describe")}
+
+
 class ClosedLoop:
     """One closed-loop run: the MuJoCo model and data, the sample buffers, and the callback that fills them.
 
@@ -435,6 +459,7 @@ class ClosedLoop:
                  compiled: bool | None = None, data: mujoco.MjData | None = None):
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise InvpendError(f"seed must be a whole number >= 0, got {seed!r}")
+        _check_pieces(controller, estimator, sensors, settings.control_period)
         self.plant, self.controller, self.estimator, self.settings = plant, controller, estimator, settings
         self.model = loop_model(plant, settings.timestep)
         if data is None:
