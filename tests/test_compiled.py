@@ -137,12 +137,14 @@ def test_stops_fall_end_stop_and_non_finite_command(quanser):
     hit = both(quanser, OpenLoop(6.0), x0=[0, np.pi, 0, 0], duration=5.0, stop=StopRules(fall_angle=None))
     assert "end stop" in hit[0].stop_reason
     lqr = LQR(r=0.1)(quanser, 1e-3, 6.0)
-    nan = both(quanser, lqr, x0=[0, 0.05, 0, 0], duration=1.0, reference=lambda t: math.nan if t >= 0.5 else 0.0)
-    assert nan[0].stop_reason == "diverged: the controller returned a non-finite command (nan)"
+    nan = both(quanser, OpenLoop(math.nan), x0=[0, 0.05, 0, 0], duration=1.0)  # a reference of NaN is refused
+    assert nan[0].stop_reason == "diverged: the controller returned a non-finite command (nan)" and len(nan[0]) == 1
+    inf = both(quanser, OpenLoop(-math.inf), x0=[0, 0.05, 0, 0], duration=1.0)
+    assert inf[0].stop_reason == "diverged: the controller returned a non-finite command (-inf)"
     # A turn and a bit: |θ| > π/2 but 0.01 rad from upright, not a fall (the wrap test) until the feedback,
     # which sees 2π + 0.01, throws it over.
     wrapped = both(quanser, lqr, x0=[0, 2 * np.pi + 0.01, 0, 0], duration=1.0)
-    for a, b in (fell, hit, nan, wrapped):
+    for a, b in (fell, hit, nan, inf, wrapped):
         assert_same(a, b)
     assert len(wrapped[0]) > 100 and wrapped[0].stop_reason.startswith("pendulum fell")
 

@@ -298,3 +298,56 @@ def test_a_piece_that_is_not_one_or_was_designed_for_another_period_is_refused()
         with pytest.raises(InvpendError) as info:
             run(plant, controller, x0=[0, 0.05, 0, 0], duration=0.1, **kwargs)
         assert str(info.value) == message
+
+
+def test_what_a_python_user_gets_wrong_is_one_clear_error():
+    """A controller returning no number, a reference that is not a function or gives NaN, x0 beyond the end stops
+    or not numbers, one Disturbance for a list: each an InvpendError naming it; inf from a controller stops the run
+    as NaN does."""
+    from invpend.interfaces import Controller
+    from invpend.recipes import LQR, Step
+
+    plant = load_plant("quanser_ip01")
+    lqr = LQR()(plant, 1e-3, 6.0)
+
+    class Returns(Controller):
+        def __init__(self, value):
+            self.value = value
+
+        def step(self, t, x, r):
+            return self.value
+
+    cases = [
+        (dict(controller=Returns(None)), "the controller's step returned None (NoneType); it must return the command "
+                                         "u, one number"),
+        (dict(controller=Returns(np.array([1.0]))), "the controller's step returned array([1.]) (ndarray); it must "
+                                                    "return the command u, one number"),
+        (dict(reference=0.3), "reference: give a function r(t) [m], e.g. invpend.recipes.Step(0.3); got 0.3 (float)"),
+        (dict(reference=Step(float("nan"))), "reference: r(t) is nan at t = 0 s; it must be a finite number [m]"),
+        (dict(x0=[2.0, 0, 0, 0]), "x0: the cart starts at x = 2 m, beyond the end stops at ±0.457 m"),
+        (dict(x0="abcd"), "x0 must be numbers [m, rad, m/s, rad/s], got 'abcd'"),
+        (dict(disturbances=sim.Disturbance(0.01, 0.01, force=1.0)),
+         "disturbances: give a list of invpend.sim.Disturbance, got Disturbance(time=0.01, duration=0.01, force=1.0, "),
+    ]
+    for kwargs, message in cases:
+        args = {"controller": lqr, "x0": [0, 0.05, 0, 0], "duration": 0.05, **kwargs}
+        with pytest.raises(InvpendError) as info:
+            run(plant, args.pop("controller"), **args)
+        assert str(info.value).startswith(message)
+    trace = run(plant, Returns(float("inf")), x0=[0, 0.05, 0, 0], duration=0.05)
+    assert trace.stop_reason == "diverged: the controller returned a non-finite command (inf)" and len(trace) == 1
+
+
+def test_a_step_that_changes_its_input_in_place_changes_no_log():
+    """The estimate is logged before the controller sees it: a controller zeroing x in place leaves the trace's
+    estimate the state it was given."""
+    from invpend.interfaces import Controller
+
+    class Zeroes(Controller):
+        def step(self, t, x, r):
+            u = 3 * x[0] + 40 * x[1] + 4 * x[2] + 6 * x[3]
+            x[:] = 0.0
+            return u
+
+    trace = run(load_plant("quanser_ip01"), Zeroes(), x0=[0, 0.05, 0, 0], duration=0.05)
+    assert np.array_equal(trace.estimate, trace.state[:, :4]) and trace.estimate[:, 1].min() > 0.04

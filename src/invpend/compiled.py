@@ -326,7 +326,7 @@ def _sample(H, P, W, qpos, qvel, act, ctrl, log, est, noise, ref):
         log[k, 4] = act[H[H_ACT]]
         j = 5
     log[k, j], log[k, j + 1], log[k, j + 2] = y0, y1, u
-    if math.isnan(u):
+    if not math.isfinite(u):  # NaN or ±inf, as the Python path
         return _stop(H, STOP_NAN_COMMAND, k)
     limit = P[P_LIMIT]
     W[W_UPREV] = limit if u > limit else (-limit if u < -limit else u)  # noqa: FURB136  (as ClosedLoop.sample)

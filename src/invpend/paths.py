@@ -41,6 +41,9 @@ def written_whole(path: str | Path):
     ends without an error, so an interrupted or failed write leaves no truncated file (and an earlier one whole).
     """
     path = Path(path)
+    if not path.parent.is_dir():
+        raise InvpendError(f"{path}: folder {path.parent} does not exist" if not path.parent.exists() else
+                           f"{path}: {path.parent} is a file, not a folder")
     part = path.with_name(f".{path.stem}.partial{path.suffix}")
     try:
         yield part

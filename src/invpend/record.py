@@ -341,7 +341,8 @@ class Recorder:
         self.path = None if path is None else Path(path)
         if self.path is not None:
             if self.path.exists() and not overwrite:
-                raise InvpendError(f"{self.path}: exists; refusing to overwrite it (use --force)")
+                raise InvpendError(f"{self.path}: exists; refusing to overwrite it (overwrite=True; --force on the "
+                                   "command line)")
             if self.path.parent.exists() and not self.path.parent.is_dir():
                 raise InvpendError(f"{self.path}: {self.path.parent} is a file, not a folder")
             if not self.path.parent.is_dir():

@@ -40,6 +40,7 @@ import contextlib
 import functools
 import logging
 import math
+import numbers
 import os
 import sys
 import time
@@ -251,6 +252,14 @@ def borrowed_data(plant: Plant, timestep: float):
 NAN_STATE = "diverged: the state is not finite"
 
 
+def _command(u) -> float:
+    """A controller's return as a float, or an InvpendError saying what it returned instead."""
+    if isinstance(u, numbers.Real) and not isinstance(u, bool):
+        return float(u)
+    raise InvpendError(f"the controller's step returned {u!r:.60} ({type(u).__name__}); it must return the command "
+                       "u, one number")
+
+
 def _nan_command(u: float) -> str:
     return f"diverged: the controller returned a non-finite command ({u})"
 
@@ -359,6 +368,8 @@ class LoopSettings:
         delay_steps = round(delay / h)
         if not math.isclose(delay_steps * h, delay, abs_tol=1e-12):
             raise InvpendError(f"delay {delay:g} s is not a whole number of {h:g} s physics steps")
+        if not isinstance(disturbances, (list, tuple)) or not all(isinstance(d, Disturbance) for d in disturbances):
+            raise InvpendError(f"disturbances: give a list of invpend.sim.Disturbance, got {disturbances!r:.60}")
         for dist in disturbances:
             _finite("disturbance time", dist.time, "s", positive=False)
             _finite("disturbance duration", dist.duration, "s", positive=False)
@@ -379,7 +390,10 @@ class LoopSettings:
 
 
 def _checked_x0(x0, n: int) -> np.ndarray:
-    x0 = np.asarray(x0, float)
+    try:
+        x0 = np.asarray(x0, float)
+    except (TypeError, ValueError):
+        raise InvpendError(f"x0 must be numbers [m, rad, m/s, rad/s], got {x0!r:.60}") from None
     if x0.ndim != 1 or not 4 <= len(x0) <= n or not np.all(np.isfinite(x0)):
         count, units = ("4 or 5", ", A") if n > 4 else ("4", "")
         raise InvpendError(f"x0 must be {count} finite numbers [m, rad, m/s, rad/s{units}], got {x0.tolist()}")
@@ -394,6 +408,25 @@ def _pushes(disturbances, h: float) -> dict[int, list[tuple[float, float]]]:
         pushes.setdefault(start, []).append((dist.force, dist.torque))
         pushes.setdefault(start + max(1, round(dist.duration / h)), []).append((-dist.force, -dist.torque))
     return pushes
+
+
+def _reference(reference, times: np.ndarray) -> np.ndarray:
+    """r(t) at every sample time [m], read-only; an InvpendError for a reference that is not a function of t or
+    gives a value that is not a finite number."""
+    if not callable(reference):
+        raise InvpendError(f"reference: give a function r(t) [m], e.g. invpend.recipes.Step(0.3); got "
+                           f"{reference!r:.40} ({type(reference).__name__})")
+    try:
+        r = np.array([reference(t) for t in times], float)
+    except (TypeError, ValueError) as exc:
+        raise InvpendError(f"reference: r(t) must give one number [m] at each t; {exc}") from None
+    if r.ndim != 1:
+        raise InvpendError(f"reference: r(t) must give one number [m] at each t, got {reference(times[0])!r:.40}")
+    bad = ~np.isfinite(r)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise InvpendError(f"reference: r(t) is {r[k]} at t = {times[k]:g} s; it must be a finite number [m]")
+    return _read_only(r)
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:
@@ -468,15 +501,17 @@ class ClosedLoop:
             self.data = data
             mujoco.mj_resetData(self.model, data)
         self.smap = StateMap.of(self.model)
-        self.smap.write(self.data, _checked_x0(x0, self.smap.size))
+        x0 = _checked_x0(x0, self.smap.size)
+        if abs(x0[0]) > plant.cart.travel / 2:
+            raise InvpendError(f"x0: the cart starts at x = {x0[0]:g} m, beyond the end stops at ±{plant.cart.travel / 2:g} m")
+        self.smap.write(self.data, x0)
         self.readout: Readout = sensors.start(np.random.default_rng(seed), settings.samples)
         controller.reset()  # a fresh start: integrators, filters and estimates from the beginning
         if estimator is not None:
             estimator.reset()
         samples, n = settings.samples, self.smap.size
         self.times = _sample_times(samples, settings.control_period)
-        self.ref = _no_reference(samples) if reference is None else \
-            _read_only(np.array([reference(t) for t in self.times], float))
+        self.ref = _no_reference(samples) if reference is None else _reference(reference, self.times)
         # The trace's buffers. Only the first k_next rows are ever read, so the log and the estimate are left
         # unset: filling them with NaN cost a sweep's 10 s sample 0.4 ms, a quarter of its Python.
         self.log = np.empty((samples, n + 3))  # per sample: [true state (n) | measured x, θ | u commanded]
@@ -519,14 +554,17 @@ class ClosedLoop:
                     xh[4] = self.data.act[act]
             else:
                 xh = self.estimator.step(y, self.u_prev)
-            u = self.controller.step(k * self.settings.control_period, xh, self._ref[k])
         if self.estimate is None:
             self.estimate = np.empty((self.settings.samples, len(xh)))
-        self.estimate[k] = xh
+        self.estimate[k] = xh  # logged before the controller sees it: a step that changes x in place changes no log
+        if self.fused is None:
+            u = self.controller.step(k * self.settings.control_period, xh, self._ref[k])
+            if type(u) is not float:
+                u = _command(u)
         self.log[k] = (x, th, xdot, thdot, y[0], y[1], u) if act is None else \
             (x, th, xdot, thdot, self.data.act[act], y[0], y[1], u)
         self.k_next = k + 1  # the samples in the log: a sample stopped before this line is not in the trace
-        if u != u:
+        if u - u != 0.0:  # NaN or ±inf
             self._stop(_nan_command(u))
         limit = self.settings.limit
         self.u_prev = limit if u > limit else (-limit if u < -limit else u)
