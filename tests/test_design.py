@@ -4,7 +4,8 @@ import control
 import numpy as np
 import pytest
 
-from invpend import design, linearize, load_plant
+from invpend import InvpendError, design, linearize, load_plant
+from invpend.recipes import LQR, Integral, Kalman
 
 FINAL = [-2.5 + 1.65j, -2.5 - 1.65j, -10, -9]
 C_MEASURED = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
@@ -148,3 +149,19 @@ def test_the_refusal_names_the_mode_and_is_one_line(quanser):
         design.lqr(A, np.zeros_like(B), np.eye(4), [[1.0]])
     assert str(info.value).startswith("the pair (A, B) is not controllable: u cannot move the mode(s) at λ = ")
     assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda p: LQR(r=0)(p, 1e-3, 6.0), "LQR: r must be a finite number > 0 (the input's weight), got 0"),
+    (lambda p: LQR(q=(1, 1, 1))(p, 1e-3, 6.0), "LQR: q must be 4 finite weights >= 0, one per state, got (1, 1, 1)"),
+    (lambda p: LQR(q=(-1, 1, 1, 1))(p, 1e-3, 6.0), "LQR: q must be 4 finite weights >= 0, one per state, got (-1, 1, 1, 1)"),
+    (lambda p: LQR(digital=True)(p, 0.0, 6.0), "LQR: the control period dt must be a finite number > 0 [s], got 0.0"),
+    (lambda p: Integral(q=(1, 1, 1, 1))(p, 1e-3, 6.0), "Integral: q must be 5 finite weights >= 0, one per state, "
+                                                       "got (1, 1, 1, 1)"),
+    (lambda p: Kalman((-1e-8, 1e-6))(p, 1e-3), "Kalman: measurement_noise must be two finite numbers > 0 (x, θ), "
+                                               "got (-1e-08, 1e-06)"),
+])
+def test_weights_that_cannot_be_are_refused_before_python_control_sees_them(make, message):
+    with pytest.raises(InvpendError) as info:
+        make(load_plant("quanser_ip01"))
+    assert str(info.value) == message

@@ -21,6 +21,7 @@ whose designs are stored loads neither :mod:`invpend.design` nor control.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 
@@ -28,6 +29,7 @@ import numpy as np
 
 from invpend import design_cache
 from invpend.controllers import IntegralTracking, OpenLoop, StateFeedbackControl, Switching
+from invpend.errors import InvpendError
 from invpend.estimators import DirtyDerivative, LinearObserver, NonlinearObserver
 from invpend.model import linearize
 from invpend.params import Plant
@@ -82,6 +84,8 @@ def _designed(recipe, plant: Plant, dt: float, compute: Callable, key_extra: dic
     ``model`` by the design plant (so it is left out), others by the value
     given for it in ``resolved``.
     """
+    if isinstance(dt, bool) or not isinstance(dt, numbers.Real) or not math.isfinite(dt) or dt <= 0:
+        raise InvpendError(f"{type(recipe).__name__}: the control period dt must be a finite number > 0 [s], got {dt!r}")
     believed = design_plant(plant, getattr(recipe, "model", None))
     parameters = {f.name: resolved.get(f.name, getattr(recipe, f.name)) for f in fields(recipe) if f.name != "model"}
     key = {"recipe": f"{type(recipe).__module__}.{type(recipe).__qualname__}", "parameters": parameters,
@@ -94,6 +98,16 @@ def _designed(recipe, plant: Plant, dt: float, compute: Callable, key_extra: dic
         return compute(design, A, B)
 
     return design_cache.cached(key, compute_now)
+
+
+def _weights(recipe, q, r, states: int) -> None:
+    """Refuse LQ weights that cannot be: ``states`` finite q >= 0 (one per state) and a finite r > 0."""
+    name, given = type(recipe).__name__, q
+    q = np.asarray(q, float) if not isinstance(q, str) else np.array([math.nan])
+    if q.shape != (states,) or not np.all(np.isfinite(q)) or np.any(q < 0):
+        raise InvpendError(f"{name}: q must be {states} finite weights >= 0, one per state, got {given!r}")
+    if isinstance(r, bool) or not isinstance(r, numbers.Real) or not math.isfinite(r) or r <= 0:
+        raise InvpendError(f"{name}: r must be a finite number > 0 (the input's weight), got {r!r}")
 
 
 def measured_outputs() -> np.ndarray:
@@ -128,6 +142,7 @@ class LQR:
     model: Callable[[Plant], Plant] | None = None
 
     def __call__(self, plant: Plant, dt: float, limit: float) -> StateFeedbackControl:
+        _weights(self, self.q, self.r, 4)
         digital = dt if self.digital else None
         gain = _designed(self, plant, dt, lambda design, A, B: design.lqr(A, B, np.diag(self.q), self.r, dt=digital))
         return StateFeedbackControl(gain)
@@ -152,6 +167,7 @@ class Robust:
     def __call__(self, plant: Plant, dt: float, limit: float) -> StateFeedbackControl | IntegralTracking:
         from invpend import robust
 
+        _weights(self, self.q, self.r, 5 if self.integral else 4)
         believed = design_plant(plant, self.model)
         box = {"uncertainty": believed.uncertainty_box}
         tracked = measured_outputs()[:1] if self.integral else None
@@ -173,6 +189,8 @@ class Integral:
 
     def __call__(self, plant: Plant, dt: float, limit: float) -> IntegralTracking:
         C = measured_outputs()[:1]
+        if not self.poles:
+            _weights(self, self.q, self.r, 5)
 
         def compute(design, A, B):
             if self.poles:
@@ -233,6 +251,12 @@ class Kalman:
     def noise_model(self, plant: Plant, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(G, Qn, Rn)``: how the process noise enters, its covariance per sample, the measurements'."""
         noise = self.measurement_noise(plant) if callable(self.measurement_noise) else self.measurement_noise
+        for what, values, least in (("measurement_noise", noise, "> 0"), ("acceleration_noise", self.acceleration_noise,
+                                                                            ">= 0")):
+            v = np.asarray(values, float) if not isinstance(values, str) else np.array([math.nan])
+            if v.shape != (2,) or not np.all(np.isfinite(v)) or np.any(v <= 0 if least == "> 0" else v < 0):
+                raise InvpendError(f"{type(self).__name__}: {what} must be two finite numbers {least} (x, θ), "
+                                   f"got {values!r}")
         G = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
         return G, np.diag((np.asarray(self.acceleration_noise) * dt) ** 2), np.diag(noise)
 
