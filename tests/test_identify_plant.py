@@ -327,3 +327,19 @@ def test_a_trace_replays_exactly_at_the_physics_step_of_its_run(tmp_path, capsys
     assert data["rms_x"] < 1e-10 and data["rms_theta"] < 1e-10
     assert main([*args, "--timestep", "3e-4", "--force"]) == 2
     assert "--timestep 0.0003: must divide the recording's sample period, 0.001 s" in capsys.readouterr().err
+
+
+def test_fields_the_recording_cannot_tell_apart_are_not_a_converged_fit(tmp_path, capsys):
+    """Cart mass, pendulum mass, centre and inertia act only through M + m, m·l and I + m·l²: the replay fits
+    exactly with wrong values, and the fit says it is not one to trust (exit 1, nothing written)."""
+    trace = tmp_path / "ol.csv"
+    main(["run", "open_loop_step", "--csv", str(trace), "-q"])
+    out = tmp_path / "fit.toml"
+    capsys.readouterr()
+    assert main(["identify", "plant", str(trace), "--plant", "quanser_ip01", "--timestep", "1e-4", "--out", str(out),
+                 "--fit", "pendulum.mass=0.2", "--fit", "pendulum.inertia=0.002", "--fit", "pendulum.com_distance=0.25",
+                 "--fit", "cart.mass=0.6", "--json", "-"]) == 1
+    data = json.loads(capsys.readouterr().out)
+    assert not data["converged"] and not out.exists()
+    assert any(p.startswith("the recording does not tell pendulum.mass, pendulum.inertia, pendulum.com_distance, "
+                            "cart.mass apart") for p in data["problems"])

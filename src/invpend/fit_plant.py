@@ -260,6 +260,7 @@ def fit_plant(recording: Recording, plant: Plant, fields: list[str], *, timestep
     except np.linalg.LinAlgError:
         sz = np.full(k, math.inf)
     tq = float(stats.norm.ppf(0.975))
+    problems += _undetermined(fields, np.asarray(sol.jac)[:, :k], tq * sz)
     value = start * np.exp(sol.x[:k])
     fitted = plant.with_values(dict(zip(fields, value)))
     return PlantFit(
@@ -268,6 +269,30 @@ def fit_plant(recording: Recording, plant: Plant, fields: list[str], *, timestep
         residual_before=float(np.sqrt(np.mean(r0**2))), residual_after=misfit, rms_x=rms_x, rms_theta=rms_theta,
         problems=tuple(problems),
     )
+
+
+SEPARABLE = 1e-4
+"""A fit whose fields' Jacobian (log-scaled) has a singular value below this fraction of its largest cannot tell
+them apart: some combination of them leaves the replay unchanged. Over the generated rigs of the tests the
+smallest ratio is 6e-3; four fields of which two only ever act as a sum (cart and pendulum mass) give 3e-6."""
+
+
+def _undetermined(fields: list[str], J: np.ndarray, half_width: np.ndarray) -> list[str]:
+    """The problems of fields the recording does not determine: a combination of them the replay does not see
+    (the Jacobian's columns, one per field in log space, nearly dependent), or a 95 % interval spanning more than
+    the search's own factor either way."""
+    out = []
+    if len(fields) > 1:
+        sv = np.linalg.svd(J, compute_uv=False)
+        if not sv[-1] > SEPARABLE * sv[0]:
+            out.append(f"the recording does not tell {', '.join(fields)} apart: a combination of them changes the "
+                       "replay by less than a ten-thousandth of what the most telling one does (fit fewer fields, or "
+                       "a recording that excites them differently)")
+    for f, w in zip(fields, half_width):
+        if not w <= math.log(MAX_FACTOR):
+            out.append(f"{f} is not determined by the recording: its 95 % interval spans more than a factor "
+                       f"{MAX_FACTOR:g} either way")
+    return out
 
 
 def hac_covariance(J: np.ndarray, r: np.ndarray, n: int, lags: int | None = None) -> np.ndarray:
