@@ -316,3 +316,10 @@ def test_an_informative_rows_pass_is_null_in_json(capsys):
     rows = {m["metric"]: m for m in json.loads(capsys.readouterr().out)["metrics"]}
     assert rows["u_peak_commanded"]["limit"] is None and rows["u_peak_commanded"]["pass"] is None
     assert rows["cart_rise_time"]["pass"] is True
+
+
+def test_a_torque_constant_apart_from_the_back_emf_one_is_noted(capsys):
+    """`run --set motor.torque_constant=...` makes Kt ≠ Ke, which MuJoCo's one-constant dcmotor cannot be: noted."""
+    main(["run", "lqr_balance", "--set", "motor.torque_constant=0.02", "--duration", "1"])
+    line = capsys.readouterr().out.splitlines()[2]
+    assert line.startswith("  note: MuJoCo's dcmotor uses one constant K = √(Kt·Ke) = 0.01113 for torque and back-EMF")

@@ -459,3 +459,11 @@ def test_a_row_the_clamp_guarantees_is_not_the_worst_samples_margin():
     sc = replace(load_scenario("pole_placement"), sample_checks=lambda plant, tr: [clamp, track])
     row = sweep.judged_row(sc, Sample(0, {}, 0), trace)
     assert row["margin_on"] != clamp.name
+
+
+def test_a_sweep_of_kt_alone_says_mujoco_runs_one_motor_constant(tmp_path, capsys):
+    """MuJoCo's dcmotor has one K = √(Kt·Ke): a sweep varying Kt alone runs other motors than its rows name, and
+    says so in one warning line."""
+    with pytest.warns(UserWarning, match=r"sweep: MuJoCo's dcmotor uses one motor constant K = √\(Kt·Ke\)"):
+        main(["sweep", "lqr_balance", "--vary", "motor.torque_constant=0.8x..1.2x", "--samples", "2",
+              "--duration", "1", "--out", str(tmp_path / "kt")])

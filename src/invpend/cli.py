@@ -415,6 +415,11 @@ def _cmd_sweep(args) -> int:
                            "give --samples with --vary")
     axes = [parse_grid(g, nominal) for g in args.grid]
     dims = [parse_vary(v, nominal) for v in args.vary]
+    varied = {f for f, _ in axes} | {d.field for d in dims}
+    if nominal.motor is not None and varied & {"motor.torque_constant", "motor.back_emf_constant"}:
+        warnings.warn("sweep: MuJoCo's dcmotor uses one motor constant K = √(Kt·Ke) for torque and back-EMF: a "
+                      "sample whose Kt and Ke differ runs with K for both (invpend validate --set shows how far that "
+                      "is from the analytic model)", stacklevel=1)
     out = Path(args.out or f"sweep-{args.scenario}")
     check_out_folder(out, args.force)
     if args.json and args.json != "-":

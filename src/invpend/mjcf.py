@@ -33,6 +33,7 @@ constraints' softness (``solreffriction``, ``solimpfriction``) is the one
 from __future__ import annotations
 
 import functools
+import math
 import warnings
 
 import mujoco
@@ -42,7 +43,7 @@ from invpend.model import FRICTION_IMPEDANCE, FRICTION_TIME_CONSTANT
 from invpend.paths import models_dir
 from invpend.params import Plant
 
-__all__ = ["build_model", "build_spec"]
+__all__ = ["build_model", "build_spec", "motor_constant_note"]
 
 ROD_MIN_LENGTH = 0.05
 """Shortest rod drawn [m], for a pendulum balanced on its pivot (visual only)."""
@@ -125,6 +126,18 @@ def build_spec(plant: Plant, timestep: float | None = None) -> mujoco.MjSpec:
     drive.ctrllimited = True
     drive.ctrlrange = [-plant.input_limit, plant.input_limit]
     return spec
+
+
+def motor_constant_note(plant: Plant) -> str | None:
+    """Why MuJoCo's motor differs from the analytic one when Kt ≠ Ke, or None."""
+    mot = plant.motor
+    if mot is None or mot.torque_constant == mot.back_emf_constant:
+        return None
+    K = math.sqrt(mot.torque_constant * mot.back_emf_constant)
+    return (f"MuJoCo's dcmotor uses one constant K = √(Kt·Ke) = {K:.4g} for torque and back-EMF; "
+            f"Kt = {mot.torque_constant:.4g} N·m/A, Ke = {mot.back_emf_constant:.4g} V·s/rad "
+            f"(MuJoCo's torque per ampere is K/Kt = {K / mot.torque_constant:.4g} times the analytic model's, "
+            f"its back-EMF K/Ke = {K / mot.back_emf_constant:.4g} times)")
 
 
 def build_model(plant: Plant, timestep: float | None = None) -> mujoco.MjModel:

@@ -160,9 +160,11 @@ def print_result(result: ScenarioResult, out=None, set_changes: dict[str, float]
                      for field, value in first.scenario.plant_changes)
     print(f"plant: {result.plant.name}{where}; {sc.duration:g} s at {1 / first.scenario.control_period:g} Hz, "
           f"|u| ≤ {first.trace.input_limit:g} {result.plant.input_unit}".rstrip(), file=out)
-    note = slow_winding_note(result.plant)
-    if note:
-        print(f"  note: {note}", file=out)
+    from invpend.mjcf import motor_constant_note
+
+    for note in (slow_winding_note(result.plant), motor_constant_note(result.plant)):
+        if note:
+            print(f"  note: {note}", file=out)
     same_design = all(r.design == first.design for r in result.runs)
     for i, r in enumerate(result.runs):
         prefix = f"  [{r.label}] " if r.label and not same_design else "  "

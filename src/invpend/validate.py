@@ -32,7 +32,6 @@ error this replaces, while every larger entry is held to 1e-4 of itself.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +39,7 @@ from scipy.integrate import solve_ivp
 
 from invpend.mujoco_linearize import linearize_mujoco, transition_mujoco
 from invpend.model import dynamics, linearize, linearize_discrete, operating_point
+from invpend.mjcf import motor_constant_note
 from invpend.params import Plant
 from invpend.pbh import CONTROLLABILITY_TOLERANCE, Controllability, controllability
 from invpend.sim import rollout
@@ -75,18 +75,6 @@ class Tolerances:
     discrete: float = 1e-6
     angle: float = 1e-3
     position: float = 1e-3
-
-
-def motor_constant_note(plant: Plant) -> str | None:
-    """Why MuJoCo's motor differs from the analytic one when Kt ≠ Ke, or None."""
-    mot = plant.motor
-    if mot is None or mot.torque_constant == mot.back_emf_constant:
-        return None
-    K = math.sqrt(mot.torque_constant * mot.back_emf_constant)
-    return (f"MuJoCo's dcmotor uses one constant K = √(Kt·Ke) = {K:.4g} for torque and back-EMF; "
-            f"Kt = {mot.torque_constant:.4g} N·m/A, Ke = {mot.back_emf_constant:.4g} V·s/rad "
-            f"(MuJoCo's torque per ampere is K/Kt = {K / mot.torque_constant:.4g} times the analytic model's, "
-            f"its back-EMF K/Ke = {K / mot.back_emf_constant:.4g} times)")
 
 
 def relative_error(A_ref, B_ref, A, B, floor: float = FLOOR) -> tuple[np.ndarray, np.ndarray]:
