@@ -94,6 +94,6 @@ def interrupt_sweep(args: list[str], total: int, progress: bytes, out) -> tuple[
     stdout, rest = proc.communicate(timeout=120)
     err = (err + (rest or b"")).decode()
     last = err.replace("\r", "\n").strip().splitlines()[-1]
-    m = re.fullmatch(rf"invpend: interrupted: (\d+) of {total} samples finished, written to {re.escape(str(out))}/results.csv",
-                     last)
+    m = re.fullmatch(rf"invpend: interrupted: (\d+) of {total} samples finished, written to {re.escape(str(out))}/results.csv"
+                     r" \(the same command with --force starts the sweep again\)", last)
     return proc.returncode, stdout.decode(), err, int(m[1]) if m else -1

@@ -204,6 +204,9 @@ def _plant_says(field, value):
      "empty; give an absolute one, e.g. 0.1..0.3"),
     (["--vary", "pendulum.mass=±5%", "--dask-timeout", "2"],
      "--dask-timeout 2: waits for a Dask scheduler; give --dask ADDRESS with it"),
+    (["--vary", "pendulum.mass=±5%", "--dask", "tcp://127.0.0.1:1", "--workers", "7"],
+     "--workers 7: with --dask the scheduler's workers run the samples (as many as were started); give --workers "
+     "without --dask"),
 ])
 def test_bad_specs_are_refused_before_any_sample_runs(tmp_path, capsys, args, expected):
     out = tmp_path / "sw"
@@ -296,6 +299,7 @@ def test_samples_outside_the_physical_range_are_counted_invalid(tmp_path, capsys
     assert lines[0].startswith("pole_placement on Quanser IP01, long pendulum (seed 000): 0 of 7 valid samples pass")
     assert lines[1] == ("invalid: 1 sample outside the plant's physical range, not run and not counted in the pass "
                         "rate (valid = False in results.csv, with the reason)")
+    assert "verdict: FAIL (0 of 7 valid samples pass; 1 invalid, not counted)" in lines  # one total, as the first line
     with (out / "results.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 8

@@ -403,6 +403,9 @@ def _cmd_sweep(args) -> int:
         plant_ref = nominal = nominal.with_values(_parse_set(args.set))
     elif nominal.path:
         plant_ref = str(nominal.path)
+    if args.dask and args.workers is not None:
+        raise InvpendError(f"--workers {args.workers}: with --dask the scheduler's workers run the samples (as many as "
+                           "were started); give --workers without --dask")
     if args.dask_timeout is not None and not args.dask:
         raise InvpendError(f"--dask-timeout {args.dask_timeout:g}: waits for a Dask scheduler; give --dask ADDRESS with it")
     refuse_repeated_fields(args.vary, args.grid)
@@ -441,7 +444,8 @@ def _cmd_sweep(args) -> int:
     batched = "--dask given" if args.dask else "--no-batch given" if args.no_batch else \
         batched_sweep(args.scenario, plant_ref, args.duration, args.workers)
     if not isinstance(batched, str):
-        desc, close = f"sweep {args.scenario} (batched, {batched.threads} threads)", lambda: None
+        threads = f"{batched.threads} thread{'s' if batched.threads != 1 else ''}"
+        desc, close = f"sweep {args.scenario} (batched, {threads})", lambda: None
     elif args.dask:
         desc, (executor, close) = f"sweep {args.scenario}", dask_executor(args.dask, args.dask_timeout or 5.0)
     else:
@@ -480,8 +484,10 @@ def _cmd_sweep(args) -> int:
     if args.json != "-":
         print("\n".join(lines[:-1]))  # the files are said as they are written, below
         verdict = "INCOMPLETE" if stopped else "PASS" if passed else "FAIL"
-        print(f"verdict: {verdict} ({summary['passed']} of {len(rows)} samples pass"
-              + (f"; {len(rows)} of {len(samples)} ran)" if stopped else ")"))
+        invalid = f"{summary['invalid']} invalid, not counted" if summary["invalid"] else ""
+        print(f"verdict: {verdict} ({summary['passed']} of {summary['samples']} {'valid ' if invalid else ''}"
+              "samples pass" + "".join(f"; {s}" for s in (invalid, f"{len(rows)} of {len(samples)} ran" if stopped
+                                                         else "") if s) + ")")
     if args.json:
         _write_json(args.json, "sweep", sweep_json(args.scenario, nominal, summary), files=written,
                     verdict=_verdict(passed))
@@ -495,7 +501,8 @@ def _cmd_sweep(args) -> int:
         raise InvpendError(f"{failure}; the sweep stopped, {len(rows)} finished sample{'s' if len(rows) != 1 else ''} "
                            f"written to {out / 'results.csv'}")
     if interrupted:
-        raise Interrupted(f"interrupted: {len(rows)} of {len(samples)} samples finished, written to {out / 'results.csv'}")
+        raise Interrupted(f"interrupted: {len(rows)} of {len(samples)} samples finished, written to {out / 'results.csv'} "
+                          "(the same command with --force starts the sweep again)")
     if record:
         record_worst(args.scenario, args.duration, plant_ref, summary["worst"], fields, out / "worst.rrd")
     if args.json != "-":
