@@ -47,7 +47,7 @@ def findings(plant, runs):
         why = f"it stopped at t = {ended.t[-1]:.1f} s ({ended.stop_reason})" if ended.stop_reason else "the run is too short"
         return out + [f"The tracking with integral action is not judged: {why}."]
     worst = max(rows, key=lambda r: r.value)
-    every = "every stretch it reached" if runs[0].trace.stop_reason else "every stretch"
+    every = "every stretch it finished" if runs[0].trace.stop_reason else "every stretch"
     after = any(_end(r) > push.time for r in rows)
     within = (f"ends {every} within {100 * worst.value:.2g} % of the step ({worst.name.split(':')[0]} is the worst)"
               + (f", also after the constant {push.force:g} N push began at t = {push.time:g} s" if after else "")

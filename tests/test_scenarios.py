@@ -385,14 +385,18 @@ def test_robust_findings_do_not_claim_the_lqr_suffices_when_nothing_succeeds():
 
 def test_tracking_integral_says_when_the_push_is_beyond_the_drive(write_plant, capsys):
     """A drive whose largest force is below the 4 N push: the finding says no controller can hold it, and the
-    integral run's sentence says where it stopped, not that it tracked every stretch."""
+    integral run's sentence says where it stopped and judges only the stretches it finished."""
     path = write_plant(GOOD_PLANT.replace("voltage_limit = 6.0", "voltage_limit = 1.8"))
     assert load_plant(path).largest_force == pytest.approx(0.008 * 4 / 0.006 * 1.8 / 2.5)
     main(["run", "tracking_integral", "--plant", str(path), "--duration", "30", "--json", "-"])
-    findings = json.loads(capsys.readouterr().out)["findings"]
+    data = json.loads(capsys.readouterr().out)
+    findings = data["findings"]
+    stretches = [m["metric"] for m in data["metrics"] if m["metric"].startswith("r = ")]
+    assert stretches and all(m.split("until t = ")[1].split(" s")[0] in ("6.0", "11.0", "16.0", "21.0", "26.0")
+                             for m in stretches)  # planned ends only: the stretch the stop cut has no row
     assert findings[0] == ("The 4 N push from t = 21.5 s is more than this drive's largest force (3.84 N): "
                            "no controller can hold the cart against it.")
-    assert "ends every stretch it reached within" in findings[1] and ", and stopped at t = " in findings[1]
+    assert "ends every stretch it finished within" in findings[1] and ", and stopped at t = " in findings[1]
 
 
 def test_swingup_says_a_run_shorter_than_its_deadline_is_too_short(capsys):

@@ -196,7 +196,8 @@ class Recovery:
 
 @dataclass(frozen=True)
 class TrackingSteps:
-    """Steady-state error at the end of each constant stretch of the reference, and the track.
+    """Steady-state error at the end of each constant stretch of the reference, and the track. A stretch that a
+    stopped run did not finish has no row: a sweep's rows keep the same columns whatever the samples do.
 
     Attributes:
         tail: length of the window before each reference change that defines
@@ -218,6 +219,8 @@ class TrackingSteps:
         rows = []
         for start, stop in zip([0] + list(changes), bounds):
             if tr.t[stop - 1] - tr.t[start] < 2 * self.tail:
+                continue
+            if stop == len(r) and not tr.completed:  # cut short by the stop: its end (and its row's name) never came
                 continue
             window = (tr.t >= tr.t[stop - 1] - self.tail) & (np.arange(len(r)) < stop) & (np.arange(len(r)) >= start)
             step = abs(r[start] - r[start - 1]) if start > 0 else abs(r[start])
