@@ -431,3 +431,12 @@ def test_open_loop_step_stopped_by_a_short_track_still_says_which_way_things_wen
     [finding, *_] = json.loads(capsys.readouterr().out)["findings"]
     assert "the checks need: they are not measured; over the " in finding
     assert "the pendulum has fallen to the left" in finding and "the cart has moved right" in finding
+
+
+def test_a_stretch_cut_by_the_stop_has_no_row(write_plant, capsys):
+    """The heavy rig falls at 22.8 s, 1.8 s into the stretch that ends at 26 s: no row for it (its name would
+    carry the stop time), the finished stretches keep theirs."""
+    main(["run", "tracking_integral", "--plant", str(write_plant(HEAVY_RIG)), "--duration", "25", "--json", "-"])
+    data = json.loads(capsys.readouterr().out)
+    ends = [m["metric"].split("until t = ")[1].split(" s")[0] for m in data["metrics"] if m["metric"].startswith("r = ")]
+    assert data["runs"][0]["stop_reason"] and ends == ["6.0", "11.0", "16.0", "21.0"]
