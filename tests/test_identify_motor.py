@@ -182,3 +182,15 @@ def test_three_bench_rows_say_r_is_poorly_determined_with_its_95_interval(tmp_pa
     assert fit.resistance.low < 0 < fit.resistance.relative < 0.1
     assert any(w.startswith(f"R is poorly determined (95 %: {fit.resistance.low:.3g} … ") for w in fit.warnings)
     assert "(poorly determined: see the warnings)" in fit.toml(gear_ratio=1.0).splitlines()[3]
+
+
+def test_a_locked_rotor_row_serves_r_and_leaves_the_friction_alone(tmp_path):
+    """A row at ω = 0 (the shaft held) pins R; it must not enter the friction fit, whose torque it is not."""
+    R, Ke, F, B = 5.0, 0.004, 1e-4, 1e-7
+    speeds = np.linspace(200.0, 2000.0, 8)
+    rows = [(R * (F + B * w) / Ke + Ke * w, (F + B * w) / Ke, w) for w in speeds] + [(2.0, 2.0 / R, 0.0)]
+    path = tmp_path / "bench.csv"
+    path.write_text("voltage,current,speed\n" + "".join(f"{v:.17g},{i:.17g},{w:.17g}\n" for v, i, w in rows))
+    fit = fit_motor(read_bench_csv(path))
+    assert fit.resistance.value == pytest.approx(R, rel=1e-9) and fit.back_emf_constant.value == pytest.approx(Ke, rel=1e-9)
+    assert fit.coulomb.value == pytest.approx(F, rel=1e-6) and fit.viscous.value == pytest.approx(B, rel=1e-6)

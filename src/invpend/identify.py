@@ -8,7 +8,8 @@ Steady-state bench rows (terminal voltage V [V], current i [A], speed ω
 with standard errors from the residual variance and 95 % intervals from
 Student's t. The resistive torque at steady speed, :math:`K_t i = F + B ω`
 (:math:`K_t = K_e` in SI units), gives Coulomb friction F [N·m] and viscous
-friction B [N·m·s/rad]. A spin-down time constant τ (the time to fall from
+friction B [N·m·s/rad], from the rows where the shaft turns (a locked-rotor
+row, ω = 0, serves R and Ke only: its torque is what holds the rotor). A spin-down time constant τ (the time to fall from
 ω0 to a fraction f of it with the motor open) gives the rotor inertia, with
 both frictions acting: :math:`J = B τ / \ln\big((ω_0 + F/B)/(f ω_0 + F/B)\big)`
 (:math:`J = B τ` when F = 0 and f = e⁻¹).
@@ -242,10 +243,15 @@ def fit_motor(data: BenchData, *, spin_down_tau: float | None = None, spin_down_
     resistance = _estimate(R, sR, dof, "Ω")
     back_emf = _estimate(Ke, sKe, dof, "V·s/rad")
 
-    torque = Ke * i  # Kt = Ke (SI)
-    (F, B), (sF, sB), _ = _ols(np.column_stack([np.ones(n), w]), torque)
-    coulomb = _estimate(F, sF, dof, "N·m")
-    viscous = _estimate(B, sB, dof, "N·m·s/rad")
+    # Friction from the turning rows only: a locked rotor's torque is what holds it, not friction (it serves R).
+    turning = w != 0
+    if turning.sum() < 3:
+        raise DataError(f"{data.source or 'bench data'}: {int(turning.sum())} rows with the shaft turning; the "
+                        "friction fit needs at least 3 (locked-rotor rows, ω = 0, serve only R and Ke)")
+    torque = Ke * i[turning]  # Kt = Ke (SI)
+    (F, B), (sF, sB), _ = _ols(np.column_stack([np.ones(int(turning.sum())), w[turning]]), torque)
+    coulomb = _estimate(F, sF, int(turning.sum()) - 2, "N·m")
+    viscous = _estimate(B, sB, int(turning.sum()) - 2, "N·m·s/rad")
 
     inertia, no_inertia = None, ""
     if spin_down_tau is not None:
