@@ -379,8 +379,9 @@ def test_samples_that_share_an_unmeasured_worst_margin_are_counted(tmp_path):
 
     rows = [{"index": i, "seed": i, "pendulum.mass": 0.2 + i / 100, "passed": False, "valid": True, "stop_reason": "",
              "margin": -math.inf, "margin_on": "caught", "failed_on": "caught"} for i in range(3)]
-    line = sweep_summary_lines("swingup", Q, summarise(rows, ["pendulum.mass"]), False, 3)[-1]
+    *_, line, how = sweep_summary_lines("swingup", Q, summarise(rows, ["pendulum.mass"]), False, 3)
     assert line == "worst sample #0: pendulum.mass = 0.2; failed: on caught (3 samples share it, this is the first)"
+    assert how.startswith("  (its run is worst.rrd: each sample runs the design made for the nominal plant")
 
 
 def test_a_swingup_sample_that_is_not_caught_fails():

@@ -48,7 +48,8 @@ def sweep_summary_lines(name: str, nominal, s: dict, stopped: bool, planned: int
         lines.append("pass rate across each parameter's range (5 bins, low to high; fewer for a parameter with fewer "
                      "values), the most telling first: "
                      + "; ".join(f"{f} " + " ".join(f"{100 * r:.0f}%" for r in rates)
-                                 + (f" ({len(rates)} bins)" if len(rates) < 5 else "") for f, _, rates in s["influence"]))
+                                 + (f" ({len(rates)} bin{'s' if len(rates) > 1 else ''})" if len(rates) < 5 else "")
+                                 for f, _, rates in s["influence"]))
     for key, (lo_v, med, hi_v) in s["spread"].items():
         unit = FIGURES[key][0] if key in FIGURES else ""
         unit = f" {nominal.input_unit if unit == 'V' else unit}".rstrip()  # a force drive's input has no unit
@@ -67,6 +68,9 @@ def sweep_summary_lines(name: str, nominal, s: dict, stopped: bool, planned: int
             closest = f" ({shared})" if shared else ""
         lines.append(f"worst sample #{w['index']}: {params}; "
                      f"{'passed' if w['passed'] else 'failed'}{': ' + why if why else ''}{closest}")
+        if not stopped:  # a stopped sweep records no worst.rrd
+            lines.append("  (its run is worst.rrd: each sample runs the design made for the nominal plant, where "
+                         "`invpend run --set` would design on the changed plant)")
     return lines
 
 
@@ -176,12 +180,13 @@ def print_result(result: ScenarioResult, out=None, set_changes: dict[str, float]
     for line in result.report:
         print(line, file=out)
     width = max(24, *(len(r.name) + 2 for r in result.rows))
-    print(f"{'metric':<{width}}{'value':>12}  {'limit':>12}  result", file=out)
+    value_width = max(12, *(len(format_value(r)) for r in result.rows))  # a long unit (rad/s) keeps the columns
+    print(f"{'metric':<{width}}{'value':>{value_width}}  {'limit':>12}  result", file=out)
     for row in result.rows:
         verdict = "info" if row.limit is None else ("pass" if row.passed else "FAIL")
         if row.name in sc.expect_fail:
             verdict += " (expected)" if not row.passed else " (was expected to fail)"
-        print(f"{row.name:<{width}}{format_value(row):>12}  {format_limit(row):>12}  {verdict}", file=out)
+        print(f"{row.name:<{width}}{format_value(row):>{value_width}}  {format_limit(row):>12}  {verdict}", file=out)
     if sc.expect_fail:
         print(f"this scenario reproduces a failure: {', '.join(sc.expect_fail)} must fail", file=out)
     for sentence in result.findings:
