@@ -282,8 +282,8 @@ def test_a_fit_that_does_not_reproduce_its_recording_is_not_converged():
     fields = ["cart.viscous_friction", "pendulum.mass"]
     fit = fit_plant(recording, rig.with_values({"pendulum.mass": 0.3, "cart.viscous_friction": 1.0}), fields)
     assert not fit.converged and fit.residual_after > 0.05
-    assert fit.problems[-1].startswith(f"the fitted model does not reproduce the recording: its misfit is "
-                                       f"{fit.residual_after:.3g} of the readings' spread")
+    assert any(p.startswith("the fitted model does not reproduce the recording: its RMS misfit (x ")
+               and f"is {fit.residual_after:.3g} times the readings' own spread" in p for p in fit.problems)
 
 
 def test_a_zero_start_asks_for_one(recording):

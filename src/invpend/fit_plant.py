@@ -252,9 +252,10 @@ def fit_plant(recording: Recording, plant: Plant, fields: list[str], *, timestep
     noise = math.hypot(np.std(np.diff(recording.x)) / sx, np.std(np.diff(recording.theta)) / sth) / 2  # RMS of 2, /√2
     allowed = max(MISFIT, 3 * noise)
     if not misfit <= allowed:
-        problems.append(f"the fitted model does not reproduce the recording: its misfit is {misfit:.3g} of the "
-                        f"readings' spread (x {rms_x:.2g} m, θ {rms_theta:.2g} rad), above {allowed:.3g}; a local "
-                        "minimum, or a run the model cannot follow when replayed open loop (a balanced pendulum)")
+        problems.append(f"the fitted model does not reproduce the recording: its RMS misfit (x {rms_x:.2g} m, θ "
+                        f"{rms_theta:.2g} rad) is {misfit:.3g} times the readings' own spread, where at most "
+                        f"{allowed:.3g} is accepted; a local minimum, or a run the model cannot follow when replayed "
+                        "open loop (a balanced pendulum)")
     try:
         sz = np.sqrt(np.diag(hac_covariance(sol.jac, r, len(recording.t))))[:k]
     except np.linalg.LinAlgError:
