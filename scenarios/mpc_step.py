@@ -45,9 +45,6 @@ def findings(plant, runs):
         out.append(f"On this rig's ±{half:.3g} m track the MPC keeps |x| ≤ {soft:.3g} m (soft, "
                    f"{100 * CONTROLLER.track_fraction:.0f} % of half the travel): {' and '.join(beyond)} "
                    f"{'lie' if len(beyond) > 1 else 'lies'} beyond it, so the cart stops short.")
-    if SCENARIO.spec.x_peak is not None and SCENARIO.spec.x_peak >= half:
-        out.append(f"Seed 000's |x| ≤ {SCENARIO.spec.x_peak:g} m is looser than this ±{half:.3g} m track: the end "
-                   "stop decides instead.")
     mpc = by.get("0.3 m, full state")
     if mpc is not None:
         poles = PolePlacement(POLES_FINAL)(plant, mpc.scenario.control_period, SEED000_VOLTAGE)

@@ -323,3 +323,16 @@ def test_a_torque_constant_apart_from_the_back_emf_one_is_noted(capsys):
     main(["run", "lqr_balance", "--set", "motor.torque_constant=0.02", "--duration", "1"])
     line = capsys.readouterr().out.splitlines()[2]
     assert line.startswith("  note: MuJoCo's dcmotor uses one constant K = √(Kt·Ke) = 0.01113 for torque and back-EMF")
+
+
+def test_spec_bounds_the_rig_cannot_break_are_noted(write_plant, capsys):
+    """pole_placement's spec is seed 000's: on a ±0.3 m track with a 3 V drive its |x| ≤ 0.45 m and |u| ≤ 3.5 V
+    always pass, and the run says so (text and JSON); on the seed's own rig it says nothing."""
+    path = write_plant(GOOD_PLANT.replace("travel = 0.8", "travel = 0.6").replace("voltage_limit = 6.0",
+                                                                                 "voltage_limit = 3.0"))
+    main(["run", "pole_placement", "--plant", str(path), "--duration", "1", "--json", "-"])
+    assert json.loads(capsys.readouterr().out)["notes"] == [
+        "x_peak ≤ 0.45 m is not reached on this rig's ±0.3 m track: the end stop decides instead",
+        "u_peak_applied ≤ 3.5 V always holds here: the clamp keeps the input within ±3 V"]
+    main(["run", "pole_placement", "--duration", "1", "--json", "-"])
+    assert json.loads(capsys.readouterr().out)["notes"] == []

@@ -128,7 +128,7 @@ def test_mpc_step_on_a_short_track_says_its_targets_lie_beyond_the_soft_limit(wr
     looser than the track itself; the findings say both."""
     path = write_plant(GOOD_PLANT.replace("travel = 0.8", "travel = 0.7"))
     main(["run", "mpc_step", "--plant", str(path), "--duration", "3", "--json", "-"])
-    findings = json.loads(capsys.readouterr().out)["findings"]
+    data = json.loads(capsys.readouterr().out)
     assert ("On this rig's ±0.35 m track the MPC keeps |x| ≤ 0.297 m (soft, 85 % of half the travel): the 0.30 m "
-            "step's target 0.3 m lies beyond it, so the cart stops short.") in findings
-    assert "Seed 000's |x| ≤ 0.45 m is looser than this ±0.35 m track: the end stop decides instead." in findings
+            "step's target 0.3 m lies beyond it, so the cart stops short.") in data["findings"]
+    assert data["notes"] == ["x_peak ≤ 0.45 m is not reached on this rig's ±0.35 m track: the end stop decides instead"]

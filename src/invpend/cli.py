@@ -324,7 +324,9 @@ def _cmd_identify_plant(args) -> int:
         if args.json == "-":
             return 0 if write else 1
     print(f"{args.recording}: {len(recording.t)} samples over {recording.t[-1]:g} s; fitting {', '.join(fields)} "
-          f"of {plant.name} by MuJoCo rollouts at a {h:g} s physics step")
+          f"of {plant.name} by MuJoCo rollouts at a {h:g} s physics step"
+          + (" (the sample period; --timestep S for a finer one, e.g. the one the run that wrote a trace used)"
+             if args.timestep is None else ""))
     print(f"{'field':<28}{'start':>12}{'fitted':>12}   95 % interval")
     for f, s0, v, lo, hi in zip(fit.fields, fit.start, fit.value, fit.low, fit.high):
         print(f"{f:<28}{s0:>12.5g}{v:>12.5g}   {lo:.5g} … {hi:.5g}")
@@ -774,8 +776,10 @@ def run_from_args(scenario, args) -> int:
                 print(f"wrote {path}")
         _write_pictures(result, figures, tables, say=args.json != "-")
         if args.json:
-            _write_json(args.json, "run", {**result.to_json(), "set": user}, verdict=_verdict(result.passed),
-                        files=files)
+            from invpend.reports import result_notes
+
+            _write_json(args.json, "run", {**result.to_json(), "set": user, "notes": result_notes(result)},
+                        verdict=_verdict(result.passed), files=files)
     except _OutputsInterrupted:
         raise
     except (KeyboardInterrupt, Interrupted) as exc:

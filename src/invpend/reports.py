@@ -151,6 +151,34 @@ def slow_winding_note(plant: Plant) -> str:
             "physics, may stray from what the designs predict")
 
 
+def plant_notes(plant: Plant) -> list[str]:
+    """What a run on this plant should know of its models: a slow winding the designs neglect, a Kt ≠ Ke that
+    MuJoCo's one-constant motor cannot be."""
+    from invpend.mjcf import motor_constant_note
+
+    return [n for n in (slow_winding_note(plant), motor_constant_note(plant)) if n]
+
+
+def result_notes(result: ScenarioResult) -> list[str]:
+    """Every note the run's text prints (:func:`plant_notes`, :func:`unreachable_bounds`), for its JSON."""
+    return plant_notes(result.plant) + unreachable_bounds(result.plant, result.scenario.spec,
+                                                          result.runs[0].trace.input_limit)
+
+
+def unreachable_bounds(plant: Plant, spec, input_limit: float) -> list[str]:
+    """The spec's bounds this rig cannot break, as sentences: a scenario's spec is its seed's, set for the seed's
+    rig, and on another a bound past the track's end or the input's clamp always passes."""
+    out, unit = [], f" {plant.input_unit}".rstrip()
+    half = plant.cart.travel / 2
+    if spec.x_peak is not None and spec.x_peak >= half:
+        out.append(f"x_peak ≤ {spec.x_peak:g} m is not reached on this rig's ±{half:.3g} m track: the end stop "
+                   "decides instead")
+    if spec.u_peak_applied is not None and spec.u_peak_applied > input_limit:
+        out.append(f"u_peak_applied ≤ {spec.u_peak_applied:g}{unit} always holds here: the clamp keeps the input "
+                   f"within ±{input_limit:g}{unit}")
+    return out
+
+
 def print_result(result: ScenarioResult, out=None, set_changes: dict[str, float] | None = None) -> None:
     """The design, the verdict table and the findings, as the command line prints them (``set_changes``: the
     plant values the user's ``--set`` changed, named on the plant's line)."""
@@ -164,11 +192,8 @@ def print_result(result: ScenarioResult, out=None, set_changes: dict[str, float]
                      for field, value in first.scenario.plant_changes)
     print(f"plant: {result.plant.name}{where}; {sc.duration:g} s at {1 / first.scenario.control_period:g} Hz, "
           f"|u| ≤ {first.trace.input_limit:g} {result.plant.input_unit}".rstrip(), file=out)
-    from invpend.mjcf import motor_constant_note
-
-    for note in (slow_winding_note(result.plant), motor_constant_note(result.plant)):
-        if note:
-            print(f"  note: {note}", file=out)
+    for note in plant_notes(result.plant):
+        print(f"  note: {note}", file=out)
     same_design = all(r.design == first.design for r in result.runs)
     for i, r in enumerate(result.runs):
         prefix = f"  [{r.label}] " if r.label and not same_design else "  "
@@ -189,6 +214,8 @@ def print_result(result: ScenarioResult, out=None, set_changes: dict[str, float]
         print(f"{row.name:<{width}}{format_value(row):>{value_width}}  {format_limit(row):>12}  {verdict}", file=out)
     if sc.expect_fail:
         print(f"this scenario reproduces a failure: {', '.join(sc.expect_fail)} must fail", file=out)
+    for note in unreachable_bounds(result.plant, sc.spec, first.trace.input_limit):
+        print(f"note: {note}", file=out)
     for sentence in result.findings:
         print(f"finding: {sentence}", file=out)
     print(f"verdict: {'PASS' if result.passed else 'FAIL'}", file=out)
