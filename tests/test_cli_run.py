@@ -336,3 +336,30 @@ def test_spec_bounds_the_rig_cannot_break_are_noted(write_plant, capsys):
         "u_peak_applied ≤ 3.5 V always holds here: the clamp keeps the input within ±3 V"]
     main(["run", "pole_placement", "--duration", "1", "--json", "-"])
     assert json.loads(capsys.readouterr().out)["notes"] == []
+
+
+USER_SCENARIO = '''
+from invpend.metrics import Spec
+from invpend.recipes import LQR
+from invpend.scenario import Scenario
+
+SCENARIO = Scenario(name="my_balance", summary="my LQR from 3 degrees", plant="quanser_ip01", duration=2.0,
+                    x0=(0.0, 0.05, 0.0, 0.0), controller=LQR(r=0.1), spec=Spec(final_theta=0.01))
+'''
+
+
+def test_a_users_own_scenario_script_runs_and_sweeps_by_its_path(tmp_path, monkeypatch, capsys):
+    """A script outside scenarios/: `invpend run PATH.py` and `invpend sweep PATH.py` (batched, and on the
+    process pool, whose workers load it by its absolute path) give the same rows."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "my_balance.py").write_text(USER_SCENARIO)
+    assert main(["run", "my_balance.py"]) == 0
+    assert capsys.readouterr().out.startswith("my_balance: my LQR from 3 degrees")
+    rows = []
+    for extra in ([], ["--no-batch", "--workers", "1"]):
+        out = tmp_path / f"s{len(rows)}"
+        assert main(["sweep", "my_balance.py", "--vary", "pendulum.mass=±10%", "--samples", "3", "--out", str(out),
+                     *extra]) == 0
+        rows.append((out / "results.csv").read_text())
+    assert rows[0] == rows[1] and "my_balance on Quanser IP01" in (tmp_path / "s0" / "summary.txt").read_text()
+    assert main(["run", "missing.py"]) == 2 and "missing.py: no such scenario script" in capsys.readouterr().err

@@ -32,10 +32,17 @@ def scenario_names() -> list[str]:
 
 
 def scenario_path(name: str) -> Path:
-    """The script of scenario ``name``; an unknown name is an error naming the known ones."""
+    """The script of scenario ``name``, or ``name`` itself when it is the path of a ``.py`` script (a user's
+    own, outside ``scenarios/``); an unknown name is an error naming the known ones."""
+    if name.endswith(".py"):
+        path = Path(name).resolve()  # absolute: a sweep's worker processes load it by this text too
+        if not path.is_file():
+            raise InvpendError(f"{name}: no such scenario script")
+        return path
     path = scenarios_dir() / f"{name}.py"
     if not path.is_file():
-        raise InvpendError(f"no scenario named {name!r}; see `invpend list` ({', '.join(scenario_names())})")
+        raise InvpendError(f"no scenario named {name!r}; see `invpend list` ({', '.join(scenario_names())}), or give "
+                           "the path of a script of your own (NAME.py)")
     return path
 
 
@@ -88,11 +95,12 @@ def summaries() -> dict[str, str]:
 
 
 def load_scenario(name: str):
-    """The ``SCENARIO`` of ``scenarios/<name>.py`` (a :class:`~invpend.scenario.Scenario`), by executing that script."""
+    """The ``SCENARIO`` of ``scenarios/<name>.py``, or of the script at the path ``name`` (``….py``): a
+    :class:`~invpend.scenario.Scenario`, by executing that script."""
     from invpend.scenario import Scenario  # the runner's data model, only when a scenario is loaded
 
     path = scenario_path(name)
-    spec = importlib.util.spec_from_file_location(f"invpend_scenario_{name}", path)
+    spec = importlib.util.spec_from_file_location(f"invpend_scenario_{path.stem}", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     scenario = getattr(module, "SCENARIO", None)

@@ -372,7 +372,7 @@ def _cmd_sweep(args) -> int:
     from tqdm import tqdm
 
     from invpend.batch import batched_sweep
-    from invpend.catalogue import load_scenario
+    from invpend.catalogue import load_scenario, scenario_path
     from invpend.plots import scatter_png
     from invpend.reports import sweep_summary_lines
     from invpend.sampling import (
@@ -399,6 +399,8 @@ def _cmd_sweep(args) -> int:
     from invpend.sweep_stats import is_valid, summarise
 
     scenario = load_scenario(args.scenario)
+    # workers load it by ref: a name, or the absolute path of a user's script; it is shown by its name
+    name, ref = scenario.name, str(scenario_path(args.scenario)) if args.scenario.endswith(".py") else args.scenario
     plant_ref = args.plant or scenario.plant
     nominal = load_plant(plant_ref)
     if args.set:  # the changed plant itself goes to the workers: its file no longer says what it is
@@ -425,7 +427,7 @@ def _cmd_sweep(args) -> int:
         warnings.warn("sweep: MuJoCo's dcmotor uses one motor constant K = √(Kt·Ke) for torque and back-EMF: a "
                       "sample whose Kt and Ke differ runs with K for both (invpend validate --set shows how far that "
                       "is from the analytic model)", stacklevel=1)
-    out = Path(args.out or f"sweep-{args.scenario}")
+    out = Path(args.out or f"sweep-{name}")
     check_out_folder(out, args.force)
     if args.json and args.json != "-":
         from invpend.sweep import OUTPUTS
@@ -437,28 +439,28 @@ def _cmd_sweep(args) -> int:
         samples, fields = grid_samples(axes, args.seed), [f for f, _ in axes]
     else:  # drawn after the checks: the Latin hypercube loads scipy.stats (0.6 s)
         samples, fields = samples_for(dims, args.samples or SAMPLES, args.seed), [d.field for d in dims]
-    as_run = scenario_for_samples(args.scenario, args.duration)  # bad scenario input fails here, before any worker
+    as_run = scenario_for_samples(ref, args.duration)  # bad scenario input fails here, before any worker
     if as_run.sample_checks is None and not judged_on(as_run):
-        warnings.warn(f"sweep: {args.scenario} bounds none of a run's figures and has no per-sample checks (its verdict "
+        warnings.warn(f"sweep: {name} bounds none of a run's figures and has no per-sample checks (its verdict "
                       "needs whole campaigns): a sample passes when its run completes", stacklevel=1)
 
     # Batched in this process (rollout threads, compiled callback) when the scenario is linear; else a pool or Dask.
     batched = "--dask given" if args.dask else "--no-batch given" if args.no_batch else \
-        batched_sweep(args.scenario, plant_ref, args.duration, args.workers)
+        batched_sweep(ref, plant_ref, args.duration, args.workers)
     if not isinstance(batched, str):
         threads = f"{batched.threads} thread{'s' if batched.threads != 1 else ''}"
-        desc, close = f"sweep {args.scenario} (batched, {threads})", lambda: None
+        desc, close = f"sweep {name} (batched, {threads})", lambda: None
     elif args.dask:
-        desc, (executor, close) = f"sweep {args.scenario}", dask_executor(args.dask, args.dask_timeout or 5.0)
+        desc, (executor, close) = f"sweep {name}", dask_executor(args.dask, args.dask_timeout or 5.0)
     else:
-        desc, executor = f"sweep {args.scenario}", local_executor(args.workers)
+        desc, executor = f"sweep {name}", local_executor(args.workers)
         close = functools.partial(executor.shutdown, cancel_futures=True)
     rows, interrupted, failure = [], False, None
     try:
         make_out_folder(out)
         with tqdm(total=len(samples), desc=desc, unit="sample", disable=args.quiet) as bar:
             if isinstance(batched, str):
-                rows, interrupted = run_sweep(args.scenario, plant_ref, samples, executor, duration=args.duration,
+                rows, interrupted = run_sweep(ref, plant_ref, samples, executor, duration=args.duration,
                                               progress=bar)
             else:
                 rows, interrupted = batched.run(samples, progress=bar)
@@ -471,7 +473,7 @@ def _cmd_sweep(args) -> int:
             interrupted = True
     write_rows(rows, out / "results.csv", fields)
     summary = summarise(rows, fields)
-    lines = sweep_summary_lines(args.scenario, nominal, summary, interrupted or failure is not None, len(samples),
+    lines = sweep_summary_lines(name, nominal, summary, interrupted or failure is not None, len(samples),
                                 variant=scenario.variants[0].label if scenario.variants else "")
     valid = [r for r in rows if is_valid(r)]
     record = valid and not interrupted and failure is None
@@ -491,7 +493,7 @@ def _cmd_sweep(args) -> int:
               "samples pass" + "".join(f"; {s}" for s in (invalid, f"{len(rows)} of {len(samples)} ran" if stopped
                                                          else "") if s) + ")")
     if args.json:
-        _write_json(args.json, "sweep", sweep_json(args.scenario, nominal, summary), files=written,
+        _write_json(args.json, "sweep", sweep_json(name, nominal, summary), files=written,
                     verdict=_verdict(passed))
     if rows:
         top = [item[0] for item in summary["influence"][:2]] or fields[:2]
@@ -506,7 +508,7 @@ def _cmd_sweep(args) -> int:
         raise Interrupted(f"interrupted: {len(rows)} of {len(samples)} samples finished, written to {out / 'results.csv'} "
                           "(the same command with --force starts the sweep again)")
     if record:
-        record_worst(args.scenario, args.duration, plant_ref, summary["worst"], fields, out / "worst.rrd")
+        record_worst(ref, args.duration, plant_ref, summary["worst"], fields, out / "worst.rrd")
     if args.json != "-":
         for path in written:
             print(f"wrote {path}")
