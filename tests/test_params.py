@@ -6,6 +6,7 @@ import pytest
 from conftest import GOOD_PLANT
 from invpend import PlantError, load_plant, plant_names
 from invpend.paths import plants_dir
+from invpend.rigs import random_rig
 from invpend.cli import main
 
 
@@ -167,3 +168,15 @@ def test_an_old_force_limit_is_refused_with_the_command_limit_that_keeps_it(tmp_
     with pytest.raises(PlantError, match=r"old.toml: force.limit \(a force, N\) is no longer read: give "
                                          r"force.command_limit.*; command_limit = 5 keeps 40 N at gain 8$"):
         load_plant(path)
+
+
+@pytest.mark.parametrize("make", [lambda: load_plant("usp_lasi"), lambda: load_plant("ifam_lqr"),
+                                  lambda: random_rig(77, drive="force"), lambda: random_rig(3)])
+def test_a_plant_written_as_toml_loads_back_the_same(make, tmp_path):
+    """`Plant.to_toml()`: a generated rig becomes a plant file the command line takes, every value and range kept."""
+    plant = make()
+    path = tmp_path / "rig.toml"
+    path.write_text(plant.to_toml(), encoding="utf-8")
+    again = load_plant(path)
+    assert again == plant and again.uncertainty == plant.uncertainty
+    assert again.uncertainty_sets == plant.uncertainty_sets

@@ -73,6 +73,7 @@ ranges (``FIELD=RANGE``, the ``--uncertain`` option); see
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import re
 import tomllib
@@ -331,6 +332,22 @@ class Plant:
         changed = ", ".join(f"{k} = {v:g}" if isinstance(v, (int, float)) else f"{k} = {v!r}" for k, v in changes.items())
         plant = _from_raw(raw, self.path, where=f"{self._where()} with {changed}" if changes else None)
         return dataclasses.replace(plant, uncertainty=self.uncertainty, uncertainty_sets=self.uncertainty_sets)
+
+    def to_toml(self) -> str:
+        """The plant as a plant file's text (every field in SI units, its [uncertainty] as absolute ranges):
+        ``load_plant`` of that file gives this plant back, e.g. for a rig of :func:`invpend.rigs.random_rig`."""
+        raw = _to_raw(self)
+        lines = [f"name = {json.dumps(self.name, ensure_ascii=False)}",
+                 f"source = {json.dumps(self.source, ensure_ascii=False)}", f"gravity = {self.gravity!r}"]
+        for section, table in raw.items():
+            if isinstance(table, dict):
+                lines += ["", f"[{section}]"] + [f"{key} = {float(value)!r}" + (f"  # {unit}" if (
+                    unit := _SCHEMA[section][key].unit) else "") for key, value in table.items()]
+        for header, ranges in [("uncertainty", self.uncertainty)] + [(f"uncertainty_sets.{name}", ranges)
+                                                                   for name, ranges in self.uncertainty_sets]:
+            if ranges:
+                lines += ["", f"[{header}]"] + [f'"{r.field}" = "{r.low!r}..{r.high!r}"' for r in ranges]
+        return "\n".join(lines) + "\n"
 
     def uncertain(self, dotted: str) -> UncertainRange | None:
         """The range of an uncertain field, or None when the field is not declared uncertain."""
