@@ -790,7 +790,9 @@ def run(
             the wall clock's speed); a string it returns stops the run with that reason. The trace is the same.
 
     Raises:
-        InvpendError: an argument that is not usable (non-finite or out of range).
+        InvpendError: an argument that is not usable (non-finite or out of range, x0 beyond the end stops, a
+            reference that is not a function of t), a piece that is not one (a recipe not yet designed) or was
+            designed for another control period, or a controller whose step returns no number.
         RunInterrupted: Ctrl-C (a KeyboardInterrupt) during the run; it carries
             the partial trace and the simulated time reached.
     """
