@@ -65,7 +65,8 @@ def findings(plant, runs):
     caught = [r.label for r in runs if r.trace.completed and r.values["final_theta"] < 0.01]
     lost = [f"{r.label} ({r.trace.stop_reason})" for r in runs if not r.trace.completed]
     tail = f"; from {', '.join(lost)} it does not" if lost else ""
-    out = [f"With that gain the rig balances from {', '.join(caught) or 'none of the angles'}{tail}."]
+    gain_is = "that gain" if _is_seed_rig(plant) else "the LQR's gain (Q = I, R = 0.1 on this rig)"
+    out = [f"With {gain_is} the rig balances from {', '.join(caught) or 'none of the angles'}{tail}."]
     if _is_seed_rig(plant):
         b = {e.what: e for e in compare(_published(), plant).entries}["B[x_dot]"]
         out.insert(0,

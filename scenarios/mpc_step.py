@@ -50,9 +50,10 @@ def findings(plant, runs):
         poles = PolePlacement(POLES_FINAL)(plant, mpc.scenario.control_period, SEED000_VOLTAGE)
         asked = abs(float(poles.gain.K.ravel()[0]) * SEED000_STEP)  # u at the step, from rest: K_x · r
         needs, limit = abs(mpc.trace.u_commanded).max(), mpc.trace.input_limit
-        poles_said = f"are clamped to {limit:g}{volts}" if asked > limit else f"stay within the {limit:g}{volts} limit"
-        out.insert(0, f"On seed 000's 0.30 m step the MPC needs at most {needs:.2f}{volts} where seed 000's poles ask "
-                      f"{asked:.2f}{volts} at the step and {poles_said}.")
+        poles_said = f"more than the {limit:g}{volts} limit" if asked > limit else f"within the {limit:g}{volts} limit"
+        out.insert(0, f"On seed 000's 0.30 m step the MPC needs at most {needs:.2f}{volts}; seed 000's poles ask "
+                      f"{asked:.2f}{volts} at the step's first sample (K_x·r), {poles_said} (what they ask later, "
+                      "pole_placement shows).")
     return out
 
 

@@ -140,14 +140,15 @@ def findings(plant, runs):
              else "no tested delay breaks it")
     longest = max((r.scenario.delay for r in held_delays), default=0.0)
     period = runs[0].scenario.control_period
-    room = longest / period
+    margins = _measured_and_predicted(plant, runs)
+    room = (margins[0] if margins else longest) / period  # the bisected margin where a tested delay breaks it
     inside = ("far inside that margin" if room >= 10 else f"within that margin, which is only {room:g} periods"
               if room >= 1 else "not within it: even one period of delay breaks the loop")
     return [
         f"The continuous design balances at {', '.join(held_rates)}; {rate}. The velocities come from the "
         "ramp-invariant filtered derivative, which reads a sampled ramp's slope exactly at every rate, so this is "
         "the sampling's limit, not the filter's.",
-        f"At 1 kHz it tolerates up to {longest * 1e3:g} ms of input delay; {delay}. "
+        f"At 1 kHz, of the delays tried, it tolerates up to {longest * 1e3:g} ms; {delay}. "
         f"Seed 000's {period * 1e3:g} ms sampling period is {inside}.",
     ] + _margin_finding(plant, runs)
 

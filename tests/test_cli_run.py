@@ -237,7 +237,7 @@ def test_disturbance_s_finding_says_when_a_tap_knocks_the_pendulum_over(capsys):
     assert main(["run", "disturbance", "--set", "pendulum.mass=0.02", "--set", "pendulum.com_distance=0.1",
                  "--set", "pendulum.inertia=0.0001", "--json", "-"]) == 1
     [finding] = json.loads(capsys.readouterr().out)["findings"]
-    assert finding.startswith("Not every disturbance is absorbed: after the t = 1 s +1 N·m tap the pendulum is not "
+    assert finding.startswith("Not every disturbance is absorbed: after the t = 1 s +1 N·m tap of 10 ms the pendulum is not "
                               "back within 0.01 rad in 2 s; the run stopped at t = 1.05 s: pendulum fell")
 
 
@@ -271,10 +271,13 @@ def test_sampling_and_delay_s_findings_are_computed_for_the_rig_run(tmp_path, ca
     rig = tmp_path / "tiny.toml"
     rig.write_text(TINY_RIG, encoding="utf-8")
     main(["run", "sampling_and_delay", "--plant", str(rig), "--json", "-"])
-    rates, delays = json.loads(capsys.readouterr().out)["findings"][:2]
+    data = json.loads(capsys.readouterr().out)
+    rates, delays = data["findings"][:2]
     assert "it breaks at 50 Hz" in rates and "12.5 Hz" not in rates
-    assert delays.startswith("At 1 kHz it tolerates up to 5 ms of input delay; it breaks with 20 ms delay")
-    assert delays.endswith("Seed 000's 1 ms sampling period is within that margin, which is only 5 periods.")
+    assert delays.startswith("At 1 kHz, of the delays tried, it tolerates up to 5 ms; it breaks with 20 ms delay")
+    margin = next(m["value"] for m in data["metrics"] if m["metric"] == "delay_margin_measured")
+    periods = round(margin / 1e-3)  # the room is the bisected margin's, not the longest delay tried
+    assert delays.endswith(f"Seed 000's 1 ms sampling period is within that margin, which is only {periods} periods.")
 
 
 @pytest.mark.parametrize("args, message", [
@@ -327,13 +330,15 @@ def test_a_torque_constant_apart_from_the_back_emf_one_is_noted(capsys):
 
 def test_spec_bounds_the_rig_cannot_break_are_noted(write_plant, capsys):
     """pole_placement's spec is seed 000's: on a ±0.3 m track with a 3 V drive its |x| ≤ 0.45 m and |u| ≤ 3.5 V
-    always pass, and the run says so (text and JSON); on the seed's own rig it says nothing."""
+    always pass, and its 0.30 m step sits on the end stop; the run says so (text and JSON); on the seed's own rig
+    it says nothing."""
     path = write_plant(GOOD_PLANT.replace("travel = 0.8", "travel = 0.6").replace("voltage_limit = 6.0",
                                                                                  "voltage_limit = 3.0"))
     main(["run", "pole_placement", "--plant", str(path), "--duration", "1", "--json", "-"])
     assert json.loads(capsys.readouterr().out)["notes"] == [
         "x_peak ≤ 0.45 m is not reached on this rig's ±0.3 m track: the end stop decides instead",
-        "u_peak_applied ≤ 3.5 V always holds here: the clamp keeps the input within ±3 V"]
+        "u_peak_applied ≤ 3.5 V always holds here: the clamp keeps the input within ±3 V",
+        "the reference reaches 0.3 m, at or beyond this rig's end stops at ±0.3 m: the cart cannot follow it there"]
     main(["run", "pole_placement", "--duration", "1", "--json", "-"])
     assert json.loads(capsys.readouterr().out)["notes"] == []
 

@@ -183,7 +183,7 @@ class Recovery:
         ends = starts[1:] + [float(tr.t[-1]) + tr.control_period]
         rows = []
         for d, end in zip(sorted(run.scenario.disturbances, key=lambda d: d.time), ends):
-            what = f"{d.torque:+g} N·m tap" if d.torque else f"{d.force:+g} N push"
+            what = (f"{d.torque:+g} N·m tap" if d.torque else f"{d.force:+g} N push") + f" of {d.duration * 1e3:g} ms"
             peak_th, rec_th = recovery(tr.t, tr.state[:, 1], d.time, end, self.band)
             peak_x, _ = recovery(tr.t, tr.state[:, 0], d.time, end, math.inf)
             rows += [

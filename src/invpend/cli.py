@@ -969,7 +969,7 @@ def _cmd_show(args) -> int:
             ("no-load speed at the limit", "m/s"): mot.voltage_limit / (mot.back_emf_constant * mot.transmission)})
     else:
         derived[("largest force", "N")] = plant.largest_force
-    derived[("cart mass with rotor", "kg")] = plant.cart_mass_total
+    derived[("cart mass with rotor" if plant.motor is not None else "cart mass", "kg")] = plant.cart_mass_total
     derived[("input limit", "V" if plant.motor is not None else "(force command)")] = plant.input_limit
     say("derived")
     for (name, unit), value in derived.items():

@@ -160,9 +160,27 @@ def plant_notes(plant: Plant) -> list[str]:
 
 
 def result_notes(result: ScenarioResult) -> list[str]:
-    """Every note the run's text prints (:func:`plant_notes`, :func:`unreachable_bounds`), for its JSON."""
-    return plant_notes(result.plant) + unreachable_bounds(result.plant, result.scenario.spec,
-                                                          result.runs[0].trace.input_limit)
+    """Every note the run's text prints (:func:`plant_notes`, :func:`table_notes`), for its JSON."""
+    return plant_notes(result.plant) + table_notes(result)
+
+
+def table_notes(result: ScenarioResult) -> list[str]:
+    """The notes printed under the table: a spec bound the rig cannot break, a reference beyond its track."""
+    notes = unreachable_bounds(result.plant, result.scenario.spec, result.runs[0].trace.input_limit)
+    half = result.plant.cart.travel / 2
+    reach = max((_reference_reach(r.scenario) for r in result.runs), default=0.0)
+    if reach >= half:
+        notes.append(f"the reference reaches {reach:.3g} m, at or beyond this rig's end stops at ±{half:.3g} m: the "
+                     "cart cannot follow it there")
+    return notes
+
+
+def _reference_reach(sc) -> float:
+    """The largest |r(t)| of a scenario's reference over its run [m] (0 without one)."""
+    if sc.reference is None:
+        return 0.0
+    t = np.arange(0.0, sc.duration + sc.control_period / 2, sc.control_period)
+    return float(np.abs([sc.reference(s) for s in t]).max())
 
 
 def unreachable_bounds(plant: Plant, spec, input_limit: float) -> list[str]:
@@ -190,8 +208,12 @@ def print_result(result: ScenarioResult, out=None, set_changes: dict[str, float]
     where += "".join(f", {field} = {value:g} {field_spec(field).unit} (--set)" for field, value in (set_changes or {}).items())
     where += "".join(f", {field} = {value:g} {field_spec(field).unit} (the scenario's)"
                      for field, value in first.scenario.plant_changes)
-    print(f"plant: {result.plant.name}{where}; {sc.duration:g} s at {1 / first.scenario.control_period:g} Hz, "
-          f"|u| ≤ {first.trace.input_limit:g} {result.plant.input_unit}".rstrip(), file=out)
+    unit = f" {result.plant.input_unit}".rstrip()
+    limit = f"|u| ≤ {first.trace.input_limit:g}{unit}"
+    if first.trace.input_limit < result.plant.input_limit:  # the scenario's own clamp (a seed's), below the rig's
+        limit += f" (the scenario's limit; the plant allows {result.plant.input_limit:g}{unit})"
+    print(f"plant: {result.plant.name}{where}; {sc.duration:g} s at {1 / first.scenario.control_period:g} Hz, {limit}",
+          file=out)
     for note in plant_notes(result.plant):
         print(f"  note: {note}", file=out)
     same_design = all(r.design == first.design for r in result.runs)
@@ -214,7 +236,7 @@ def print_result(result: ScenarioResult, out=None, set_changes: dict[str, float]
         print(f"{row.name:<{width}}{format_value(row):>{value_width}}  {format_limit(row):>12}  {verdict}", file=out)
     if sc.expect_fail:
         print(f"this scenario reproduces a failure: {', '.join(sc.expect_fail)} must fail", file=out)
-    for note in unreachable_bounds(result.plant, sc.spec, first.trace.input_limit):
+    for note in table_notes(result):
         print(f"note: {note}", file=out)
     for sentence in result.findings:
         print(f"finding: {sentence}", file=out)

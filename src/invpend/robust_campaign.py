@@ -81,6 +81,15 @@ class Outcome:
         return self.balanced / self.samples if self.samples else math.nan
 
 
+def _relative_cost(design: Outcome, lqr: Outcome) -> str:
+    """A design's cost on the nominal plant against the LQR's, in words that say which way it goes."""
+    ratio = design.cost_nominal / lqr.cost_nominal
+    if ratio < 1:  # the LQR is optimal for its own model with the full state, not for these runs
+        return (f"{ratio:.2f}× the LQR's cost, less: the LQR is optimal for its model with the full state, not for "
+                "these runs on filtered, noisy measurements")
+    return f"{ratio:.2f}× the LQR's cost"
+
+
 def _outside_certificate(plant: Plant, lqr: Outcome) -> str:
     """Why a gain certified for the linear loop still fails plants: what the certificate leaves out."""
     limit = plant.input_limit
@@ -201,8 +210,8 @@ class RobustCampaign:
             how = "fails where the certified design holds" if lqr.rate < 0.8 else "falls short of the certified design"
             out.append(f"{where} the nominal LQR {how}: {100 * lqr.rate:.0f} % against {100 * gc.rate:.0f} %, "
                        f"95 % intervals apart; the certified gain asks for up to |u| = {gc.u_peak:.3g} (the LQR "
-                       f"{lqr.u_peak:.3g}) and costs {gc.cost_nominal / lqr.cost_nominal:.2f}× the LQR's on the "
-                       "nominal plant." + (_outside_certificate(plant, lqr) if lqr.certified else ""))
+                       f"{lqr.u_peak:.3g}) and costs {_relative_cost(gc, lqr)} on the nominal plant."
+                       + (_outside_certificate(plant, lqr) if lqr.certified else ""))
         elif lqr.rate < self.required:
             out.append(f"{where} no design reaches {100 * self.required:.0f} %: the nominal LQR succeeds on "
                        f"{100 * lqr.rate:.0f} % of the plants, the certified design on {100 * gc.rate:.0f} % "
@@ -214,8 +223,8 @@ class RobustCampaign:
             out.append(f"{where} the nominal LQR already succeeds on {100 * lqr.rate:.0f} % of the plants: its own "
                        "margins (gain margin from ½ up, 60° of phase at the input, for the continuous LQR) cover "
                        f"this parametric uncertainty, {buys} (V = xᵀPx shrinks by at least {1 - gc.contraction:.2g} "
-                       f"a step at every vertex); it costs {gc.cost_nominal / lqr.cost_nominal:.2f}× the LQR's cost "
-                       "on the nominal plant" + ("." if gc.rate >= self.required else
+                       f"a step at every vertex); it costs {_relative_cost(gc, lqr)} on the nominal plant"
+                       + ("." if gc.rate >= self.required else
                                                  f", and in the runs it succeeds on fewer plants than the LQR: "
                                                  f"{100 * gc.rate:.0f} %."))
         return out

@@ -790,9 +790,7 @@ def run(
             the wall clock's speed); a string it returns stops the run with that reason. The trace is the same.
 
     Raises:
-        InvpendError: an argument that is not usable (non-finite or out of range, x0 beyond the end stops, a
-            reference that is not a function of t), a piece that is not one (a recipe not yet designed) or was
-            designed for another control period, or a controller whose step returns no number.
+        InvpendError: an argument not usable (out of range, not finite, a recipe undesigned, another period).
         RunInterrupted: Ctrl-C (a KeyboardInterrupt) during the run; it carries
             the partial trace and the simulated time reached.
     """
