@@ -1,6 +1,7 @@
 """`invpend run` / `invpend list` and the scenario scripts as a user runs them."""
 
 import json
+import warnings
 import os
 import subprocess
 import sys
@@ -368,3 +369,14 @@ def test_a_users_own_scenario_script_runs_and_sweeps_by_its_path(tmp_path, monke
         rows.append((out / "results.csv").read_text())
     assert rows[0] == rows[1] and "my_balance on Quanser IP01" in (tmp_path / "s0" / "summary.txt").read_text()
     assert main(["run", "missing.py"]) == 2 and "missing.py: no such scenario script" in capsys.readouterr().err
+
+
+def test_a_seed_that_changes_nothing_says_so(capsys):
+    """pole_placement runs on ideal sensors with no campaign: --seed is accepted, with one warning line; observer's
+    noisy sensors take it silently."""
+    with pytest.warns(UserWarning, match=r"^--seed 5: pole_placement draws nothing at random \(ideal sensors, no "
+                                         r"campaign\): the seed changes no run$"):
+        main(["run", "pole_placement", "--seed", "5", "--duration", "1"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        main(["run", "observer", "--seed", "5", "--duration", "1"])

@@ -180,7 +180,7 @@ def _short_or_unusable(text: str) -> bool:
        seed=st.one_of(option_text, st.sampled_from(["0", "7"])), every=st.one_of(option_text, st.just("2")))
 def test_run_options_never_give_a_traceback(duration, seed, every):
     with tempfile.TemporaryDirectory() as folder:
-        code, _, err = _cli(["run", "pole_placement", "--duration", duration, "--seed", seed,
+        code, _, err = _cli(["run", "observer", "--duration", duration, "--seed", seed,  # noisy: a seed matters
                              "--rrd-every", every, "--rrd", str(Path(folder) / "out.rrd"),
                              "--json", str(Path(folder) / "out.json")])
     assert code in (0, 1, 2), err

@@ -688,6 +688,19 @@ def _interrupted(exc: BaseException, recorders: dict) -> Interrupted:
     return Interrupted(where)
 
 
+def _draws_at_random(scenario, plant) -> bool:
+    """Whether a seed matters to the scenario: a variant's sensors add noise, or its checks run a campaign."""
+    from dataclasses import replace
+
+    for v in scenario.variants or ():
+        sensors = replace(scenario, **dict(v.changes)).sensors
+        sensors = sensors(plant) if callable(sensors) else sensors
+        if sensors.position.noise_std or sensors.angle.noise_std:
+            return True
+    sensors = scenario.sensors(plant) if callable(scenario.sensors) else scenario.sensors
+    return bool(sensors.position.noise_std or sensors.angle.noise_std) or scenario.checks is not None
+
+
 def _scenario_uses_uncertainty(name: str) -> bool:
     from invpend.catalogue import load_scenario
 
@@ -743,6 +756,9 @@ def run_from_args(scenario, args) -> int:
         plant = (plant or load_plant(scenario.plant)).with_values(user)
         # the user's value wins over the scenario's own change of the same field (not over a variant's)
         scenario = replace(scenario, plant_changes=tuple((f, v) for f, v in scenario.plant_changes if f not in user))
+    if args.seed is not None and not _draws_at_random(scenario, plant or load_plant(scenario.plant)):
+        warnings.warn(f"--seed {args.seed}: {scenario.name} draws nothing at random (ideal sensors, no campaign): "
+                      "the seed changes no run", stacklevel=1)
     if args.uncertain:
         if not scenario.uses_uncertainty:
             from invpend.catalogue import scenario_names
