@@ -472,3 +472,16 @@ def test_a_sweep_of_kt_alone_says_mujoco_runs_one_motor_constant(tmp_path, capsy
     with pytest.warns(UserWarning, match=r"sweep: MuJoCo's dcmotor uses one motor constant K = √\(Kt·Ke\)"):
         main(["sweep", "lqr_balance", "--vary", "motor.torque_constant=0.8x..1.2x", "--samples", "2",
               "--duration", "1", "--out", str(tmp_path / "kt")])
+
+
+def test_the_worst_samples_recording_carries_its_verdict(tmp_path):
+    """worst.rrd's summary holds the sample's rows and verdict: its figure (plot worst.rrd) says FAIL as its row."""
+    from invpend.scope import read_scope_data
+
+    out = tmp_path / "w"
+    main(["sweep", "pole_placement", "--grid", "pendulum.mass=0.04..0.3:2", "--duration", "3", "--out", str(out)])
+    with (out / "results.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    worst = min(rows, key=lambda r: float(r["margin"]))
+    _, title, verdict = read_scope_data(out / "worst.rrd")
+    assert title.endswith(f"worst #{worst['index']}") and verdict == ("PASS" if worst["passed"] == "True" else "FAIL")

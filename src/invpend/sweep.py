@@ -268,11 +268,18 @@ def dask_executor(address: str, timeout: float):
 def record_worst(scenario: str, duration: float | None, plant_ref: str | Plant, worst: dict, fields: list[str],
                  path: Path) -> None:
     """Re-run the worst sample (its row; ``fields``: the varied plant fields) here, recorded (the same seed gives
-    the same run)."""
+    the same run), with its rows and verdict in the recording's summary."""
     from invpend.record import Recorder  # rerun is imported only here
+    from invpend.reports import verdict_markdown
 
     sc = replace(scenario_for_samples(scenario, duration), seed=worst["seed"])
     nominal = _plant(plant_ref)
     values = {k: worst[k] for k in fields}
+    plant = nominal.with_values(values)
     with Recorder(path, overwrite=True) as recorder:
-        simulate(sc, nominal.with_values(values), design_plant=nominal, recorder=recorder, label=f"worst #{worst['index']}")
+        trace, *_ = simulate(sc, plant, design_plant=nominal, recorder=recorder, label=f"worst #{worst['index']}")
+        rows = judge(sc, trace)[1] + (sc.sample_checks(plant, trace) if sc.sample_checks is not None else [])
+        where = ", ".join(f"{k} = {v:.6g}" for k, v in values.items())
+        verdict = "PASS" if worst["passed"] else "FAIL"
+        recorder.summary(verdict_markdown(rows, trace) + f"\n\n## scenario verdict: {verdict}\n\n"
+                         f"- the sweep's worst sample, #{worst['index']}: {where}")
