@@ -692,13 +692,11 @@ def _draws_at_random(scenario, plant) -> bool:
     """Whether a seed matters to the scenario: a variant's sensors add noise, or its checks run a campaign."""
     from dataclasses import replace
 
-    for v in scenario.variants or ():
-        sensors = replace(scenario, **dict(v.changes)).sensors
-        sensors = sensors(plant) if callable(sensors) else sensors
+    for sc in (scenario, *(replace(scenario, **dict(v.changes)) for v in scenario.variants)):
+        sensors = sc.sensors(plant) if callable(sc.sensors) else sc.sensors
         if sensors.position.noise_std or sensors.angle.noise_std:
             return True
-    sensors = scenario.sensors(plant) if callable(scenario.sensors) else scenario.sensors
-    return bool(sensors.position.noise_std or sensors.angle.noise_std) or scenario.checks is not None
+    return scenario.checks is not None
 
 
 def _scenario_uses_uncertainty(name: str) -> bool:
@@ -986,7 +984,7 @@ def _cmd_show(args) -> int:
     else:
         derived[("largest force", "N")] = plant.largest_force
     derived[("cart mass with rotor" if plant.motor is not None else "cart mass", "kg")] = plant.cart_mass_total
-    derived[("input limit", "V" if plant.motor is not None else "(force command)")] = plant.input_limit
+    derived[("input limit", plant.input_unit or "(force command)")] = plant.input_limit
     say("derived")
     for (name, unit), value in derived.items():
         say(f"  {name:<27}{value:.6g} {unit}")

@@ -245,13 +245,14 @@ def fit_motor(data: BenchData, *, spin_down_tau: float | None = None, spin_down_
 
     # Friction from the turning rows only: a locked rotor's torque is what holds it, not friction (it serves R).
     turning = w != 0
-    if turning.sum() < 3:
-        raise DataError(f"{data.source or 'bench data'}: {int(turning.sum())} rows with the shaft turning; the "
-                        "friction fit needs at least 3 (locked-rotor rows, ω = 0, serve only R and Ke)")
+    m = int(turning.sum())
+    if m < 3:
+        raise DataError(f"{data.source or 'bench data'}: {m} rows with the shaft turning; the friction fit needs at "
+                        "least 3 (locked-rotor rows, ω = 0, serve only R and Ke)")
     torque = Ke * i[turning]  # Kt = Ke (SI)
-    (F, B), (sF, sB), _ = _ols(np.column_stack([np.ones(int(turning.sum())), w[turning]]), torque)
-    coulomb = _estimate(F, sF, int(turning.sum()) - 2, "N·m")
-    viscous = _estimate(B, sB, int(turning.sum()) - 2, "N·m·s/rad")
+    (F, B), (sF, sB), _ = _ols(np.column_stack([np.ones(m), w[turning]]), torque)
+    coulomb = _estimate(F, sF, m - 2, "N·m")
+    viscous = _estimate(B, sB, m - 2, "N·m·s/rad")
 
     inertia, no_inertia = None, ""
     if spin_down_tau is not None:

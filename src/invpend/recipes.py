@@ -100,14 +100,30 @@ def _designed(recipe, plant: Plant, dt: float, compute: Callable, key_extra: dic
     return design_cache.cached(key, compute_now)
 
 
+def _floats(values) -> np.ndarray:
+    """``values`` as a float array, or a NaN (which every check refuses) when they are not numbers."""
+    try:
+        return np.asarray(values, float) if not isinstance(values, str) else np.array([math.nan])
+    except (TypeError, ValueError):
+        return np.array([math.nan])
+
+
 def _weights(recipe, q, r, states: int) -> None:
     """Refuse LQ weights that cannot be: ``states`` finite q >= 0 (one per state) and a finite r > 0."""
     name, given = type(recipe).__name__, q
-    q = np.asarray(q, float) if not isinstance(q, str) else np.array([math.nan])
+    q = _floats(q)
     if q.shape != (states,) or not np.all(np.isfinite(q)) or np.any(q < 0):
         raise InvpendError(f"{name}: q must be {states} finite weights >= 0, one per state, got {given!r}")
     if isinstance(r, bool) or not isinstance(r, numbers.Real) or not math.isfinite(r) or r <= 0:
         raise InvpendError(f"{name}: r must be a finite number > 0 (the input's weight), got {r!r}")
+
+
+def _two_numbers(recipe, what: str, values, *, zero_allowed: bool) -> None:
+    """Refuse a noise pair (x, θ) that cannot be: two finite numbers > 0 (>= 0 with ``zero_allowed``)."""
+    v = _floats(values)
+    if v.shape != (2,) or not np.all(np.isfinite(v)) or np.any(v < 0) or (not zero_allowed and np.any(v == 0)):
+        raise InvpendError(f"{type(recipe).__name__}: {what} must be two finite numbers {'>=' if zero_allowed else '>'} "
+                           f"0 (x, θ), got {values!r}")
 
 
 def measured_outputs() -> np.ndarray:
@@ -251,12 +267,8 @@ class Kalman:
     def noise_model(self, plant: Plant, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(G, Qn, Rn)``: how the process noise enters, its covariance per sample, the measurements'."""
         noise = self.measurement_noise(plant) if callable(self.measurement_noise) else self.measurement_noise
-        for what, values, least in (("measurement_noise", noise, "> 0"), ("acceleration_noise", self.acceleration_noise,
-                                                                            ">= 0")):
-            v = np.asarray(values, float) if not isinstance(values, str) else np.array([math.nan])
-            if v.shape != (2,) or not np.all(np.isfinite(v)) or np.any(v <= 0 if least == "> 0" else v < 0):
-                raise InvpendError(f"{type(self).__name__}: {what} must be two finite numbers {least} (x, θ), "
-                                   f"got {values!r}")
+        _two_numbers(self, "measurement_noise", noise, zero_allowed=False)
+        _two_numbers(self, "acceleration_noise", self.acceleration_noise, zero_allowed=True)
         G = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
         return G, np.diag((np.asarray(self.acceleration_noise) * dt) ** 2), np.diag(noise)
 
