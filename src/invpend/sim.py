@@ -192,6 +192,10 @@ class Disturbance:
     force: float = 0.0
     torque: float = 0.0
 
+    def steps(self, h: float) -> int:
+        """The physics steps of ``h`` [s] it acts for: its duration rounded to whole steps, at least one."""
+        return max(1, round(self.duration / h))
+
 
 @dataclass(frozen=True)
 class StopRules:
@@ -406,7 +410,7 @@ def _pushes(disturbances, h: float) -> dict[int, list[tuple[float, float]]]:
     for dist in disturbances:
         start = round(dist.time / h)
         pushes.setdefault(start, []).append((dist.force, dist.torque))
-        pushes.setdefault(start + max(1, round(dist.duration / h)), []).append((-dist.force, -dist.torque))
+        pushes.setdefault(start + dist.steps(h), []).append((-dist.force, -dist.torque))
     return pushes
 
 

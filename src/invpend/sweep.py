@@ -127,15 +127,21 @@ def _has_margin(row, trace) -> bool:
                                                                    and row.limit >= trace.input_limit)
 
 
+def sample_judged(sc, trace) -> tuple[dict[str, float], list]:
+    """A sample's figures and rows: the spec's (:func:`invpend.runner.judge`) and its ``sample_checks``', with the
+    checks' values among the figures."""
+    values, rows = judge(sc, trace)
+    if sc.sample_checks is None:
+        return values, rows
+    checked = sc.sample_checks(trace.plant, trace)
+    return {**values, **{r.name: r.value for r in checked}}, rows + checked
+
+
 def judged_row(sc, sample: Sample, trace) -> dict:
     """The row of a sample that ran: its trace judged with the scenario's spec (every figure) and its
     ``sample_checks`` (their values too), its smallest margin (:func:`spec_margin`) and the row it is on,
     and the rows it fails ("; " between them)."""
-    values, rows = judge(sc, trace)
-    if sc.sample_checks is not None:
-        checked = sc.sample_checks(trace.plant, trace)
-        values = {**values, **{r.name: r.value for r in checked}}
-        rows = rows + checked
+    values, rows = sample_judged(sc, trace)
     bounded = [r for r in rows if r.limit is not None]
     closest = min((r for r in bounded if _has_margin(r, trace)), key=spec_margin, default=None)
     return {"index": sample.index, "seed": sample.seed, **sample.values, "passed": all(r.passed for r in rows),
@@ -278,7 +284,7 @@ def record_worst(scenario: str, duration: float | None, plant_ref: str | Plant, 
     plant = nominal.with_values(values)
     with Recorder(path, overwrite=True) as recorder:
         trace, *_ = simulate(sc, plant, design_plant=nominal, recorder=recorder, label=f"worst #{worst['index']}")
-        rows = judge(sc, trace)[1] + (sc.sample_checks(plant, trace) if sc.sample_checks is not None else [])
+        rows = sample_judged(sc, trace)[1]
         where = ", ".join(f"{k} = {v:.6g}" for k, v in values.items())
         verdict = "PASS" if worst["passed"] else "FAIL"
         recorder.summary(verdict_markdown(rows, trace) + f"\n\n## scenario verdict: {verdict}\n\n"

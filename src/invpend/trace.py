@@ -121,8 +121,8 @@ def assemble(plant: Plant, times, state, measured, estimate, ref, u_cmd, u_app, 
               for a, b in spans(saturated, merge=round(SATURATION_MERGE / control_period))]
     end = times[count - 1] if count else 0.0
     for dist in disturbances:
-        if dist.time <= end:  # for as long as it acted: whole physics steps, at least one
-            acted = max(1, round(dist.duration / timestep)) * timestep
+        if dist.time <= end:  # for as long as it acted
+            acted = dist.steps(timestep) * timestep
             events.append((dist.time, "disturbance",
                            f"push {dist.force:+g} N on the cart, {dist.torque:+g} N·m on the pendulum for {acted:g} s"))
     events += [(t, "mode", f"{old} -> {new}") for t, old, new in switches]
