@@ -168,19 +168,22 @@ def table_notes(result: ScenarioResult) -> list[str]:
     """The notes printed under the table: a spec bound the rig cannot break, a reference beyond its track."""
     notes = unreachable_bounds(result.plant, result.scenario.spec, result.runs[0].trace.input_limit)
     half = result.plant.cart.travel / 2
-    reach = max((_reference_reach(r.scenario) for r in result.runs), default=0.0)
+    reach = max((_reference_reach(r) for r in result.runs), default=0.0)
     if reach >= half:
         notes.append(f"the reference reaches {reach:.3g} m, at or beyond this rig's end stops at ±{half:.3g} m: the "
                      "cart cannot follow it there")
     return notes
 
 
-def _reference_reach(sc) -> float:
-    """The largest |r(t)| of a scenario's reference over its run [m] (0 without one)."""
-    if sc.reference is None:
-        return 0.0
-    t = np.arange(0.0, sc.duration + sc.control_period / 2, sc.control_period)
-    return float(np.abs([sc.reference(s) for s in t]).max())
+def _reference_reach(run) -> float:
+    """The largest |r(t)| of a run's reference over its scenario's duration [m]: the trace holds it up to where
+    the run ended; only the part after an early stop is evaluated."""
+    sc, tr = run.scenario, run.trace
+    reach = float(np.abs(tr.reference).max()) if len(tr) else 0.0
+    if sc.reference is None or tr.completed:
+        return reach
+    t = np.arange(tr.t[-1] if len(tr) else 0.0, sc.duration + sc.control_period / 2, sc.control_period)
+    return max(reach, float(np.abs([sc.reference(s) for s in t]).max()))
 
 
 def unreachable_bounds(plant: Plant, spec, input_limit: float) -> list[str]:
