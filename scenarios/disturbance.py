@@ -26,9 +26,9 @@ def findings(plant, runs):
                 f"within 0.01 rad after at most {max(r.value for r in recoveries):.2f} s."]
     missed = next(r for r in recoveries if not r.passed).name.split(":")[0]
     stop = f"; the run stopped at t = {trace.t[-1]:.2f} s: {trace.stop_reason}" if trace.stop_reason else ""
-    values = runs[0].values
-    clamp = (f" The input was held at its ±{trace.input_limit:g}{f' {plant.input_unit}'.rstrip()} clamp for "
-             f"{values['saturation_time']:.2f} s (commanded up to {values['u_peak_commanded']:.3g}): the clamp, not "
+    values, unit = runs[0].values, f" {plant.input_unit}".rstrip()
+    clamp = (f" The input was held at its ±{trace.input_limit:g}{unit} clamp for "
+             f"{values['saturation_time']:.2f} s (commanded up to {values['u_peak_commanded']:.3g}{unit}): the clamp, not "
              "the gains, limits the recovery." if values["saturation_time"] > 0.1 else "")
     return [f"Not every disturbance is absorbed: after the {missed} the pendulum is not back within 0.01 rad in "
             f"{CHECK.within:g} s{stop}.{clamp}"]
