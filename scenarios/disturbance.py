@@ -18,11 +18,17 @@ CHECK = Recovery(band=0.01, within=2.0)
 
 def findings(plant, runs):
     rows = CHECK(plant, runs)
-    peaks = [r.value for r in rows if r.name.endswith("peak |θ|")]
-    recoveries = [r for r in rows if "back within" in r.name]
+    peaks = [r.value for r in rows if r.name.endswith("peak |θ|") and r.value == r.value]  # NaN: never acted
+    recoveries = [r for r in rows if "back within" in r.name and r.limit is not None]  # not those after the end
     trace = runs[0].trace
+    if not recoveries:
+        return ["No disturbance acts within the run: see the note."]
     if all(r.passed for r in recoveries):
-        return [f"Each tap or push is absorbed: the pendulum swings out at most {max(peaks):.3f} rad and is back "
+        acting = len(recoveries)
+        which = ("Each tap or push is" if acting == len(runs[0].scenario.disturbances) else
+                 "The one tap or push that acts within the run is" if acting == 1 else
+                 f"The {acting} taps or pushes that act within the run are")
+        return [f"{which} absorbed: the pendulum swings out at most {max(peaks):.3f} rad and is back "
                 f"within 0.01 rad after at most {max(r.value for r in recoveries):.2f} s."]
     missed = next(r for r in recoveries if not r.passed).name.split(":")[0]
     stop = f"; the run stopped at t = {trace.t[-1]:.2f} s: {trace.stop_reason}" if trace.stop_reason else ""

@@ -242,6 +242,19 @@ def test_disturbance_s_finding_says_when_a_tap_knocks_the_pendulum_over(capsys):
                               "back within 0.01 rad in 2 s; the run stopped at t = 1.05 s: pendulum fell")
 
 
+def test_a_disturbance_after_a_shortened_runs_end_is_noted_not_failed(capsys):
+    main(["run", "disturbance", "--duration", "2", "--json", "-"])
+    out = json.loads(capsys.readouterr().out)
+    back = {r["metric"]: r for r in out["metrics"] if "back within" in r["metric"]}
+    assert back["t = 1 s +1 N·m tap of 10 ms: back within 0.01 rad after"]["pass"] is True
+    for late in ("t = 4 s -1 N·m tap of 10 ms", "t = 7 s +1 N·m tap of 20 ms", "t = 10 s +10 N push of 50 ms"):
+        row = back[f"{late}: back within 0.01 rad after"]
+        assert (row["value"], row["limit"], row["pass"]) == ("nan", None, None)
+    assert "the disturbances at t = 4, 7, 10 s come at or after the run's end (2 s): they never act" in out["notes"]
+    [finding] = out["findings"]
+    assert finding.startswith("The one tap or push that acts within the run is absorbed: the pendulum swings out at most ")
+
+
 TINY_RIG = """\
 name = "tiny desk toy"
 source = "trial"
@@ -380,3 +393,15 @@ def test_a_seed_that_changes_nothing_says_so(capsys):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         main(["run", "observer", "--seed", "5", "--duration", "1"])
+
+
+def test_an_input_delay_as_long_as_the_run_is_noted():
+    from invpend.recipes import Hold
+    from invpend.reports import result_notes
+    from invpend.runner import run_scenario
+    from invpend.scenario import Scenario
+
+    sc = Scenario(name="late", summary="a delay as long as the run", plant="quanser_ip01", duration=0.2,
+                  controller=Hold(), delay=0.2)
+    notes = result_notes(run_scenario(scenario=sc))
+    assert "the input delay of 0.2 s is as long as the run (0.2 s): the plant never receives a command" in notes

@@ -168,6 +168,9 @@ class EstimatorComparison:
 class Recovery:
     """Peak deflection and recovery time after each disturbance of the first run.
 
+    A disturbance timed at or after the run's planned end never acts (a run
+    shortened by ``--duration``): its rows are informative n/a, not failures.
+
     Attributes:
         band: |θ| below which the pendulum counts as recovered [rad].
         within: largest recovery time allowed [s].
@@ -186,10 +189,12 @@ class Recovery:
             what = (f"{d.torque:+g} N·m tap" if d.torque else f"{d.force:+g} N push") + f" of {d.duration * 1e3:g} ms"
             peak_th, rec_th = recovery(tr.t, tr.state[:, 1], d.time, end, self.band)
             peak_x, _ = recovery(tr.t, tr.state[:, 0], d.time, end, math.inf)
+            back = f"t = {d.time:g} s {what}: back within {self.band:g} rad after"
             rows += [
                 Row.info(f"t = {d.time:g} s {what}: peak |θ|", peak_th, "rad"),
                 Row.info(f"t = {d.time:g} s {what}: peak |x|", peak_x, "m"),
-                Row.bound(f"t = {d.time:g} s {what}: back within {self.band:g} rad after", rec_th, self.within, "s"),
+                Row.info(back, math.nan, "s") if d.time >= run.scenario.duration else
+                Row.bound(back, rec_th, self.within, "s"),
             ]
         return rows
 

@@ -172,7 +172,25 @@ def table_notes(result: ScenarioResult) -> list[str]:
     if reach >= half:
         notes.append(f"the reference reaches {reach:.3g} m, at or beyond this rig's end stops at ±{half:.3g} m: the "
                      "cart cannot follow it there")
-    return notes
+    return notes + _after_the_end(result.runs)
+
+
+def _after_the_end(runs) -> list[str]:
+    """Sentences for what a run's scenario schedules at or after its end (a run shortened by ``--duration``):
+    disturbances that never act, an input delay the plant never sees a command through."""
+    notes = []
+    for run in runs:
+        sc = run.scenario
+        late = sorted({d.time for d in sc.disturbances if d.time >= sc.duration})
+        label = f" ({run.label})" if run.label else ""
+        if late:
+            times = ", ".join(f"{t:g}" for t in late)
+            notes.append(f"the disturbances at t = {times} s come at or after the run's end ({sc.duration:g} s){label}: "
+                         "they never act")
+        if sc.delay >= sc.duration:
+            notes.append(f"the input delay of {sc.delay:g} s is as long as the run ({sc.duration:g} s){label}: the plant "
+                         "never receives a command")
+    return list(dict.fromkeys(notes))
 
 
 def _reference_reach(run) -> float:
