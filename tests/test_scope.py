@@ -49,8 +49,23 @@ def test_csv_round_trips_the_trace(pole_placement, tmp_path):
     back = read_csv(trace.to_csv(tmp_path / "pp.csv"))
     assert open(tmp_path / "pp.csv", encoding="utf-8").readline().startswith("t [s],x [m],theta [rad],x_dot [m/s]")
     for name, column in (("t", trace.t), ("x", trace.state[:, 0]), ("theta_dot", trace.state[:, 3]),
-                         ("x_measured", trace.measured[:, 0]), ("u_applied", trace.u_applied)):
+                         ("x_measured", trace.measured[:, 0]), ("u_applied", trace.u_applied),
+                         ("x_dot_estimate", trace.estimate[:, 2])):
         np.testing.assert_allclose(back[name], column, rtol=1e-12, atol=0)
+
+
+def test_the_csv_carries_the_estimators_state_beside_the_true_one(tmp_path):
+    """With an observer the _estimate columns are the observer's (they start from its zero initial estimate),
+    not the true state's."""
+    from invpend import load_plant, sim
+    from invpend.recipes import LQR, Observer
+
+    plant = load_plant("quanser_ip01")
+    trace = sim.run(plant, LQR()(plant, 1e-3, plant.input_limit), x0=[0, 0.05, 0, 0], duration=0.5,
+                    estimator=Observer((-20, -21, -22, -23))(plant, 1e-3))
+    back = read_csv(trace.to_csv(tmp_path / "obs.csv"))
+    assert back["theta_estimate"][0] == trace.estimate[0, 1] != trace.state[0, 1]
+    np.testing.assert_array_equal(back["theta_dot_estimate"], trace.estimate[:, 3])
 
 
 def test_the_linear_prediction_follows_a_run_that_stays_linear(pole_placement):

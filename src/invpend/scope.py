@@ -29,16 +29,25 @@ CSV_COLUMNS: tuple[tuple[str, str], ...] = (
     ("t", "s"), ("x", "m"), ("theta", "rad"), ("x_dot", "m/s"), ("theta_dot", "rad/s"),
     ("x_measured", "m"), ("theta_measured", "rad"), ("reference", "m"), ("u_commanded", "V"),
     ("u_applied", "V"), ("current", "A"), ("saturated", "-"),
+    ("x_estimate", "m"), ("theta_estimate", "rad"), ("x_dot_estimate", "m/s"), ("theta_dot_estimate", "rad/s"),
 )
-"""The columns of :func:`write_csv` and their units (u in V for a motor plant, command units otherwise)."""
+"""The columns of :func:`write_csv` and their units (u in V for a motor plant, command units otherwise).
+
+The ``_estimate`` columns are the state the controller was given: the estimator's, or the true state when it
+had none (NaN for a run with no sample)."""
 
 
 def _columns(trace: Trace) -> np.ndarray:
-    """The CSV's columns; theta and theta_measured from upright in [−π, π), whatever the turns."""
+    """The CSV's columns; the angles from upright in [−π, π), whatever the turns."""
     state = trace.state[:, :4].copy()
     state[:, 1] = wrap(state[:, 1])
+    estimate = np.full((len(trace), 4), np.nan)
+    if trace.estimate.shape[1] >= 4:
+        estimate[:] = trace.estimate[:, :4]
+        estimate[:, 1] = wrap(estimate[:, 1])
     return np.column_stack([trace.t, state, trace.measured[:, 0], wrap(trace.measured[:, 1]), trace.reference,
-                            trace.u_commanded, trace.u_applied, trace.current, trace.saturated.astype(float)])
+                            trace.u_commanded, trace.u_applied, trace.current, trace.saturated.astype(float),
+                            estimate])
 
 
 def write_csv(trace: Trace, path: str | Path) -> Path:
