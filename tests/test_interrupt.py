@@ -145,31 +145,44 @@ def test_a_scenario_script_reports_an_interruption_the_same_way(tmp_path, capsys
     check_recording(path, cut=True)
 
 
-def test_without_a_recording_the_line_gives_the_time_reached(capsys, monkeypatch):
+def sigint_at_sample(monkeypatch, n: int) -> None:
+    """A SIGINT before the control callback's n-th call: at n = 3000 (t = 2.999 s), 2.998 s is the last sample."""
     import invpend.sim as sim
 
-    class Once:
-        """A control callback wrapper: a SIGINT before the 3000th sample (t = 2.999 s), so 2.998 s is the last."""
+    set_cb = sim.mujoco.set_mjcb_control
 
-        def __init__(self, set_cb):
-            self.set_cb = set_cb
+    def install(fn):
+        if fn is None:
+            return set_cb(None)
+        steps = [0]
 
-        def __call__(self, fn):
-            if fn is None:
-                return self.set_cb(None)
-            steps = [0]
+        def cb(m, d):
+            steps[0] += 1
+            if steps[0] == n:
+                os.kill(os.getpid(), signal.SIGINT)
+            fn(m, d)
 
-            def cb(m, d):
-                steps[0] += 1
-                if steps[0] == 3000:
-                    os.kill(os.getpid(), signal.SIGINT)
-                fn(m, d)
+        return set_cb(cb)
 
-            return self.set_cb(cb)
+    monkeypatch.setattr(sim.mujoco, "set_mjcb_control", install)
 
-    monkeypatch.setattr(sim.mujoco, "set_mjcb_control", Once(sim.mujoco.set_mjcb_control))
+
+def test_without_a_recording_the_line_gives_the_time_reached(capsys, monkeypatch):
+    sigint_at_sample(monkeypatch, 3000)
     assert main(RUN12) == 130
     assert capsys.readouterr().err == "invpend: interrupted at t = 2.998 s\n"
+
+
+def test_an_interrupted_run_writes_its_figure_and_csv_of_the_samples_taken(tmp_path, capsys, monkeypatch):
+    from invpend.scope import read_csv
+
+    sigint_at_sample(monkeypatch, 3000)
+    csv, png = tmp_path / "pp.csv", tmp_path / "pp.png"
+    assert main([*RUN12, "--csv", str(csv), "--plot", str(png)]) == 130
+    assert capsys.readouterr().err == f"invpend: interrupted at t = 2.998 s; the samples taken, to the Ctrl-C: {csv}, {png}\n"
+    t = read_csv(csv)["t"]
+    assert len(t) == 2999 and t[-1] == pytest.approx(2.998)
+    assert png.read_bytes()[:4] == b"\x89PNG"
 
 
 # ---- across processes: SIGINT sent at times spread over a run

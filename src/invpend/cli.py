@@ -667,8 +667,30 @@ def check_output(option: str, path, *, overwrite: bool = True):
     return p
 
 
-def _interrupted(exc: BaseException, recorders: dict) -> Interrupted:
-    """One line for a Ctrl-C: the simulated time reached and the recordings kept.
+def _write_partial(exc: BaseException, figures: dict, tables: dict, name: str) -> list[str]:
+    """The interrupted run's figure and CSV, of the samples taken up to the Ctrl-C, where they were asked for
+    (a run watched live and stopped when seen enough); the paths written. A second Ctrl-C skips the rest."""
+    from invpend.paths import written_whole
+    from invpend.sim import RunInterrupted
+
+    if not isinstance(exc, RunInterrupted) or not len(exc.trace):
+        return []
+    written = []
+    try:
+        if exc.label in tables:
+            written.append(str(exc.trace.to_csv(tables[exc.label])))
+        if exc.label in figures:
+            with written_whole(figures[exc.label]) as part:
+                exc.trace.plot(title=f"{name} {exc.label}".strip()).savefig(part)  # the stop line says Ctrl-C
+            written.append(str(figures[exc.label]))
+    except KeyboardInterrupt:
+        pass
+    return written
+
+
+def _interrupted(exc: BaseException, recorders: dict, partial: list[str] = ()) -> Interrupted:
+    """One line for a Ctrl-C: the simulated time reached, the recordings kept and the ``partial`` outputs
+    written of the interrupted run.
 
     The time is the run's (RunInterrupted) or, stopped outside the loop, the
     last one recorded; without either the line says only "interrupted".
@@ -685,6 +707,8 @@ def _interrupted(exc: BaseException, recorders: dict) -> Interrupted:
                         ("complete", [str(r.path) for _, r in created if not r.interrupted])):
         if paths:  # kept: cut short, ending with an "interrupted" event; complete: closed before the Ctrl-C
             where += f"; recording{'s' if len(paths) > 1 else ''} {what}: {', '.join(paths)}"
+    if partial:
+        where += f"; the samples taken, to the Ctrl-C: {', '.join(partial)}"
     return Interrupted(where)
 
 
@@ -799,7 +823,7 @@ def run_from_args(scenario, args) -> int:
     except _OutputsInterrupted:
         raise
     except (KeyboardInterrupt, Interrupted) as exc:
-        raise _interrupted(exc, made) from None
+        raise _interrupted(exc, made, _write_partial(exc, figures, tables, scenario.name)) from None
     if server is not None:
         _serve_until_interrupted(server)
     return 0 if result.passed else 1
