@@ -405,3 +405,19 @@ def test_an_input_delay_as_long_as_the_run_is_noted():
                   controller=Hold(), delay=0.2)
     notes = result_notes(run_scenario(scenario=sc))
     assert "the input delay of 0.2 s is as long as the run (0.2 s): the plant never receives a command" in notes
+
+
+def test_an_expected_failure_that_is_n_a_reproduces_nothing(capsys):
+    """A row a scenario exists to show failing, n/a on this run (no step to rise to): the verdict fails."""
+    from invpend.metrics import Spec
+    from invpend.recipes import LQR
+    from invpend.reports import print_result
+    from invpend.runner import run_scenario
+    from invpend.scenario import Scenario
+
+    sc = Scenario(name="vacuous", summary="an expected failure with nothing to fail", plant="quanser_ip01",
+                  duration=1.0, controller=LQR(), spec=Spec(cart_rise_time=1.0), expect_fail=("cart_rise_time",))
+    result = run_scenario(scenario=sc)
+    assert not result.passed
+    print_result(result)
+    assert "FAIL (n/a: not a reproduction)" in capsys.readouterr().out

@@ -100,6 +100,23 @@ def test_cli_writes_results_summary_scatter_and_worst(tmp_path, capsys):
     assert "worst sample #0: pendulum.mass = 0.04; failed: hit the end stop" in text
 
 
+def test_a_sweep_of_a_scenario_that_reproduces_a_failure_judges_samples_as_run_does(tmp_path, capsys):
+    """pole_placement_slow passes `invpend run` by missing its rise and settling times: so does each sample
+    whose run misses them, its margin how far beyond the limit the nearest of them lands."""
+    out = tmp_path / "slow"
+    assert main(["sweep", "pole_placement_slow", "--grid", "pendulum.mass=0.21..0.25:3", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "3 of 3 samples pass" in text
+    assert "(pole_placement_slow reproduces a failure: a sample passes when cart_rise_time, pendulum_settling_time " \
+           "fail" in text
+    with (out / "results.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    for row in rows:
+        assert float(row["cart_rise_time"]) > 1.0 and row["failed_on"] == ""
+        assert row["margin_on"] == "pendulum_settling_time"
+        assert float(row["margin"]) == pytest.approx((float(row["pendulum_settling_time"]) - 5.0) / 5.0)
+
+
 def _rows(grid, passes):
     return [{"index": i, **point, "passed": passes(point), "valid": True, "margin": 0.0, "failed_on": "",
              "stop_reason": ""} for i, point in enumerate(grid)]

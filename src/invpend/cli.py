@@ -474,7 +474,8 @@ def _cmd_sweep(args) -> int:
     write_rows(rows, out / "results.csv", fields)
     summary = summarise(rows, fields)
     lines = sweep_summary_lines(name, nominal, summary, interrupted or failure is not None, len(samples),
-                                variant=scenario.variants[0].label if scenario.variants else "")
+                                variant=scenario.variants[0].label if scenario.variants else "",
+                                expect_fail=scenario.expect_fail)
     valid = [r for r in rows if is_valid(r)]
     record = valid and not interrupted and failure is None
     written = [out / "results.csv", out / "summary.txt"] + ([out / "scatter.png"] if rows else []) \

@@ -24,10 +24,12 @@ if TYPE_CHECKING:
 __all__ = ["about_markdown", "poles_line", "print_comparison", "print_matrix_block", "print_validation", "format_limit", "format_value", "print_result", "sweep_summary_lines", "verdict_markdown"]
 
 
-def sweep_summary_lines(name: str, nominal, s: dict, stopped: bool, planned: int, variant: str = "") -> list[str]:
+def sweep_summary_lines(name: str, nominal, s: dict, stopped: bool, planned: int, variant: str = "",
+                        expect_fail: tuple[str, ...] = ()) -> list[str]:
     """The lines of a sweep's summary.txt (and what it prints): rate, invalid samples, influence, spread, worst.
 
     ``variant``: the label of the scenario variant swept (a sweep runs a scenario's first variant), or "".
+    ``expect_fail``: the rows of a scenario that reproduces a failure, which a sample passes by failing.
     """
     lo, hi = s["rate_ci95"]
     valid = "valid " if s["invalid"] else ""
@@ -38,6 +40,9 @@ def sweep_summary_lines(name: str, nominal, s: dict, stopped: bool, planned: int
         lines = [f"{name} on {nominal.name}: no valid samples"]
     if variant:
         lines.append(f"(its first variant, {variant!r}: a sweep runs one variant of a scenario)")
+    if expect_fail:
+        lines.append(f"({name} reproduces a failure: a sample passes when {', '.join(expect_fail)} fail, as in "
+                     "`invpend run`, and every other row passes; the margin on those rows is how far beyond the limit)")
     if s["invalid"]:
         lines.append(f"invalid: {s['invalid']} sample{'s' if s['invalid'] > 1 else ''} outside the plant's physical "
                      "range, not run and not counted "
@@ -253,7 +258,8 @@ def print_result(result: ScenarioResult, out=None, set_changes: dict[str, float]
     for row in result.rows:
         verdict = "info" if row.limit is None else ("pass" if row.passed else "FAIL")
         if row.name in sc.expect_fail:
-            verdict += " (expected)" if not row.passed else " (was expected to fail)"
+            verdict += (" (expected)" if not row.passed and row.value == row.value else
+                        " (n/a: not a reproduction)" if not row.passed else " (was expected to fail)")
         print(f"{row.name:<{width}}{format_value(row):>{value_width}}  {format_limit(row):>12}  {verdict}", file=out)
     if sc.expect_fail:
         print(f"this scenario reproduces a failure: {', '.join(sc.expect_fail)} must fail", file=out)

@@ -169,6 +169,15 @@ def _run_one(sc: Scenario, plant: Plant, label: str, informative: bool, recorder
     return VariantRun(label, sc, trace, values, rows, design, controller, estimator, informative)
 
 
+def holds(row: Row, expected_to_fail=()) -> bool:
+    """Whether a row is as its scenario wants it: passing, or, named in ``expected_to_fail``, failing on a
+    figure it has (an n/a one, the run never got there, a step on the end stop or a stop before, reproduces
+    nothing)."""
+    if row.name in expected_to_fail:
+        return not row.passed and row.value == row.value
+    return row.passed
+
+
 def run_scenario(*, scenario: Scenario, plant: Plant | None = None,
         recorders: Callable[[str], object] | None = None, realtime: bool = False) -> ScenarioResult:
     """Design, simulate and judge a scenario (every variant).
@@ -206,7 +215,7 @@ def run_scenario(*, scenario: Scenario, plant: Plant | None = None,
     unknown = expected - {r.name for r in rows}
     if unknown:
         raise InvpendError(f"scenario {scenario.name}: expect_fail names rows it does not check: {sorted(unknown)}")
-    passed = all(r.passed != (r.name in expected) for r in rows)
+    passed = all(holds(r, expected) for r in rows)
     findings = scenario.findings(plant, runs) if scenario.findings else []
     report = scenario.report(plant, runs) if scenario.report else []
     for recorder, r in opened:  # now that the whole scenario is judged

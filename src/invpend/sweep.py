@@ -24,7 +24,7 @@ from invpend.errors import InvpendError
 from invpend.params import Plant, PlantError, load_plant, plant_reason
 from invpend.sampling import Sample
 from invpend.catalogue import load_scenario
-from invpend.runner import judge, simulate
+from invpend.runner import holds, judge, simulate
 
 __all__ = ["OUTPUTS", "SampleFailed", "check_out_folder", "dask_executor", "evaluate", "evaluate_on", "invalid_row", "judged_row",
            "local_executor", "make_out_folder", "record_worst", "run_sweep", "write_rows"]
@@ -108,20 +108,23 @@ def invalid_row(sample: Sample, reason: str) -> dict:
             "invalid_reason": reason, "stop_reason": ""}
 
 
-def spec_margin(row) -> float:
-    """How far a judged row is inside its limit, relative to the limit [-]: > 0 passes, < 0 fails (−inf: unmeasured)."""
+def spec_margin(row, expected_to_fail=()) -> float:
+    """How far a judged row is inside its limit, relative to the limit [-]: > 0 passes, < 0 fails (−inf: unmeasured).
+    A row in ``expected_to_fail`` (a scenario that reproduces a failure) has its margin beyond the limit instead."""
     value, limit = row.value, row.limit
     if not math.isfinite(value):
-        return -math.inf
+        reproduced = row.name in expected_to_fail and math.isinf(value) and not row.passed  # "never" settles
+        return math.inf if reproduced else -math.inf
     scale = abs(limit) if limit else 1.0
-    return (value - limit) / scale if row.at_least else (limit - value) / scale
+    inside = (value - limit) / scale if row.at_least else (limit - value) / scale
+    return -inside if row.name in expected_to_fail else inside
 
 
-def _has_margin(row, trace) -> bool:
+def _has_margin(row, trace, expected_to_fail=()) -> bool:
     """False for a row that holds by construction when it passes: completion (yes or no; a failure is −100 %),
     the applied input's peak against a limit the clamp already keeps (0 % whenever the input saturates), and a
     row marked ``guaranteed``."""
-    if not row.passed:
+    if not row.passed or row.name in expected_to_fail:
         return True
     return not row.guaranteed and row.name != "completed" and not (row.name == "u_peak_applied"
                                                                    and row.limit >= trace.input_limit)
@@ -142,13 +145,18 @@ def judged_row(sc, sample: Sample, trace) -> dict:
     ``sample_checks`` (their values too), its smallest margin (:func:`spec_margin`) and the row it is on,
     and the rows it fails ("; " between them)."""
     values, rows = sample_judged(sc, trace)
-    bounded = [r for r in rows if r.limit is not None]
-    closest = min((r for r in bounded if _has_margin(r, trace)), key=spec_margin, default=None)
-    return {"index": sample.index, "seed": sample.seed, **sample.values, "passed": all(r.passed for r in rows),
+    bounded, expected = [r for r in rows if r.limit is not None], set(sc.expect_fail)
+
+    def margin(row):
+        return spec_margin(row, expected)
+
+    closest = min((r for r in bounded if _has_margin(r, trace, expected)), key=margin, default=None)
+    return {"index": sample.index, "seed": sample.seed, **sample.values,
+            "passed": all(holds(r, expected) for r in rows),
             "valid": True, "invalid_reason": "", "stop_reason": trace.stop_reason or "",
-            "margin": math.inf if closest is None else spec_margin(closest),
+            "margin": math.inf if closest is None else margin(closest),
             "margin_on": "" if closest is None else closest.name,
-            "failed_on": "; ".join(r.name for r in bounded if not r.passed), **values}
+            "failed_on": "; ".join(r.name for r in bounded if not holds(r, expected)), **values}
 
 
 def run_sweep(scenario: str, plant: str | Plant, samples: list[Sample], executor: Executor, *, duration: float | None = None,
