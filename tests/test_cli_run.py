@@ -421,3 +421,19 @@ def test_an_expected_failure_that_is_n_a_reproduces_nothing(capsys):
     assert not result.passed
     print_result(result)
     assert "FAIL (n/a: not a reproduction)" in capsys.readouterr().out
+
+
+def test_an_uncertain_range_that_leaves_out_the_rigs_own_value_is_noted():
+    from invpend import load_plant
+    from invpend.recipes import LQR
+    from invpend.reports import result_notes
+    from invpend.runner import run_scenario
+    from invpend.scenario import Scenario
+
+    sc = Scenario(name="ranged", summary="reads the uncertainty", plant="quanser_ip01", duration=0.2,
+                  controller=LQR(), uses_uncertainty=True)
+    heavier = load_plant("quanser_ip01").with_values({"pendulum.mass": 0.3})  # its range is 0.2..0.24 kg, absolute
+    notes = result_notes(run_scenario(scenario=sc, plant=heavier))
+    assert "the nominal pendulum.mass = 0.3 kg lies outside its uncertain range 0.2..0.24 kg: the set leaves out the " \
+           "rig's own value (a relative range, 0.9x..1.1x, follows --set)" in notes
+    assert not [n for n in result_notes(run_scenario(scenario=sc)) if "outside its uncertain range" in n]

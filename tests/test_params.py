@@ -180,3 +180,26 @@ def test_a_plant_written_as_toml_loads_back_the_same(make, tmp_path):
     again = load_plant(path)
     assert again == plant and again.uncertainty == plant.uncertainty
     assert again.uncertainty_sets == plant.uncertainty_sets
+
+
+def test_a_relative_uncertain_range_follows_its_nominal_and_an_absolute_one_stays(write_plant):
+    """`--set pendulum.mass=0.3` on a file whose pendulum mass is "0.8x..1.2x" uncertain: the range is 0.8–1.2 of
+    0.3 kg, in the plant's set and in its named sets; an absolute range keeps its ends."""
+    plant = load_plant(write_plant(GOOD_PLANT + '[uncertainty]\n"pendulum.mass" = "0.8x..1.2x"\n"cart.mass" = '
+                                   '"0.4..0.6"\n[uncertainty_sets.heavy]\n"pendulum.mass" = "1x..2x"\n'))
+    moved = plant.with_values({"pendulum.mass": 0.3, "cart.mass": 0.45})
+    assert moved.uncertain("pendulum.mass").low == pytest.approx(0.24)
+    assert moved.uncertain("pendulum.mass").high == pytest.approx(0.36)
+    assert (moved.uncertain("cart.mass").low, moved.uncertain("cart.mass").high) == (0.4, 0.6)
+    [(_, [heavy])] = moved.uncertainty_sets
+    assert (heavy.low, heavy.high) == (0.3, 0.6)
+    assert '"pendulum.mass" = "0.8x..1.2x"' in moved.to_toml()
+
+
+def test_a_relative_range_the_change_empties_is_refused_in_one_line(write_plant):
+    plant = load_plant(write_plant(GOOD_PLANT.replace("inductance = 0.0", "inductance = 0.001")
+                                   + '[uncertainty]\n"motor.inductance" = "0.5x..2x"\n'))
+    with pytest.raises(PlantError, match=r'uncertainty."motor.inductance" = "0.5x..2x" about the changed value: the '
+                                         r"nominal motor.inductance is 0, so a relative range is empty"):
+        plant.with_values({"motor.inductance": 0.0})
+    assert plant.without_uncertain("motor.inductance").with_values({"motor.inductance": 0.0}).uncertainty == ()

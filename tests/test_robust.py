@@ -184,14 +184,17 @@ def test_the_filter_findings_word_each_ratio_as_measured():
 @pytest.mark.parametrize("scenario", ["robust_balance", "robust_tracking"])
 def test_the_robust_campaigns_run_on_a_plant_with_a_winding_s_inductance(scenario):
     """ifam_lqr's motor has inductance (five states); the designs believe the four-state model, and so does the
-    campaign's linear analysis (it gave a traceback: a 5×5 F against a four-entry K)."""
+    campaign's linear analysis (it gave a traceback: a 5×5 F against a four-entry K). A range on the inductance
+    itself is left out of the designs' set, as the inductance is (it gave the same traceback in the LMI)."""
     from dataclasses import replace
 
     from invpend.catalogue import load_scenario
+    from invpend.params import with_uncertainty
     from invpend.runner import run_scenario
 
     sc = load_scenario(scenario)
-    few = replace(sc.checks, samples=4, methods=("lqr", "guaranteed_cost"))
-    result = run_scenario(scenario=replace(sc, checks=few, findings=None), plant=load_plant("ifam_lqr"))
+    few = replace(sc.checks, samples=4, methods=("lqr", "guaranteed_cost", "robust_lqr"))
+    plant = with_uncertainty(load_plant("ifam_lqr"), ["motor.inductance=0.5x..2x"])
+    result = run_scenario(scenario=replace(sc, checks=few, findings=None), plant=plant)
     rows = {r.name: r.value for r in result.rows}
     assert result.plant.has_current_state and rows["guaranteed_cost: success_rate"] == 1.0

@@ -331,10 +331,22 @@ class Plant:
             table[field] = value
         changed = ", ".join(f"{k} = {v:g}" if isinstance(v, (int, float)) else f"{k} = {v!r}" for k, v in changes.items())
         plant = _from_raw(raw, self.path, where=f"{self._where()} with {changed}" if changes else None)
-        return dataclasses.replace(plant, uncertainty=self.uncertainty, uncertainty_sets=self.uncertainty_sets)
+        if not self.uncertainty and not self.uncertainty_sets:
+            return plant
+        return dataclasses.replace(plant, uncertainty=_followed(self.uncertainty, plant, changes, "uncertainty"),
+                                   uncertainty_sets=tuple((name, _followed(ranges, plant, changes, f"uncertainty_sets.{name}"))
+                                                          for name, ranges in self.uncertainty_sets))
+
+    def without_uncertain(self, dotted: str) -> Plant:
+        """A copy with ``dotted`` no longer uncertain (in :attr:`uncertainty` and every set)."""
+        def kept(ranges):
+            return tuple(r for r in ranges if r.field != dotted)
+
+        return dataclasses.replace(self, uncertainty=kept(self.uncertainty),
+                                   uncertainty_sets=tuple((name, kept(r)) for name, r in self.uncertainty_sets))
 
     def to_toml(self) -> str:
-        """The plant as a plant file's text (every field in SI units, its [uncertainty] as absolute ranges):
+        """The plant as a plant file's text (every field in SI units, its [uncertainty] ranges as given):
         ``load_plant`` of that file gives this plant back, e.g. for a rig of :func:`invpend.rigs.random_rig`."""
         raw = _to_raw(self)
         lines = [f"name = {json.dumps(self.name, ensure_ascii=False)}",
@@ -346,7 +358,8 @@ class Plant:
         for header, ranges in [("uncertainty", self.uncertainty)] + [(f"uncertainty_sets.{name}", ranges)
                                                                    for name, ranges in self.uncertainty_sets]:
             if ranges:
-                lines += ["", f"[{header}]"] + [f'"{r.field}" = "{r.low!r}..{r.high!r}"' for r in ranges]
+                lines += ["", f"[{header}]"] + [f'"{r.field}" = "{r.relative or f"{r.low!r}..{r.high!r}"}"'
+                                                for r in ranges]
         return "\n".join(lines) + "\n"
 
     def uncertain(self, dotted: str) -> UncertainRange | None:
@@ -362,13 +375,16 @@ class UncertainRange:
         field: dotted plant field, e.g. ``"pendulum.mass"``.
         low, high: the ends of the range, ``low < high``, in the field's SI
             unit (:func:`field_spec`, e.g. kg for ``pendulum.mass``); a
-            relative range (``0.8x..1.2x``) is stored as the absolute
-            values it gave against the nominal value it was read with.
+            relative range (``0.8x..1.2x``) gives the absolute values
+            against the field's nominal value.
+        relative: the range as written when an end is relative (``"0.8x..1.2x"``), else "": such a range
+            follows its field's nominal when :meth:`Plant.with_values` (``--set``) changes it.
     """
 
     field: str
     low: float
     high: float
+    relative: str = ""
 
     @property
     def unit(self) -> str:
@@ -530,7 +546,15 @@ def _uncertain_range(plant: Plant, field: str, spec: str, label: str) -> Uncerta
     if field == "motor.inductance" and not (nominal > 0 and bounds[0] > 0):
         raise PlantError(f"{label}: the current is a state only when motor.inductance > 0, so this range mixes "
                          "4- and 5-state models; give a range above 0 on a plant with inductance")
-    return UncertainRange(field, *bounds)
+    return UncertainRange(field, *bounds, relative=spec if "x" in spec else "")
+
+
+def _followed(ranges: tuple[UncertainRange, ...], plant: Plant, changes: dict, table: str) -> tuple[UncertainRange, ...]:
+    """The ranges on ``plant``, whose ``changes`` moved some nominals: a relative range of a changed field is
+    taken again about its new value (and checked again); the rest stay as they are."""
+    return tuple(_uncertain_range(plant, r.field, r.relative, f'{plant._where()}: {table}."{r.field}" = '
+                                  f'"{r.relative}" about the changed value')
+                 if r.relative and r.field in changes else r for r in ranges)
 
 
 def _uncertainty_table(where: str, table: object, plant: Plant, name: str = "uncertainty") -> tuple[UncertainRange, ...]:

@@ -66,8 +66,8 @@ def design_plant(plant: Plant, model: Callable[[Plant], Plant] | None = None) ->
     """
     if model is not None:
         plant = model(plant)
-    if plant.has_current_state:
-        plant = plant.with_values({"motor.inductance": 0.0})
+    if plant.has_current_state:  # an inductance range with it: the design believes in no winding at all
+        plant = plant.without_uncertain("motor.inductance").with_values({"motor.inductance": 0.0})
     return plant
 
 

@@ -177,7 +177,21 @@ def table_notes(result: ScenarioResult) -> list[str]:
     if reach >= half:
         notes.append(f"the reference reaches {reach:.3g} m, at or beyond this rig's end stops at ±{half:.3g} m: the "
                      "cart cannot follow it there")
-    return notes + _after_the_end(result.runs)
+    return notes + _after_the_end(result.runs) + (_nominal_outside(result.plant) if result.scenario.uses_uncertainty
+                                                 else [])
+
+
+def _nominal_outside(plant: Plant) -> list[str]:
+    """Sentences for the uncertain ranges that leave out the plant's own value (an absolute range after ``--set``,
+    or one copied with a file)."""
+    out = []
+    for r in plant.uncertainty:
+        nominal = plant.value(r.field)
+        if not r.low <= nominal <= r.high:
+            unit = f" {r.unit}".rstrip()
+            out.append(f"the nominal {r.field} = {nominal:g}{unit} lies outside its uncertain range {r.low:g}..{r.high:g}"
+                       f"{unit}: the set leaves out the rig's own value (a relative range, 0.9x..1.1x, follows --set)")
+    return out
 
 
 def _after_the_end(runs) -> list[str]:

@@ -206,6 +206,8 @@ def robust_lqr(F, G, Q, R, H, EF, EG, *, dt: float | None = None, mu: float = 1e
         RobustDesignError: P did not settle, or the nominal closed loop it gives is not stable.
     """
     F, G, Q, R = _matrices(F, G, Q, R)
+    if not _uncertain(H, EF, EG):  # the recursion is then the Riccati iteration, slow at 1 kHz: its fixed point
+        return replace(_nominal_lqr(F, G, Q, R, dt, "robust_lqr"), x0=x0, u0=u0)
     Fh, Gh, Ih, sigma = _penalty(F, G, H, EF, EG, mu, alpha)
     GRG = Gh @ np.linalg.solve(R, Gh.T)
     P, k = _settle(lambda P: Q + Fh.T @ np.linalg.solve(sigma + Ih @ np.linalg.solve(P, Ih.T) + GRG, Fh),
