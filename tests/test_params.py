@@ -196,10 +196,24 @@ def test_a_relative_uncertain_range_follows_its_nominal_and_an_absolute_one_stay
     assert '"pendulum.mass" = "0.8x..1.2x"' in moved.to_toml()
 
 
-def test_a_relative_range_the_change_empties_is_refused_in_one_line(write_plant):
+def test_a_relative_range_about_a_changed_value_of_0_is_left_out_and_one_beyond_physics_refused(write_plant):
     plant = load_plant(write_plant(GOOD_PLANT.replace("inductance = 0.0", "inductance = 0.001")
-                                   + '[uncertainty]\n"motor.inductance" = "0.5x..2x"\n'))
-    with pytest.raises(PlantError, match=r'uncertainty."motor.inductance" = "0.5x..2x" about the changed value: the '
-                                         r"nominal motor.inductance is 0, so a relative range is empty"):
-        plant.with_values({"motor.inductance": 0.0})
-    assert plant.without_uncertain("motor.inductance").with_values({"motor.inductance": 0.0}).uncertainty == ()
+                                   + '[uncertainty]\n"motor.inductance" = "0.5x..2x"\n"pendulum.mass" = "0.5x..2x"\n'))
+    assert [r.field for r in plant.with_values({"motor.inductance": 0.0}).uncertainty] == ["pendulum.mass"]
+    with pytest.raises(PlantError, match=r'uncertainty."pendulum.mass" = "0.5x..2x" about the changed value: the high '
+                                         r"end 12000 is outside the physical range"):
+        plant.with_values({"pendulum.mass": 6000.0})
+    assert plant.without_uncertain("motor.inductance").uncertainty == (plant.uncertain("pendulum.mass"),)
+
+
+def test_a_default_inertia_follows_the_rods_mass_and_length_and_a_given_one_stays(write_plant):
+    """GOOD_PLANT gives no pendulum inertia: it is the uniform rod's, m·(2l)²/12, and a sweep's sample or a
+    --set of the mass or length must get its own rod's, not the file's (it kept the file's)."""
+    plant = load_plant(write_plant(GOOD_PLANT))
+    assert not plant.pendulum.inertia_given and plant.pendulum.inertia == pytest.approx(0.2 * 0.6**2 / 12)
+    longer = plant.with_values({"pendulum.com_distance": 0.4, "pendulum.mass": 0.3})
+    assert longer.pendulum.inertia == pytest.approx(0.3 * 0.8**2 / 12) and not longer.pendulum.inertia_given
+    given = plant.with_values({"pendulum.inertia": 0.01}).with_values({"pendulum.mass": 0.3})
+    assert given.pendulum.inertia == 0.01 and given.pendulum.inertia_given
+    again = load_plant(write_plant(longer.to_toml(), "again.toml"))
+    assert again == longer and not again.pendulum.inertia_given

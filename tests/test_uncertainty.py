@@ -29,6 +29,7 @@ def test_the_table_parses_into_si_ranges_in_file_order(write_plant):
     mass = p.uncertain("pendulum.mass")
     assert mass.low == pytest.approx(0.14) and mass.high == pytest.approx(0.30) and mass.unit == "kg"
     assert p.uncertain("cart.viscous_friction") == UncertainRange("cart.viscous_friction", 0.0, 5.0)
+    assert mass.relative == "0.7x..1.5x"
     assert p.uncertain("motor.resistance") == UncertainRange("motor.resistance", 2.0, 3.0)  # unquoted dotted key
     assert p.uncertain("cart.mass") is None
 
@@ -37,8 +38,11 @@ def test_the_table_leaves_the_plant_values_alone_and_with_values_keeps_it(write_
     plain, ranged = load_plant(write_plant(GOOD_PLANT, "a.toml")), load_plant(write_plant(GOOD_PLANT + TABLE, "b.toml"))
     assert ranged == plain and plain.uncertainty == ()
     assert all(ranged.value(f) == plain.value(f) for f in ("pendulum.mass", "cart.viscous_friction", "motor.resistance"))
-    changed = ranged.with_values({"pendulum.mass": 0.25})
-    assert changed.pendulum.mass == 0.25 and changed.uncertainty == ranged.uncertainty  # absolute, not re-scaled
+    changed = ranged.with_values({"cart.viscous_friction": 0.2, "motor.resistance": 2.8})
+    assert changed.cart.viscous_friction == 0.2 and changed.uncertainty == ranged.uncertainty  # absolute: kept
+    heavier = ranged.with_values({"pendulum.mass": 0.25})  # relative, 0.7x..1.5x: about the new value
+    assert heavier.uncertain("pendulum.mass") == UncertainRange("pendulum.mass", 0.7 * 0.25, 1.5 * 0.25, "0.7x..1.5x")
+    assert heavier.uncertainty[1:] == ranged.uncertainty[1:]
 
 
 def _bad(write_plant, table: str) -> str:

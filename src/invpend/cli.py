@@ -965,8 +965,11 @@ def _cmd_show(args) -> int:
         if section and getattr(plant, section) is None:
             continue
         spec = field_spec(dotted)
-        data["fields"][dotted] = {"value": plant.value(dotted), "unit": spec.unit, "low": spec.low, "high": spec.high}
-        say(f"{dotted:<28}{plant.value(dotted):>12.6g}  {spec.unit:<16}{spec.text()}")
+        rod = dotted == "pendulum.inertia" and not plant.pendulum.inertia_given
+        data["fields"][dotted] = {"value": plant.value(dotted), "unit": spec.unit, "low": spec.low, "high": spec.high,
+                                  **({"default": "uniform rod, m·(2l)²/12"} if rod else {})}
+        say(f"{dotted:<28}{plant.value(dotted):>12.6g}  {spec.unit:<16}{spec.text()}"
+            + ("  (not in the file: a uniform rod's m·(2l)²/12, following mass and com_distance)" if rod else ""))
     if plant.uncertainty:
         from invpend.uncertainty import covers, norm_bounded, polytope
 

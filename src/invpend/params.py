@@ -136,6 +136,8 @@ class Pendulum:
             pivot axis [kg·m²].
         viscous_friction: viscous friction at the pivot [N·m·s/rad].
         coulomb_friction: dry friction at the pivot, the largest torque it holds [N·m].
+        inertia_given: False when the file left the inertia out: it is then the uniform rod's, m·(2l)²/12, and
+            follows a changed mass or com_distance (``--set``, a sweep's samples) as the file's rod would.
     """
 
     mass: float
@@ -143,6 +145,7 @@ class Pendulum:
     inertia: float
     viscous_friction: float
     coulomb_friction: float = 0.0
+    inertia_given: bool = dataclasses.field(default=True, compare=False)
 
 
 @dataclass(frozen=True)
@@ -551,10 +554,12 @@ def _uncertain_range(plant: Plant, field: str, spec: str, label: str) -> Uncerta
 
 def _followed(ranges: tuple[UncertainRange, ...], plant: Plant, changes: dict, table: str) -> tuple[UncertainRange, ...]:
     """The ranges on ``plant``, whose ``changes`` moved some nominals: a relative range of a changed field is
-    taken again about its new value (and checked again); the rest stay as they are."""
+    taken again about its new value (and checked again; about a value of 0 it is empty, and left out, as the
+    field is then certain); the rest stay as they are."""
     return tuple(_uncertain_range(plant, r.field, r.relative, f'{plant._where()}: {table}."{r.field}" = '
                                   f'"{r.relative}" about the changed value')
-                 if r.relative and r.field in changes else r for r in ranges)
+                 if r.relative and r.field in changes else r for r in ranges
+                 if not (r.relative and r.field in changes and plant.value(r.field) == 0))
 
 
 def _uncertainty_table(where: str, table: object, plant: Plant, name: str = "uncertainty") -> tuple[UncertainRange, ...]:
@@ -709,6 +714,7 @@ def _from_raw(raw: dict, path: Path | None, where: str | None = None) -> Plant:
                              f"a pendulum balanced on its pivot)")
         # Default: a uniform rod of length 2·com_distance, I = m·(2l)²/12.
         pend["inertia"] = pend["mass"] * pend["com_distance"] ** 2 / 3.0
+        pend["inertia_given"] = False
         spec = _SCHEMA["pendulum"]["inertia"]
         if not spec.accepts(pend["inertia"]):
             raise PlantError(f"{where}: pendulum.com_distance: {pend['com_distance']:g} m gives the default inertia "
@@ -738,6 +744,9 @@ def _to_raw(plant: Plant) -> dict:
         part = getattr(plant, section)
         if part is not None:  # fields() not asdict(): its deep copy of the numbers was a sweep sample's 0.1 ms
             raw[section] = {f.name: getattr(part, f.name) for f in dataclasses.fields(part)}
+    pend = raw["pendulum"]
+    if not pend.pop("inertia_given"):  # the rod's default: made again from the (changed) mass and length
+        del pend["inertia"]
     return raw
 
 

@@ -66,7 +66,7 @@ import rerun.blueprint as rrb
 
 from invpend.errors import Interrupted, InvpendError
 from invpend.model import pendulum_energy, wrap
-from invpend.params import Plant, field_spec
+from invpend.params import Plant, field_names, field_spec
 
 __all__ = ["Recorder", "SERIES", "Series", "TIMELINE", "WebViewerServer", "check_listening", "read_labels",
            "read_named_series", "read_series", "read_summary", "recorded_series", "show_in_notebook", "spawn_viewer"]
@@ -289,12 +289,10 @@ def _send_batch(rec: rr.RecordingStream, entities: dict[str, list], times: np.nd
 
 def _plant_table(plant: Plant) -> list[str]:
     lines = ["| parameter | value |", "|---|---|", f"| gravity | {plant.gravity:g} m/s² |"]
-    for section in ("cart", "pendulum", "motor", "force"):
-        part = getattr(plant, section)
-        if part is not None:
-            for key, value in vars(part).items():
-                unit = field_spec(f"{section}.{key}").unit
-                lines.append(f"| {section}.{key} | {value:g} {unit} |" if unit else f"| {section}.{key} | {value:g} |")
+    for dotted in field_names():
+        if "." in dotted and getattr(plant, dotted.partition(".")[0]) is not None:
+            value, unit = plant.value(dotted), field_spec(dotted).unit
+            lines.append(f"| {dotted} | {value:g} {unit} |" if unit else f"| {dotted} | {value:g} |")
     return lines
 
 
