@@ -502,3 +502,28 @@ def test_the_worst_samples_recording_carries_its_verdict(tmp_path):
     worst = min(rows, key=lambda r: float(r["margin"]))
     _, title, verdict = read_scope_data(out / "worst.rrd")
     assert title.endswith(f"worst #{worst['index']}") and verdict == ("PASS" if worst["passed"] == "True" else "FAIL")
+
+
+def test_a_sweep_that_finishes_no_sample_leaves_an_earlier_sweeps_results_alone(tmp_path, capsys, monkeypatch):
+    """--force into a folder of results, then a bad --duration (refused up front) or a sample that fails at once:
+    the earlier files stay as they were, and a folder the failed sweep made is removed again."""
+    out = tmp_path / "sw"
+    grid = ["--grid", "pendulum.mass=0.2..0.22:2"]
+    assert main(["sweep", "pole_placement", *grid, "--duration", "1", "--out", str(out)]) == 1  # too short to settle
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert main(["sweep", "pole_placement", *grid, "--duration", "1.0005", "--force", "--out", str(out)]) == 2
+    assert capsys.readouterr().err.endswith("invpend: error: --duration 1.0005 s is not a whole number of 0.001 s "
+                                            "control periods\n")
+    _threads(monkeypatch)
+
+    def evaluate(scenario, plant, sample, duration=None):
+        raise RuntimeError("the solver fell over")
+
+    monkeypatch.setattr(sweep, "evaluate", evaluate)
+    assert main(["sweep", "pole_placement", *grid, "--no-batch", "--force", "--out", str(out)]) == 2
+    assert capsys.readouterr().err.endswith("failed: RuntimeError: the solver fell over; the sweep stopped before any "
+                                            f"sample finished: nothing written; {out} is as it was\n")
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    fresh = tmp_path / "fresh"
+    assert main(["sweep", "pole_placement", *grid, "--no-batch", "--out", str(fresh)]) == 2
+    assert not fresh.exists()

@@ -396,6 +396,7 @@ def _cmd_sweep(args) -> int:
         write_rows,
     )
     from invpend.metrics import FIGURES
+    from invpend.sim import check_length
     from invpend.sweep_stats import is_valid, summarise
 
     scenario = load_scenario(args.scenario)
@@ -440,6 +441,11 @@ def _cmd_sweep(args) -> int:
     else:  # drawn after the checks: the Latin hypercube loads scipy.stats (0.6 s)
         samples, fields = samples_for(dims, args.samples or SAMPLES, args.seed), [d.field for d in dims]
     as_run = scenario_for_samples(ref, args.duration)  # bad scenario input fails here, before any worker
+    if args.duration is not None:
+        try:
+            check_length(as_run.duration, as_run.control_period)
+        except InvpendError as exc:  # its messages begin with "duration"
+            raise InvpendError(f"--{exc}") from None
     if as_run.sample_checks is None and not judged_on(as_run):
         warnings.warn(f"sweep: {name} bounds none of a run's figures and has no per-sample checks (its verdict "
                       "needs whole campaigns): a sample passes when its run completes", stacklevel=1)
@@ -456,6 +462,7 @@ def _cmd_sweep(args) -> int:
         desc, executor = f"sweep {name}", local_executor(args.workers)
         close = functools.partial(executor.shutdown, cancel_futures=True)
     rows, interrupted, failure = [], False, None
+    created = not out.exists()
     try:
         make_out_folder(out)
         with tqdm(total=len(samples), desc=desc, unit="sample", disable=args.quiet) as bar:
@@ -471,6 +478,13 @@ def _cmd_sweep(args) -> int:
             close()
         except KeyboardInterrupt:  # a second Ctrl-C while the running samples finish: keep what we have
             interrupted = True
+    if not rows and (interrupted or failure is not None):  # nothing to keep: an earlier sweep's results stay
+        if created:
+            out.rmdir()
+        left = "" if created else f"; {out} is as it was"
+        if failure is not None:
+            raise InvpendError(f"{failure}; the sweep stopped before any sample finished: nothing written{left}")
+        raise Interrupted(f"interrupted before any sample finished: nothing written{left}")
     write_rows(rows, out / "results.csv", fields)
     summary = summarise(rows, fields)
     lines = sweep_summary_lines(name, nominal, summary, interrupted or failure is not None, len(samples),
