@@ -307,6 +307,18 @@ def test_two_outputs_naming_one_file_are_refused_before_the_run(tmp_path, monkey
     assert not list(tmp_path.iterdir())
 
 
+@pytest.mark.parametrize("command", [["run", "pole_placement"],
+                                     ["sweep", "pole_placement", "--vary", "pendulum.mass=±10%", "--samples", "2"]])
+def test_an_output_naming_the_commands_own_input_is_refused_even_with_force(tmp_path, monkeypatch, capsys, command):
+    monkeypatch.chdir(tmp_path)
+    rig = tmp_path / "my.toml"
+    rig.write_text(GOOD_PLANT)
+    assert main([*command, "--plant", "my.toml", "--json", "./my.toml", "--force"]) == 2
+    assert capsys.readouterr().err == ("invpend: error: --json ./my.toml: is the command's input (--plant my.toml); "
+                                       "give the output its own file\n")
+    assert rig.read_text() == GOOD_PLANT and sorted(p.name for p in tmp_path.iterdir()) == ["my.toml"]
+
+
 def test_plot_and_csv_are_written_with_json_on_standard_output(tmp_path, capsys):
     """`--json -` keeps standard output for the JSON, and still writes the figure and the trace it lists."""
     plot, table = tmp_path / "p.png", tmp_path / "p.csv"

@@ -434,7 +434,7 @@ def _cmd_sweep(args) -> int:
         from invpend.sweep import OUTPUTS
 
         _distinct_outputs([(f"the sweep's {out / name}", out / name) for name in OUTPUTS]
-                          + [(f"--json {args.json}", args.json)])
+                          + [(f"--json {args.json}", args.json)], _inputs(args, args.scenario))
     _check_json(args)
     if args.grid:
         samples, fields = grid_samples(axes, args.seed), [f for f, _ in axes]
@@ -604,17 +604,28 @@ def _variant_outputs(option: str, path, labels: list[str], overwrite: bool, suff
             for label in labels}
 
 
-def _distinct_outputs(outputs: list[tuple[str, object]]) -> None:
+def _distinct_outputs(outputs: list[tuple[str, object]], inputs: list[tuple[str, object]] = ()) -> None:
     """Refuse two outputs that name one file (``(what, path)`` pairs, ``what`` as "--rrd a.rrd"): the second
-    written would destroy the first."""
+    written would destroy the first; and an output naming one of the command's ``inputs`` (``--force`` or not)."""
     import os
 
+    read = {os.path.realpath(path): what for what, path in inputs if path is not None}
     seen: dict[str, str] = {}
     for what, path in outputs:
         key = os.path.realpath(path)
+        if key in read:
+            raise InvpendError(f"{what}: is the command's input ({read[key]}); give the output its own file")
         if key in seen:
             raise InvpendError(f"{what}: is also the file of {seen[key]}; give each output its own file")
         seen[key] = what
+
+
+def _inputs(args, scenario=None) -> list[tuple[str, object]]:
+    """The files a run or sweep reads that an output must not overwrite: its plant file and scenario script."""
+    files = [(f"--plant {args.plant}", load_plant(args.plant).path)] if getattr(args, "plant", None) else []
+    if scenario is not None and scenario.endswith(".py"):
+        files.append((f"the scenario script {scenario}", scenario))
+    return files
 
 
 class _OutputsInterrupted(Interrupted):
@@ -786,7 +797,8 @@ def run_from_args(scenario, args) -> int:
     tables = _variant_outputs("--csv", args.csv, labels, args.force, (".csv",))
     _distinct_outputs([(f"{option} {p}", p) for option, paths in (("--rrd", rrd_paths), ("--plot", figures),
                                                                   ("--csv", tables)) for p in paths.values()]
-                      + ([(f"--json {args.json}", args.json)] if args.json and args.json != "-" else []))
+                      + ([(f"--json {args.json}", args.json)] if args.json and args.json != "-" else []),
+                      _inputs(args, getattr(args, "name", None)))
     plant = load_plant(args.plant) if args.plant else None
     user = _parse_set(args.set)
     if user:
