@@ -449,3 +449,18 @@ def test_an_uncertain_range_that_leaves_out_the_rigs_own_value_is_noted():
     assert "the nominal pendulum.mass = 0.3 kg lies outside its uncertain range 0.2..0.24 kg: the set leaves out the " \
            "rig's own value (a relative range, 0.9x..1.1x, follows --set)" in notes
     assert not [n for n in result_notes(run_scenario(scenario=sc)) if "outside its uncertain range" in n]
+
+
+@pytest.mark.parametrize("text, message", [
+    ("this is not python(\n", "line 1: SyntaxError: '(' was never closed"),
+    ("import no_such_module_here\n", "line 1: ModuleNotFoundError: No module named 'no_such_module_here'"),
+    ("x = 1\nraise RuntimeError('boom')\n", "line 2: RuntimeError: boom"),
+    ("import sys\nsys.exit(3)\n", "line 2: SystemExit: 3"),
+    ("x = 1\n", "defines no SCENARIO"),
+])
+@pytest.mark.parametrize("command", [["run"], ["sweep", "--vary", "pendulum.mass=±1%"]])
+def test_a_scenario_script_that_cannot_be_loaded_is_one_line(tmp_path, capsys, text, message, command):
+    script = tmp_path / "mine.py"
+    script.write_text(text)
+    assert main([command[0], str(script), *command[1:]]) == 2
+    assert capsys.readouterr().err == f"invpend: error: {script}: {message}\n"

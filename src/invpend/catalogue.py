@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import ast
 import importlib.util
+import traceback
 from pathlib import Path
 
 from invpend.errors import InvpendError
@@ -94,6 +95,14 @@ def summaries() -> dict[str, str]:
     return out
 
 
+def _where_it_failed(exc: BaseException, path: Path) -> str:
+    """"line N: " of the script where loading it failed (its own line, not the library's), or ""."""
+    if isinstance(exc, SyntaxError) and exc.lineno:
+        return f"line {exc.lineno}: "
+    lines = [frame.lineno for frame in traceback.extract_tb(exc.__traceback__) if Path(frame.filename) == path]
+    return f"line {lines[-1]}: " if lines else ""
+
+
 def load_scenario(name: str):
     """The ``SCENARIO`` of ``scenarios/<name>.py``, or of the script at the path ``name`` (``….py``): a
     :class:`~invpend.scenario.Scenario`, by executing that script."""
@@ -102,7 +111,15 @@ def load_scenario(name: str):
     path = scenario_path(name)
     spec = importlib.util.spec_from_file_location(f"invpend_scenario_{path.stem}", path)
     module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    try:
+        spec.loader.exec_module(module)
+    except (InvpendError, KeyboardInterrupt):
+        raise
+    except BaseException as exc:  # noqa: BLE001 (SystemExit too: a script's sys.exit is not the command's)
+        if path.parent == scenarios_dir():
+            raise  # a shipped script's error is a bug: its traceback
+        text = exc.msg if isinstance(exc, SyntaxError) else exc
+        raise InvpendError(f"{path}: {_where_it_failed(exc, path)}{type(exc).__name__}: {text}") from None
     scenario = getattr(module, "SCENARIO", None)
     if not isinstance(scenario, Scenario):
         raise InvpendError(f"{path}: defines no SCENARIO")
