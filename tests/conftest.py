@@ -75,9 +75,11 @@ class StopAfter:
             raise KeyboardInterrupt
 
 
-def interrupt_sweep(args: list[str], total: int, progress: bytes, out) -> tuple[int, str, str, int]:
+def interrupt_sweep(args: list[str], total: int, progress: bytes, out, again: tuple[float, ...] = ()
+                    ) -> tuple[int, str, str, int]:
     """Start ``invpend sweep ARGS --samples TOTAL --out OUT`` as from a terminal, press Ctrl-C once the
-    progress bar matches ``progress``; ``(exit code, stdout, stderr, samples its last line says finished)``.
+    progress bar matches ``progress`` (and again after each delay of ``again`` [s]); ``(exit code, stdout,
+    stderr, samples its last line says finished)``.
 
     SIGINT is reset to its default in the child: a shell without job control starts background jobs with it
     ignored. The finished count is -1 when the last line is not the sweep's one-line interruption.
@@ -91,6 +93,10 @@ def interrupt_sweep(args: list[str], total: int, progress: bytes, out) -> tuple[
         err += proc.stderr.read() or b""
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
+    for delay in again:
+        time.sleep(delay)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
     stdout, rest = proc.communicate(timeout=120)
     err = (err + (rest or b"")).decode()
     last = err.replace("\r", "\n").strip().splitlines()[-1]

@@ -349,14 +349,17 @@ def test_a_failing_sample_keeps_the_finished_ones(tmp_path, capsys, monkeypatch)
     assert (out / "summary.txt").exists() and not (out / "worst.rrd").exists()
 
 
-def test_ctrl_c_writes_what_finished_and_exits_130(tmp_path):
+@pytest.mark.parametrize("again", [(), (0.01, 0.04, 0.1)], ids=["once", "four times"])
+def test_ctrl_c_writes_what_finished_and_exits_130(tmp_path, again):
     """SIGINT to a sweep on the pool (a subprocess, as from a terminal): exit 130, one line, the finished rows written.
+    Ctrl-C pressed again while it stops (or `timeout`, which signals the process, then its group) changes nothing:
+    it cut the writing short, and every finished sample was lost.
 
     The batched sweep's Ctrl-C is tested in test_batch.py.
     """
     out = tmp_path / "sw"
     code, stdout, err, finished = interrupt_sweep(["pole_placement", "--vary", "pendulum.mass=0.5x..2x", "--duration", "5",
-                                                   "--workers", "1", "--no-batch"], 200, rb"\b([3-9]|\d\d+)", out)
+                                                   "--workers", "1", "--no-batch"], 200, rb"\b([3-9]|\d\d+)", out, again)
     assert code == 130 and "Traceback" not in err
     assert 3 <= finished < 200
     with (out / "results.csv").open() as fh:

@@ -395,6 +395,7 @@ def _cmd_sweep(args) -> int:
         scenario_for_samples,
         write_rows,
     )
+    from invpend import sweep as sweep_module
     from invpend.metrics import FIGURES
     from invpend.sim import check_length
     from invpend.sweep_stats import is_valid, summarise
@@ -461,61 +462,62 @@ def _cmd_sweep(args) -> int:
     else:
         desc, executor = f"sweep {name}", local_executor(args.workers)
         close = functools.partial(executor.shutdown, cancel_futures=True)
-    rows, interrupted, failure = [], False, None
-    created = not out.exists()
-    try:
-        make_out_folder(out)
-        with tqdm(total=len(samples), desc=desc, unit="sample", disable=args.quiet) as bar:
-            if isinstance(batched, str):
-                rows, interrupted = run_sweep(ref, plant_ref, samples, executor, duration=args.duration,
-                                              progress=bar)
-            else:
-                rows, interrupted = batched.run(samples, progress=bar)
-    except SampleFailed as exc:
-        rows, failure = exc.rows, exc
-    finally:
+    with sweep_module.later_interrupts_ignored():  # a second Ctrl-C (or a terminal's repeat) keeps what finished
+        rows, interrupted, failure = [], False, None
+        created = not out.exists()
         try:
-            close()
-        except KeyboardInterrupt:  # a second Ctrl-C while the running samples finish: keep what we have
-            interrupted = True
-    if not rows and (interrupted or failure is not None):  # nothing to keep: an earlier sweep's results stay
-        if created:
-            out.rmdir()
-        left = "" if created else f"; {out} is as it was"
-        if failure is not None:
-            raise InvpendError(f"{failure}; the sweep stopped before any sample finished: nothing written{left}")
-        raise Interrupted(f"interrupted before any sample finished: nothing written{left}")
-    write_rows(rows, out / "results.csv", fields)
-    summary = summarise(rows, fields)
-    lines = sweep_summary_lines(name, nominal, summary, interrupted or failure is not None, len(samples),
-                                variant=scenario.variants[0].label if scenario.variants else "",
-                                expect_fail=scenario.expect_fail)
-    valid = [r for r in rows if is_valid(r)]
-    record = valid and not interrupted and failure is None
-    written = [out / "results.csv", out / "summary.txt"] + ([out / "scatter.png"] if rows else []) \
-        + ([out / "worst.rrd"] if record else [])
-    lines.append("files: " + ", ".join(str(f) for f in written))
-    (out / "summary.txt").write_text("\n".join(lines) + "\n", encoding="utf-8")
-    for stale in set(out / f for f in OUTPUTS) - set(written):  # left by an earlier sweep (--force)
-        stale.unlink(missing_ok=True)
-    stopped = interrupted or failure is not None
-    passed = bool(rows) and summary["passed"] == len(rows) and not stopped
-    if args.json != "-":
-        print("\n".join(lines[:-1]))  # the files are said as they are written, below
-        verdict = "INCOMPLETE" if stopped else "PASS" if passed else "FAIL"
-        invalid = f"{summary['invalid']} invalid, not counted" if summary["invalid"] else ""
-        print(f"verdict: {verdict} ({summary['passed']} of {summary['samples']} {'valid ' if invalid else ''}"
-              "samples pass" + "".join(f"; {s}" for s in (invalid, f"{len(rows)} of {len(samples)} ran" if stopped
-                                                         else "") if s) + ")")
-    if args.json:
-        _write_json(args.json, "sweep", sweep_json(name, nominal, summary), files=written,
-                    verdict=_verdict(passed))
-    if rows:
-        top = [item[0] for item in summary["influence"][:2]] or fields[:2]
-        bounded = {row.name: (row.limit, row.at_least) for row in scenario.spec.check(dict.fromkeys(FIGURES, 0.0))
-                   if row.limit is not None}
-        scatter_png(rows, top[0], top[1] if len(top) > 1 else None, out / "scatter.png",
-                    nominal={f: nominal.value(f) for f in fields}, limits=bounded, title=lines[0])
+            make_out_folder(out)
+            with tqdm(total=len(samples), desc=desc, unit="sample", disable=args.quiet) as bar:
+                if isinstance(batched, str):
+                    rows, interrupted = run_sweep(ref, plant_ref, samples, executor, duration=args.duration,
+                                                  progress=bar)
+                else:
+                    rows, interrupted = batched.run(samples, progress=bar)
+        except SampleFailed as exc:
+            rows, failure = exc.rows, exc
+        finally:
+            try:
+                close()
+            except KeyboardInterrupt:  # a second Ctrl-C while the running samples finish: keep what we have
+                interrupted = True
+        if not rows and (interrupted or failure is not None):  # nothing to keep: an earlier sweep's results stay
+            if created:
+                out.rmdir()
+            left = "" if created else f"; {out} is as it was"
+            if failure is not None:
+                raise InvpendError(f"{failure}; the sweep stopped before any sample finished: nothing written{left}")
+            raise Interrupted(f"interrupted before any sample finished: nothing written{left}")
+        write_rows(rows, out / "results.csv", fields)
+        summary = summarise(rows, fields)
+        lines = sweep_summary_lines(name, nominal, summary, interrupted or failure is not None, len(samples),
+                                    variant=scenario.variants[0].label if scenario.variants else "",
+                                    expect_fail=scenario.expect_fail)
+        valid = [r for r in rows if is_valid(r)]
+        record = valid and not interrupted and failure is None
+        written = [out / "results.csv", out / "summary.txt"] + ([out / "scatter.png"] if rows else []) \
+            + ([out / "worst.rrd"] if record else [])
+        lines.append("files: " + ", ".join(str(f) for f in written))
+        (out / "summary.txt").write_text("\n".join(lines) + "\n", encoding="utf-8")
+        for stale in set(out / f for f in OUTPUTS) - set(written):  # left by an earlier sweep (--force)
+            stale.unlink(missing_ok=True)
+        stopped = interrupted or failure is not None
+        passed = bool(rows) and summary["passed"] == len(rows) and not stopped
+        if args.json != "-":
+            print("\n".join(lines[:-1]))  # the files are said as they are written, below
+            verdict = "INCOMPLETE" if stopped else "PASS" if passed else "FAIL"
+            invalid = f"{summary['invalid']} invalid, not counted" if summary["invalid"] else ""
+            print(f"verdict: {verdict} ({summary['passed']} of {summary['samples']} {'valid ' if invalid else ''}"
+                  "samples pass" + "".join(f"; {s}" for s in (invalid, f"{len(rows)} of {len(samples)} ran" if stopped
+                                                             else "") if s) + ")")
+        if args.json:
+            _write_json(args.json, "sweep", sweep_json(name, nominal, summary), files=written,
+                        verdict=_verdict(passed))
+        if rows:
+            top = [item[0] for item in summary["influence"][:2]] or fields[:2]
+            bounded = {row.name: (row.limit, row.at_least) for row in scenario.spec.check(dict.fromkeys(FIGURES, 0.0))
+                       if row.limit is not None}
+            scatter_png(rows, top[0], top[1] if len(top) > 1 else None, out / "scatter.png",
+                        nominal={f: nominal.value(f) for f in fields}, limits=bounded, title=lines[0])
     if failure is not None:
         raise InvpendError(f"{failure}; the sweep stopped, {len(rows)} finished sample{'s' if len(rows) != 1 else ''} "
                            f"written to {out / 'results.csv'}")

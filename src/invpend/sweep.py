@@ -12,9 +12,11 @@ judged with the scenario's spec, summarised by :mod:`invpend.sweep_stats`.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import functools
 import math
+import signal
 import threading
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import replace
@@ -181,6 +183,27 @@ def run_sweep(scenario: str, plant: str | Plant, samples: list[Sample], executor
         interrupted = True
         _cancel(futures)
     return _finished(futures), interrupted
+
+
+@contextlib.contextmanager
+def later_interrupts_ignored():
+    """A block in which the first Ctrl-C raises KeyboardInterrupt as usual and every later one is ignored: the
+    sweep stops on the first and then writes what finished without a second (a user's, or ``timeout``'s, which
+    signals the process and then its group) cutting that short. The old handler is back after the block."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.getsignal(signal.SIGINT)
+
+    def first(signum, frame):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, first if old is signal.default_int_handler else old)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def _cancel(futures) -> None:
