@@ -132,3 +132,12 @@ def test_mpc_step_on_a_short_track_says_its_targets_lie_beyond_the_soft_limit(wr
     assert ("On this rig's ±0.35 m track the MPC keeps |x| ≤ 0.297 m (soft, 85 % of half the travel): the 0.30 m "
             "step's target 0.3 m lies beyond it, so the cart stops short.") in data["findings"]
     assert data["notes"] == ["x_peak ≤ 0.45 m is not reached on this rig's ±0.35 m track: the end stop decides instead"]
+
+
+def test_a_terminal_cost_slycot_cannot_solve_is_one_line(capsys):
+    """A 1000 kg pendulum (inside the plant file's range): slycot raises its "may be inaccurate" warning as an
+    exception from dlqr; it was a traceback."""
+    assert main(["run", "mpc_step", "--set", "pendulum.mass=1000"]) == 2
+    assert capsys.readouterr().err == (
+        "invpend: error: MPC terminal cost (dlqr): python-control could not solve it for this plant: The computed "
+        "solution may be inaccurate due to poor scaling or eigenvalues too close to the boundary of the unit circle.\n")

@@ -66,18 +66,22 @@ POLE_TOLERANCE = 1e-6
 
 
 @contextlib.contextmanager
-def _solving(what: str):
-    """python-control's numerical failures (no finite Riccati solution, a singular matrix) as one-line DesignErrors."""
+def solving(what: str):
+    """python-control's numerical failures (no finite Riccati solution, a singular matrix, slycot's "may be
+    inaccurate", which slycot raises) as one-line DesignErrors."""
     try:
         yield
-    except (np.linalg.LinAlgError, ValueError, ArithmeticError, control.ControlArgument) as exc:
+    except Exception as exc:
+        known = (np.linalg.LinAlgError, ValueError, ArithmeticError, control.ControlArgument)
+        if not isinstance(exc, known) and not type(exc).__module__.startswith("slycot"):
+            raise
         why = " ".join(str(exc).split()) or type(exc).__name__
         raise DesignError(f"{what}: python-control could not solve it for this plant: {why}") from None
 
 
 def discretize(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Zero-order-hold discretisation ``(Ad, Bd)`` of ``(A, B)`` for a sample period ``dt`` [s]."""
-    with _solving("discretize"):
+    with solving("discretize"):
         sys = control.c2d(control.ss(A, B, np.eye(A.shape[0]), 0), dt, method="zoh")
     return np.asarray(sys.A), np.asarray(sys.B)
 
@@ -153,7 +157,7 @@ def _placed(A, B, requested, what: str, dt: float | None) -> tuple[np.ndarray, n
     if B.shape[1] == 1 and repeats > 1:
         Ad, Bd, poles = (A, B, requested) if dt is None else \
             ((A - np.eye(A.shape[0])) / dt, B / dt, (np.asarray(requested) - 1) / dt)
-        with _solving(what):
+        with solving(what):
             K = np.atleast_2d(np.asarray(control.acker(Ad, Bd, poles), float))
         want = np.real(np.poly(poles))
         got = np.poly(Ad - Bd @ K)
@@ -161,7 +165,7 @@ def _placed(A, B, requested, what: str, dt: float | None) -> tuple[np.ndarray, n
             raise DesignError(f"{what}: Ackermann's formula missed the requested poles {_text(requested)} "
                               f"(characteristic polynomial off by {np.abs(got - want).max():.2g})")
         return K, np.sort_complex(np.asarray(requested, complex))
-    with _solving(what):
+    with solving(what):
         K = np.asarray(control.place(A, B, requested))
     return K, _verify(np.linalg.eigvals(A - B @ K), requested, what)
 
@@ -201,7 +205,7 @@ def lqr(A, B, Q, R, *, dt: float | None = None, x0=None, u0: float = 0.0, decay:
         raise DesignError("lqr: a prescribed decay is for the continuous design (no dt)")
     Ap, Bp = _pair(A, B, dt)
     fn = control.lqr if dt is None else control.dlqr
-    with _solving("lqr"):
+    with solving("lqr"):
         K, P, E = fn(Ap + decay * np.eye(Ap.shape[0]), Bp, np.atleast_2d(Q), np.atleast_2d(R))
     K = np.asarray(K)
     achieved = np.sort_complex(np.asarray(E, dtype=complex) - decay)
@@ -246,7 +250,7 @@ def integral_lqr(A, B, C, Q, R, *, dt: float | None = None, x0=None, u0: float =
     """LQR for tracking ``C·x → r`` with integral action; Q is (n + p)×(n + p)."""
     Aa, Ba, C, n = _augment(A, B, C, dt)
     fn = control.lqr if dt is None else control.dlqr
-    with _solving("integral_lqr"):
+    with solving("integral_lqr"):
         Ka, P, E = fn(Aa, Ba, np.atleast_2d(Q), np.atleast_2d(R))
     K, ki = _split(np.asarray(Ka), n)
     poles = np.sort_complex(np.asarray(E, dtype=complex))
@@ -275,7 +279,7 @@ def observer(A, C, poles, *, B=None, dt: float | None = None) -> EstimatorGain:
     requested = _to_z(_check_poles(poles, Ad.shape[0], "observer"), dt)
     # Duality: eig(A − L·C) = eig(Aᵀ − Cᵀ·Lᵀ); current form uses C·Ad in place of C.
     Cx = C if dt is None else C @ Ad
-    with _solving("observer"):
+    with solving("observer"):
         L = np.asarray(control.place(Ad.T, Cx.T, requested)).T
     error = Ad - L @ C if dt is None else (np.eye(Ad.shape[0]) - L @ C) @ Ad
     achieved = _verify(np.linalg.eigvals(error), requested, "observer")
@@ -300,10 +304,10 @@ def kalman(A, G, C, Qn, Rn, *, B=None, dt: float | None = None) -> EstimatorGain
     Ad, Bd, C = _estimator_model(A, B, C, dt)
     G, Qn, Rn = (np.atleast_2d(np.asarray(v, float)) for v in (G, Qn, Rn))
     if dt is None:
-        with _solving("kalman"):
+        with solving("kalman"):
             L, P, E = control.lqe(Ad, G, C, Qn, Rn)
         return EstimatorGain(L=np.asarray(L), poles=np.sort_complex(np.asarray(E, complex)), requested=None, dt=None, P=np.asarray(P))
-    with _solving("kalman"):
+    with solving("kalman"):
         _, P, E = control.dlqe(Ad, G, C, Qn, Rn)
     P = np.asarray(P)
     L = P @ C.T @ np.linalg.inv(C @ P @ C.T + Rn)

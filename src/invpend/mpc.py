@@ -79,6 +79,7 @@ def mpc_design(plant: Plant, period: float, *, horizon: int, Q, R: float, S: flo
     """The MPC of ``plant`` (its four-state design model) at ``period`` [s], a multiple of ``timestep``."""
     import control
 
+    from invpend.design import solving
     from invpend.model import linearize_discrete
     from invpend.recipes import design_plant
 
@@ -92,7 +93,8 @@ def mpc_design(plant: Plant, period: float, *, horizon: int, Q, R: float, S: flo
     for _ in range(steps):  # the input held over the period
         F, G = Ad @ F, Ad @ G + Bd.reshape(4, 1)
     Q = np.atleast_2d(np.asarray(Q, float))
-    K, P, _ = control.dlqr(F, G, Q, np.atleast_2d(R))
+    with solving("MPC terminal cost (dlqr)"):
+        K, P, _ = control.dlqr(F, G, Q, np.atleast_2d(R))
     return MPCDesign(F, G, Q, float(R), float(S), np.asarray(P), np.asarray(K).ravel(), horizon, period,
                      float(u_max), float(x_max), theta_max, slack_weight, plant.input_unit)
 
