@@ -30,7 +30,7 @@ SCENARIO = Scenario(
     plant="usp_lasi",
     duration=5.0,
     x0=(0.0, 0.1, 0.0, 0.0),
-    controller=Robust("guaranteed_cost", CAMPAIGN.q, CAMPAIGN.r),
+    controller=Robust("guaranteed_cost", CAMPAIGN.q, CAMPAIGN.r, fallback="lqr"),  # an infeasible set: a finding
     estimator=DirtyDerivativeRecipe(0.01),
     sensors=rig_potentiometers,
     spec=Spec(final_theta=0.05, info=("u_peak_applied", "pendulum_settling_time")),

@@ -30,7 +30,7 @@ SCENARIO = Scenario(
     summary="seed 002: integral tracking by nominal LQR, robust LQR, guaranteed cost, H∞ on 200 plants of the set",
     plant="usp_lasi",
     duration=11.0,
-    controller=Robust("guaranteed_cost", CAMPAIGN.q, CAMPAIGN.r, integral=True),
+    controller=Robust("guaranteed_cost", CAMPAIGN.q, CAMPAIGN.r, integral=True, fallback="lqr"),
     estimator=DirtyDerivativeRecipe(0.01),
     sensors=rig_potentiometers,
     reference=Piecewise(((1.0, 0.2), (6.0, 0.0))),

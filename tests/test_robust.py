@@ -198,3 +198,20 @@ def test_the_robust_campaigns_run_on_a_plant_with_a_winding_s_inductance(scenari
     result = run_scenario(scenario=replace(sc, checks=few, findings=None), plant=plant)
     rows = {r.name: r.value for r in result.rows}
     assert result.plant.has_current_state and rows["guaranteed_cost: success_rate"] == 1.0
+
+
+def test_a_robust_recipe_with_a_fallback_designs_it_when_the_set_is_infeasible_and_says_why():
+    """A force drive whose gain may be almost nothing: no guaranteed-cost design exists. robust_balance's own run
+    then shows the LQR, named in its design lines, where it stopped the whole scenario as bad input."""
+    from invpend.params import with_uncertainty
+    from invpend.recipes import Robust
+
+    from dataclasses import replace
+
+    plant = with_uncertainty(replace(load_plant("usp_lasi"), uncertainty=()), ["force.gain=0.001x..1x"])
+    with pytest.raises(RobustDesignError, match="guaranteed_cost: infeasible for this uncertainty set"):
+        Robust("guaranteed_cost")(plant, 1e-3, plant.input_limit)
+    fell_back = Robust("guaranteed_cost", fallback="lqr")(plant, 1e-3, plant.input_limit)
+    assert np.array_equal(fell_back.gain.K, Robust("lqr")(plant, 1e-3, plant.input_limit).gain.K)
+    assert fell_back.describe()[-1].startswith("guaranteed_cost: infeasible for this uncertainty set (2 vertices)")
+    assert fell_back.describe()[-1].endswith(": this run uses the lqr design instead")

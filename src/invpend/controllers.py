@@ -26,7 +26,7 @@ def describe_gain(gain: StateFeedback | IntegralFeedback) -> list[str]:
     if isinstance(gain, IntegralFeedback):
         lines.append(f"ki = {np.ravel(gain.ki)[0]:.5g}")
     lines.append(f"closed-loop poles (s-plane): {poles_text(gain.poles, gain.dt)}")
-    return lines
+    return lines + ([gain.note] if gain.note else [])
 
 
 def _offsets(gain, n: int) -> np.ndarray:

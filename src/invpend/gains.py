@@ -26,6 +26,7 @@ class StateFeedback:
         dt: sample period [s], or None for a continuous design.
         P: Riccati solution for LQR (cost ``x0ᵀ·P·x0`` from x0), else None.
         x0, u0: operating point.
+        note: how the design came to be other than asked (a robust design's fallback, and why), or "".
     """
 
     K: np.ndarray
@@ -36,6 +37,7 @@ class StateFeedback:
     x0: np.ndarray | None = None
     u0: float = 0.0
     convention: str = "u = u0 - K (x - x0)"
+    note: str = ""
 
 
 @dataclass(frozen=True)
@@ -62,7 +64,7 @@ class IntegralFeedback:
         ki: integrator gain (1×p) [V per (unit·s)].
         C: the tracked output(s) (p×n).
         poles: achieved poles of the augmented loop (n + p).
-        requested, dt, P: as for :class:`StateFeedback`.
+        requested, dt, P, note: as for :class:`StateFeedback`.
     """
 
     K: np.ndarray
@@ -75,6 +77,7 @@ class IntegralFeedback:
     x0: np.ndarray | None = None
     u0: float = 0.0
     convention: str = "u = u0 - K (x - x0) + ki xi,  d(xi)/dt = r - C x"
+    note: str = ""
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -172,6 +172,8 @@ class Robust:
     ``method``: "lqr" (the nominal discrete LQR, the peer), "robust_lqr", "guaranteed_cost" or "hinf".
     ``integral``: track the cart reference with integral action, ``ξ[k+1] = ξ + dt·(r − x)`` (then q has a
     fifth weight, on ξ), as :class:`Integral` does.
+    ``fallback``: a method to design instead when ``method`` has none for this set (an infeasible LMI); the
+    design's ``note`` then says so and why. "" refuses (RobustDesignError).
     """
 
     method: str = "guaranteed_cost"
@@ -179,6 +181,7 @@ class Robust:
     r: float = 1.0
     integral: bool = False
     model: Callable[[Plant], Plant] | None = None
+    fallback: str = ""
 
     def __call__(self, plant: Plant, dt: float, limit: float) -> StateFeedbackControl | IntegralTracking:
         from invpend import robust
@@ -187,9 +190,19 @@ class Robust:
         believed = design_plant(plant, self.model)
         box = {"uncertainty": believed.uncertainty_box}
         tracked = measured_outputs()[:1] if self.integral else None
-        gain = _designed(self, plant, dt, lambda design, A, B: robust.design_for(
-            self.method, believed, dt, np.diag(self.q) * dt, np.atleast_2d(self.r * dt), integral_of=tracked),
-            key_extra=box)
+        def compute(design, A, B):
+            def made(method):
+                return robust.design_for(method, believed, dt, np.diag(self.q) * dt, np.atleast_2d(self.r * dt),
+                                         integral_of=tracked)
+
+            try:
+                return made(self.method)
+            except robust.RobustDesignError as why:
+                if not self.fallback:
+                    raise
+                return replace(made(self.fallback), note=f"{why}: this run uses the {self.fallback} design instead")
+
+        gain = _designed(self, plant, dt, compute, key_extra=box)
         return IntegralTracking(gain, dt, limit) if self.integral else StateFeedbackControl(gain)
 
 

@@ -321,6 +321,9 @@ def guaranteed_cost(models: Sequence[tuple[np.ndarray, np.ndarray]], Q, R, *, dt
     P = (P + P.T) / 2
     cert = check_certificate(P, K, [(F, G.reshape(n, m)) for F, G in models])
     if not cert.certified:  # a solver's "optimal" on the edge of infeasibility: the check decides
+        if not np.all(np.isfinite(cert.largest)):
+            raise RobustDesignError(f"guaranteed_cost: infeasible for this uncertainty set ({len(models)} vertices): "
+                                    f"the solver's best answer ({problem.status}) is not a finite Lyapunov matrix")
         worst = int(np.argmax(cert.largest))
         raise RobustDesignError(f"guaranteed_cost: infeasible for this uncertainty set ({len(models)} vertices): the "
                                 f"solver's best answer ({problem.status}) is not certified at vertex {worst} "
