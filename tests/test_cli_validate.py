@@ -99,6 +99,21 @@ def test_set_with_a_bad_value_exits_2(capsys):
     assert err.startswith("invpend: error: --set") and err.count("\n") == 1
 
 
+@pytest.mark.parametrize("argv, message", [
+    (["validate", "quanser_ip01", "--set", "pendulum.mass=1_000"],
+     "invpend: error: --set 'pendulum.mass=1_000': expected FIELD=NUMBER, e.g. motor.inductance=0.00018"),
+    (["validate", "quanser_ip01", "--timestep", "1_0e-3"], "invpend validate: error: argument --timestep: expected a "
+                                                           "number, got '1_0e-3'"),
+    (["sweep", "lqr_balance", "--samples", "1_0"], "invpend sweep: error: argument --samples: expected a whole number, "
+                                                   "got '1_0'"),
+    (["sweep", "lqr_balance", "--vary", "pendulum.mass=0.1,0_2"],
+     "invpend: error: --vary 'pendulum.mass=0.1,0_2': SPEC must be a..b, 0.8x..1.2x, ±10%, ±0.02 or a list a,b,c"),
+])
+def test_a_number_with_an_underscore_is_refused(capsys, argv, message):
+    """Python's float() and int() read "1_000" as 1000; no option means that."""
+    assert _refused(capsys, argv) == message
+
+
 def test_plant_given_as_a_path(capsys, write_plant):
     assert main(["validate", str(write_plant(GOOD_PLANT))]) == 0
     assert "test rig" in capsys.readouterr().out

@@ -89,6 +89,11 @@ BAD = {  # text of the file, the message after "invpend: error: FILE: "
     "too few rows": ("voltage,current,speed\n1,0.5,10\n2,0.6,20\n", "2 data rows; the fit needs at least 3"),
     "constant column": ("voltage,current,speed\n5,0.5,10\n5,0.6,20\n5,0.7,30\n",
                         "column voltage is constant (5); it must vary across the rows"),
+    # Python's float() reads "0_67" as 67; a cell of digits with an underscore is a typing mistake.
+    "underscore in a number": ("voltage,current,speed\n1,0.5,10\n2,0_67,20\n3,0.7,30\n",
+                               "line 3, column current: not a number: '0_67'"),
+    "digits of another script": ("voltage,current,speed\n1,0.5,10\n2,0.6,٢٠\n3,0.7,30\n",
+                                 "line 3, column speed: not a number: '٢٠'"),
     "empty cell": ("voltage,current,speed\n1,0.5,10\n2,0.6\n3,0.7,30\n", "line 3, column speed: not a number: ''"),
     "extra cell": ("voltage,current,speed\n1,0.5,10\n2,0.6,20,7\n3,0.7,30\n", "line 3: 4 cells, the header has 3 (a shifted row?)"),
     "PNG": (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\x00\x00", "line 3: a NUL byte; not a text (CSV) file"),
@@ -123,6 +128,7 @@ def test_a_folder_is_not_a_bench_file(tmp_path, capsys):
     ("--pinion-radius", "-0.006", "argument --pinion-radius: must be > 0, got '-0.006'"),
     ("--voltage-limit", "nan", "argument --voltage-limit: must be a finite number, got 'nan'"),
     ("--inductance", "-0.001", "argument --inductance: must be >= 0, got '-0.001'"),
+    ("--gear-ratio", "1_0", "argument --gear-ratio: expected a number, got '1_0'"),
 ])
 def test_unphysical_options_are_refused(capsys, option, value, expected):
     with pytest.raises(SystemExit) as stop:  # argparse's own errors exit from inside parse_args

@@ -107,6 +107,7 @@ BAD = {  # text of the file, the message after "invpend: error: FILE: "
     # Comments and blank lines count: the message names the line of the file.
     "non-numeric after comments": ("# rig, 2026\n\n# t [s]\nt,voltage,x,theta\n" + _rows(20, {2: "0.002,0,0,nan"}),
                                    "line 7, column theta: not finite: 'nan'"),
+    "underscore": ("t,voltage,x,theta\n" + _rows(20, {3: "0.003,1_5,0,0"}), "line 5, column voltage: not a number: '1_5'"),
     "too few rows": ("t,voltage,x,theta\n0,0,0,0\n0.001,0,0,0\n", "2 samples; a fit needs at least 10"),
     "uneven time": ("# comment\nt,voltage,x,theta\n" + _rows(20, {5: "0.0057,0,0,0"}),
                     "line 8: samples must be evenly spaced in t (t = 0.004, then 0.0057 s)"),
@@ -182,6 +183,8 @@ CSV = models_dir().parent / "examples" / "rig_trajectory.csv"
      "--fit 'cart.viscous_friction=2': cart.viscous_friction is already given by --fit 'cart.viscous_friction=1'; "
      "give each field once"),
     (["cart.colour=1"], "--fit 'cart.colour=1': no plant field 'cart.colour' in {path}"),
+    (["cart.viscous_friction=1_0"], "--fit 'cart.viscous_friction=1_0': expected FIELD or FIELD=START, "
+                                    "e.g. cart.viscous_friction=1.0"),
     (["cart.viscous_friction=abc"], "--fit 'cart.viscous_friction=abc': expected FIELD or FIELD=START, "
                                     "e.g. cart.viscous_friction=1.0"),
 ])

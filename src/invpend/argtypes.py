@@ -10,13 +10,16 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
+
+from invpend.params import parse_number
 
 __all__ = ["Parser", "finite_float", "nonneg_float", "nonneg_int", "positive_float", "positive_int", "output_path"]
 
 
 def _number(text: str) -> float:
     try:
-        value = float(text)
+        value = parse_number(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
     if not math.isfinite(value):
@@ -46,10 +49,9 @@ def nonneg_float(text: str) -> float:
 
 
 def _integer(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not re.fullmatch(r"\s*[-+]?[0-9]+\s*", text):  # int() alone would read "1_0" as 10
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}")
+    return int(text)
 
 
 def nonneg_int(text: str) -> int:

@@ -17,7 +17,7 @@ import numpy as np
 
 from invpend.argtypes import Parser
 from invpend.errors import Interrupted, InvpendError
-from invpend.params import Plant, load_plant, plant_names
+from invpend.params import Plant, load_plant, parse_number, plant_names
 from invpend.reports import poles_line, print_comparison, print_validation
 
 __all__ = ["main"]
@@ -32,7 +32,7 @@ def _parse_set(items: list[str]) -> dict[str, float]:
             raise InvpendError(f"--set {item!r}: {field} is already given by --set {given[field]!r}; give each field once")
         given[field] = item
         try:
-            changes[field] = float(value)
+            changes[field] = parse_number(value)
         except ValueError:
             raise InvpendError(f"--set {item!r}: expected FIELD=NUMBER, e.g. motor.inductance=0.00018") from None
         if not sep:
@@ -282,7 +282,7 @@ def _cmd_identify_plant(args) -> int:
         fields.append(field)
         if sep:
             try:
-                starts[field] = float(start)
+                starts[field] = parse_number(start)
                 plant.with_values({field: starts[field]})
             except ValueError:
                 raise InvpendError(f"--fit {item!r}: expected FIELD or FIELD=START, e.g. cart.viscous_friction=1.0") from None

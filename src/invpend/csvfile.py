@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from invpend.params import parse_number
+
 __all__ = ["read_columns"]
 
 
@@ -85,7 +87,7 @@ def read_columns(path: str | Path, units: dict[str, str | tuple[str, ...]], erro
         for c, i in index.items():
             cell = row[i].strip() if i < len(row) else ""
             try:
-                value = float(cell)
+                value = parse_number(cell)
             except ValueError:
                 raise error(f"{path}: line {line_number}, column {c}: not a number: {cell!r}") from None
             if not math.isfinite(value):

@@ -471,8 +471,23 @@ def field_names() -> list[str]:
     return [f"{section}.{field}" if section else field for section, fields in _SCHEMA.items() for field in fields]
 
 
-NUMBER_PATTERN = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
-"""A number as the range options write it (regular expression)."""
+NUMBER_PATTERN = r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
+"""A number as the options and data files write it (regular expression): ASCII digits, a point, an exponent."""
+
+_NUMBER_TEXT = re.compile(rf"\s*(?:{NUMBER_PATTERN}|[-+]?(?:inf|infinity|nan))\s*", re.IGNORECASE)
+
+
+def parse_number(text: str) -> float:
+    """``text`` (a CSV cell, an option's value) as a float, written as :data:`NUMBER_PATTERN` or inf/nan (for
+    the caller to refuse as not finite). This is the one reader of a number given as text.
+
+    Raises:
+        ValueError: anything else; Python's ``float`` alone would also read ``1_000`` as 1000 and digits of
+            other scripts, which no data file or option means.
+    """
+    if not _NUMBER_TEXT.fullmatch(text):
+        raise ValueError(f"not a number: {text!r}")
+    return float(text)
 
 _UNIFORM = re.compile(rf"({NUMBER_PATTERN})(x?)\.\.({NUMBER_PATTERN})(x?)")
 

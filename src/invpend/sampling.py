@@ -33,7 +33,7 @@ import numpy as np
 
 from invpend.errors import InvpendError
 from invpend.params import NUMBER_PATTERN as _NUMBER
-from invpend.params import Plant, PlantError, physical_refusal, uniform_range
+from invpend.params import Plant, PlantError, parse_number, physical_refusal, uniform_range
 from invpend.params import plant_reason  # noqa: F401 - re-exported: it lived here before the parser was shared
 
 __all__ = ["MAX_SAMPLES", "Dimension", "Sample", "grid_samples", "parse_grid", "parse_vary", "refuse_repeated_fields",
@@ -115,7 +115,7 @@ def parse_vary(item: str, plant: Plant) -> Dimension:
             raise InvpendError(f"--vary {item!r}: {zero}")
         return Dimension(field, "normal", mean=nominal, sigma=sigma)
     try:
-        values = tuple(float(v) for v in spec.split(","))
+        values = tuple(parse_number(v) for v in spec.split(","))
     except ValueError:
         raise InvpendError(f"--vary {item!r}: SPEC must be a..b, 0.8x..1.2x, ±10%, ±0.02 or a list a,b,c") from None
     for v in values:
@@ -127,7 +127,7 @@ def parse_grid(item: str, plant: Plant) -> tuple[str, np.ndarray]:
     """``FIELD=a..b:n`` (a, b absolute or with ``x``) as the grid's values."""
     field, _, spec = item.partition("=")
     field = field.strip()
-    m = re.fullmatch(rf"({_NUMBER})(x?)\.\.({_NUMBER})(x?):(\d+)", spec.strip())
+    m = re.fullmatch(rf"({_NUMBER})(x?)\.\.({_NUMBER})(x?):([0-9]+)", spec.strip())
     if not m or not 2 <= int(m[5]) <= MAX_SAMPLES:
         raise InvpendError(f"--grid {item!r}: expected FIELD=a..b:n with 2 <= n <= {MAX_SAMPLES}, "
                            "e.g. pendulum.mass=0.1..0.6:11")
