@@ -94,6 +94,11 @@ BAD = {  # text of the file, the message after "invpend: error: FILE: "
                                "line 3, column current: not a number: '0_67'"),
     "digits of another script": ("voltage,current,speed\n1,0.5,10\n2,0.6,٢٠\n3,0.7,30\n",
                                  "line 3, column speed: not a number: '٢٠'"),
+    # One absurd cell made the fit say "current and speed are proportional", naming no row.
+    "absurd value": ("voltage,current,speed\n1,0.5,10\n2,1e300,20\n3,0.7,30\n",
+                     "line 3, column current: must be in [-10000, 10000] A, got 1e+300"),
+    "largest float": ("voltage,current,speed\n1,0.5,10\n2,0.6,20\n3,0.7,-1.7e308\n",
+                      "line 4, column speed: must be in [-1e+06, 1e+06] rad/s, got -1.7e+308"),
     "empty cell": ("voltage,current,speed\n1,0.5,10\n2,0.6\n3,0.7,30\n", "line 3, column speed: not a number: ''"),
     "extra cell": ("voltage,current,speed\n1,0.5,10\n2,0.6,20,7\n3,0.7,30\n", "line 3: 4 cells, the header has 3 (a shifted row?)"),
     "PNG": (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\x00\x00", "line 3: a NUL byte; not a text (CSV) file"),

@@ -29,16 +29,17 @@ def _line_of(data: bytes, offset: int) -> int:
 
 
 def read_columns(path: str | Path, units: dict[str, str | tuple[str, ...]], error: type[Exception], *,
-                 line_numbers: bool = False):
+                 limits: dict[str, float] | None = None, line_numbers: bool = False):
     """The named columns of a CSV file as float arrays (``units``: each column's name and SI unit, or the
-    units it may be written in).
+    units it may be written in; ``limits``: the largest magnitude a reading of a column can have, in its
+    unit, beyond which a cell is a typing or logging mistake: 1e300 A is no current).
 
     With ``line_numbers``, returns ``(columns, lines)``: ``lines[k]`` is the
     line of the file that holds data row k.
 
     Raises:
         error: the file is missing, unreadable, not text or empty, a column
-            is missing, or a cell is not a finite number.
+            is missing, or a cell is not a finite number or is beyond its column's limit.
     """
     path = Path(path)
     try:
@@ -92,6 +93,11 @@ def read_columns(path: str | Path, units: dict[str, str | tuple[str, ...]], erro
                 raise error(f"{path}: line {line_number}, column {c}: not a number: {cell!r}") from None
             if not math.isfinite(value):
                 raise error(f"{path}: line {line_number}, column {c}: not finite: {cell!r}")
+            limit = (limits or {}).get(c)
+            if limit is not None and abs(value) > limit:
+                unit = units[c] if isinstance(units[c], str) else units[c][0]
+                raise error(f"{path}: line {line_number}, column {c}: must be in [{-limit:g}, {limit:g}]"
+                            f"{' ' + unit if unit != '-' else ''}, got {value:g}")
             columns[c].append(value)
     arrays = {c: np.array(v) for c, v in columns.items()}
     return (arrays, [k for k, _ in numbered[1:]]) if line_numbers else arrays

@@ -41,6 +41,10 @@ __all__ = ["BenchData", "Estimate", "MotorFit", "fit_motor", "read_bench_csv"]
 REQUIRED = {"voltage": "V", "current": "A", "speed": "rad/s"}
 """Columns a bench file must have, and their units."""
 
+LIMITS = {"voltage": 1e5, "current": 1e4, "speed": 1e6}
+"""The largest reading of each column a bench can give [V, A, rad/s] (the plant file's largest voltage limit;
+ten kiloamperes; ten million rpm): a cell beyond it is a mistake, refused naming its line."""
+
 
 class DataError(InvpendError):
     """Bench data that cannot be used."""
@@ -69,9 +73,9 @@ def read_bench_csv(path: str | Path) -> BenchData:
     Raises:
         DataError: one line naming the file and the row or column at fault:
             a missing column, a non-numeric or non-finite cell, fewer than
-            three rows, a column that does not vary.
+            three rows, a column that does not vary, a reading beyond :data:`LIMITS`.
     """
-    columns = read_columns(path, REQUIRED, DataError)
+    columns = read_columns(path, REQUIRED, DataError, limits=LIMITS)
     n = len(columns["voltage"])
     if n < 3:
         raise DataError(f"{path}: {n} data row{'s' if n != 1 else ''}; the fit needs at least 3")
