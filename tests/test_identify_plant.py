@@ -108,6 +108,21 @@ BAD = {  # text of the file, the message after "invpend: error: FILE: "
     "non-numeric after comments": ("# rig, 2026\n\n# t [s]\nt,voltage,x,theta\n" + _rows(20, {2: "0.002,0,0,nan"}),
                                    "line 7, column theta: not finite: 'nan'"),
     "underscore": ("t,voltage,x,theta\n" + _rows(20, {3: "0.003,1_5,0,0"}), "line 5, column voltage: not a number: '1_5'"),
+    # An absurd cell overflowed the misfit and made MuJoCo's rollout unstable: five raw warnings, then "the starting
+    # plant's rollout is not finite", naming neither the line nor the column.
+    "absurd value": ("# rig\nt,voltage,x,theta\n" + _rows(20, {7: "0.007,0,1e300,0"}),
+                     "line 10, column x: must be in [-100, 100] m, got 1e+300"),
+    "absurd voltage": ("t,voltage,x,theta\n" + _rows(20, {3: "0.003,-2e5,0,0"}),
+                       "line 5, column voltage: must be in [-100000, 100000] V, got -200000"),
+    "absurd command in a trace": ("t,u_applied [-],x_measured,theta_measured\n" + _rows(20, {3: "0.003,1e9,0,0"}),
+                                  "line 5, column u_applied: must be in [-1e+07, 1e+07], got 1e+09"),
+    # Without --timestep the sample period is the physics step, held to the same range as --timestep.
+    "sample period too long": ("t,voltage,x,theta\n" + "".join(f"{k},0,0,0\n" for k in range(20)),
+                               "the sample period, 1 s, is longer than the longest physics step, 0.01 s; give "
+                               "--timestep S, a step that divides it (e.g. 0.001)"),
+    "sample period too short": ("t,voltage,x,theta\n" + "".join(f"{k}e-7,0,0,0\n" for k in range(20)),
+                                "the sample period, 1e-07 s, is shorter than the shortest physics step, 1e-06 s; "
+                                "check that column t is in seconds"),
     "too few rows": ("t,voltage,x,theta\n0,0,0,0\n0.001,0,0,0\n", "2 samples; a fit needs at least 10"),
     "uneven time": ("# comment\nt,voltage,x,theta\n" + _rows(20, {5: "0.0057,0,0,0"}),
                     "line 8: samples must be evenly spaced in t (t = 0.004, then 0.0057 s)"),
@@ -132,6 +147,17 @@ def test_bad_recordings_exit_2(kind, tmp_path, capsys):
     err = capsys.readouterr().err
     assert err == f"invpend: error: {path}: {expected}\n"
     assert not (tmp_path / "o.toml").exists()
+
+
+def test_a_long_sample_period_with_a_timestep_fits_without_raw_warnings(tmp_path, capsys):
+    """1 s samples stepped at 0.01 s: the fit runs; an undetermined field's interval ends at inf, with no numpy
+    "overflow encountered in exp" on the way."""
+    rows = [line.split(",") for line in CSV.read_text().splitlines()[2:32]]
+    path = tmp_path / "slow.csv"
+    path.write_text("t,voltage,x,theta\n" + "".join(f"{k},{u},{x},{th}\n" for k, (_, u, x, th) in enumerate(rows)))
+    assert _identify(path, tmp_path / "o.toml", "--timestep", "0.01") in (0, 1)
+    out, err = capsys.readouterr()
+    assert err == "" and "0.01 s physics step" in out
 
 
 @pytest.fixture(scope="module")

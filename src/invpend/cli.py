@@ -46,6 +46,10 @@ def _need_display(what: str, instead: str) -> None:
         raise InvpendError(f"{what}: no display here (neither DISPLAY nor WAYLAND_DISPLAY is set); {instead}")
 
 
+PHYSICS_STEPS = (1e-6, 1e-2)
+"""The shortest and longest physics step a --timestep may give [s] (and a recording's sample period, which is
+identify plant's step without one)."""
+
 SAMPLES = 100
 """A sweep's random samples when --samples is not given."""
 
@@ -306,6 +310,13 @@ def _cmd_identify_plant(args) -> int:
     except OSError as exc:
         raise InvpendError(f"--out {out}: cannot write in {folder}: {exc.strerror}") from None
     recording = read_recording(args.recording)
+    shortest, longest = PHYSICS_STEPS
+    if recording.period < shortest:
+        raise InvpendError(f"{args.recording}: the sample period, {recording.period:g} s, is shorter than the shortest "
+                           f"physics step, {shortest:g} s; check that column t is in seconds")
+    if recording.period > longest and args.timestep is None:
+        raise InvpendError(f"{args.recording}: the sample period, {recording.period:g} s, is longer than the longest "
+                           f"physics step, {longest:g} s; give --timestep S, a step that divides it (e.g. 0.001)")
     h = recording.period if args.timestep is None else args.timestep
     if abs(recording.period / h - round(recording.period / h)) > 1e-6:
         raise InvpendError(f"--timestep {h:g}: must divide the recording's sample period, {recording.period:g} s")
@@ -1108,8 +1119,9 @@ def _parser() -> argparse.ArgumentParser:
     def physics_step(text: str) -> float:
         """A physics timestep [s] from 1e-6 to 0.01 s."""
         value = positive_float(text)
-        if not 1e-6 <= value <= 1e-2:
-            raise argparse.ArgumentTypeError(f"must be a physics step from 1e-06 to 0.01 s, got {text!r}")
+        if not PHYSICS_STEPS[0] <= value <= PHYSICS_STEPS[1]:
+            raise argparse.ArgumentTypeError(f"must be a physics step from {PHYSICS_STEPS[0]:g} to "
+                                             f"{PHYSICS_STEPS[1]:g} s, got {text!r}")
         return value
 
     p = sub.add_parser("validate", help="analytic model against MuJoCo (linear, discrete, nonlinear); controllability",

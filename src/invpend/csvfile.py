@@ -95,9 +95,9 @@ def read_columns(path: str | Path, units: dict[str, str | tuple[str, ...]], erro
                 raise error(f"{path}: line {line_number}, column {c}: not finite: {cell!r}")
             limit = (limits or {}).get(c)
             if limit is not None and abs(value) > limit:
-                unit = units[c] if isinstance(units[c], str) else units[c][0]
+                unit = split[i].group(2) or (units[c] if isinstance(units[c], str) else units[c][0])  # as the header says
                 raise error(f"{path}: line {line_number}, column {c}: must be in [{-limit:g}, {limit:g}]"
-                            f"{' ' + unit if unit != '-' else ''}, got {value:g}")
+                            f"{' ' + unit.strip() if unit.strip() != '-' else ''}, got {value:g}")
             columns[c].append(value)
     arrays = {c: np.array(v) for c, v in columns.items()}
     return (arrays, [k for k, _ in numbered[1:]]) if line_numbers else arrays

@@ -106,15 +106,20 @@ TRACE_COLUMNS = {"t": "s", "u_applied": ("V", "-"), "x_measured": "m", "theta_me
 """The same in a trace written by ``invpend run --csv`` (whose x and theta are the true state; u in V, or
 ``[-]``: a force drive's command)."""
 
+LIMITS = {"voltage": 1e5, "x": 100.0, "theta": 1e6, "u_applied": 1e7, "x_measured": 100.0, "theta_measured": 1e6}
+"""The largest reading of each column a rig can give [V, m, rad; a force drive's command]: the plant file's
+largest voltage and command limits, its longest travel, and an angle of 160 000 turns. A cell beyond is a
+mistake, refused naming its line, before it overflows the misfit or makes MuJoCo's rollout unstable."""
+
 
 def _read_csv(path: Path) -> Recording:
     try:
-        cols, lines = read_columns(path, RECORDING_COLUMNS, RecordingError, line_numbers=True)
+        cols, lines = read_columns(path, RECORDING_COLUMNS, RecordingError, limits=LIMITS, line_numbers=True)
     except RecordingError as plain:
         try:
-            trace, lines = read_columns(path, TRACE_COLUMNS, RecordingError, line_numbers=True)
-        except RecordingError:
-            raise plain from None
+            trace, lines = read_columns(path, TRACE_COLUMNS, RecordingError, limits=LIMITS, line_numbers=True)
+        except RecordingError as trace_error:  # a trace's own fault (a bad cell) is its, not a missing voltage column
+            raise plain if str(trace_error).startswith(f"{path}: missing column") else trace_error from None
         cols = {"t": trace["t"], "voltage": trace["u_applied"], "x": trace["x_measured"], "theta": trace["theta_measured"]}
     t = cols["t"]
     _check(t, path, lambda k: f"line {lines[k]}")
@@ -264,9 +269,10 @@ def fit_plant(recording: Recording, plant: Plant, fields: list[str], *, timestep
     problems += _undetermined(fields, np.asarray(sol.jac)[:, :k], tq * sz)
     value = start * np.exp(sol.x[:k])
     fitted = plant.with_values(dict(zip(fields, value)))
+    with np.errstate(over="ignore"):  # an undetermined field's interval runs to inf (a problem above says so)
+        low, high = start * np.exp(sol.x[:k] - tq * sz), start * np.exp(sol.x[:k] + tq * sz)
     return PlantFit(
-        plant=fitted, fields=tuple(fields), start=start, value=value,
-        low=start * np.exp(sol.x[:k] - tq * sz), high=start * np.exp(sol.x[:k] + tq * sz),
+        plant=fitted, fields=tuple(fields), start=start, value=value, low=low, high=high,
         residual_before=float(np.sqrt(np.mean(r0**2))), residual_after=misfit, rms_x=rms_x, rms_theta=rms_theta,
         problems=tuple(problems),
     )
