@@ -142,6 +142,21 @@ def test_unphysical_options_are_refused(capsys, option, value, expected):
     assert capsys.readouterr().err == f"invpend identify motor: error: {expected}\n"
 
 
+@pytest.mark.parametrize("option, value, expected", [
+    ("--inductance", "1e9", "--inductance: motor.inductance: must be in [0, 10] H, got 1e+09"),
+    ("--pinion-radius", "5", "--pinion-radius: motor.pinion_radius: must be in [0.0001, 1] m, got 5"),
+    ("--gear-ratio", "1e9", "--gear-ratio: motor.gear_ratio: must be in [0.001, 10000], got 1e+09"),
+    ("--voltage-limit", "1e12", "--voltage-limit: motor.voltage_limit: must be in (0, 100000] V, got 1e+12"),
+])
+def test_options_for_the_motor_block_are_held_to_the_plant_files_ranges(tmp_path, capsys, option, value, expected):
+    """The [motor] block printed with them would be refused by the plant loader; refused before the fit, and the
+    --json file is not written."""
+    out = tmp_path / "fit.json"
+    assert main(["identify", "motor", str(QUADRO1), option, value, "--json", str(out)]) == 2
+    assert capsys.readouterr() == ("", f"invpend: error: {expected}\n")
+    assert not out.exists()
+
+
 def test_spin_down_speed_without_its_time_is_refused(capsys):
     assert main(["identify", "motor", str(QUADRO1), "--spin-down-from", "1786"]) == 2
     assert capsys.readouterr().err == "invpend: error: --spin-down-from: needs --spin-down-tau (the time the spin-down took)\n"

@@ -227,7 +227,11 @@ def _cmd_validate(args) -> int:
 
 def _cmd_identify_motor(args) -> int:
     from invpend.identify import fit_motor, read_bench_csv
+    from invpend.params import _check_number, field_spec
 
+    for field in ("inductance", "gear_ratio", "pinion_radius", "voltage_limit"):  # the [motor] block's, as a plant file
+        if getattr(args, field) is not None:  # holds them
+            _check_number("--" + field.replace("_", "-"), f"motor.{field}", getattr(args, field), field_spec(f"motor.{field}"))
     _check_json(args)
     fit = fit_motor(read_bench_csv(args.data), spin_down_tau=args.spin_down_tau, spin_down_from=args.spin_down_from,
                     inductance=args.inductance)
