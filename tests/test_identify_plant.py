@@ -232,6 +232,14 @@ def test_output_path_is_checked_before_the_fit(tmp_path, capsys):
         assert capsys.readouterr().err == f"invpend: error: {expected}\n"
 
 
+def test_out_dash_is_refused_not_written_as_a_file_named_dash(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert _identify(CSV, "-") == 2
+    assert capsys.readouterr() == ("", "invpend: error: --out -: the fitted plant is written to a file, not to "
+                                       "standard output; give its path, e.g. --out fitted.toml\n")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_fit_that_did_not_converge_is_not_written_unless_forced(tmp_path, capsys):
     out = tmp_path / "fitted.toml"
     args = ["identify", "plant", str(CSV), "--plant", "quanser_ip01", "--fit", "cart.viscous_friction=1.0",

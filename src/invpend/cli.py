@@ -299,6 +299,9 @@ def _cmd_identify_plant(args) -> int:
                 raise InvpendError(f"--fit {item!r}: the starting value {why}") from None
     plant = plant.with_values(starts)
     _check_json(args)
+    if args.out == "-":  # as --csv - and --rrd - are: standard output carries the report (or --json -)
+        raise InvpendError("--out -: the fitted plant is written to a file, not to standard output; give its path, "
+                           "e.g. --out fitted.toml")
     out = Path(args.out) if args.out else Path(f"{Path(plant.path).stem}-fitted.toml")
     if out.is_dir():
         raise InvpendError(f"--out {out}: is a folder; give the path of the plant file to write")
