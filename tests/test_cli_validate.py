@@ -195,12 +195,34 @@ def _published(tmp_path, transform, name="pub.toml"):
      "plant: no plant named 'nosuch'; shipped plants: ifam_lqr, quanser_ip01, usp_lasi"),
     (lambda t: t[: t.index("[published]")] + "[published]\nR = 0.1\n", "published: nothing to compare (give A, B, eigenvalues or K)"),
     (lambda t: t.replace("[published]", "[published\n"), None),  # not TOML: the parser's own words follow
+    # A misspelt key was ignored: theta_sing = -1 compared with theta_sign = +1.
+    (lambda t: t.replace("\ntheta_sign = -1", "\ntheta_sing = -1"),
+     "unknown key 'convention.theta_sing' (expected one of state, theta_sign, about, input)"),
+    (lambda t: t.replace("\nR = 0.1", "\nR = 0.1\nRR = 5"), "unknown key 'published.RR' (expected one of A, B, "
+                                                       "eigenvalues, K, Q, R)"),
+    (lambda t: "plants = 'ifam_lqr'\n" + t, "unknown key 'plants' (expected one of name, plant, source, convention, "
+                                             "parameters, published)"),
 ])
 def test_a_malformed_against_file_is_one_line_naming_file_and_field(capsys, tmp_path, transform, message):
     path = _published(tmp_path, transform)
     err = _refused(capsys, ["validate", "--against", str(path)])
     expected = f"invpend: error: {path}: {message}" if message else f"invpend: error: {path}: not valid TOML: "
     assert err == expected if message else err.startswith(expected)
+
+
+@pytest.mark.parametrize("plant, file_plant", [("quanser_ip01", "ifam_lqr"), ("ifam_lqr", "nosuch")])
+def test_a_plant_other_than_the_files_is_noted(capsys, tmp_path, plant, file_plant):
+    path = _published(tmp_path, lambda t: t.replace('plant = "ifam_lqr"', f'plant = "{file_plant}"'))
+    with pytest.warns(UserWarning, match=None) as caught:
+        assert main(["validate", plant, "--against", str(path)]) == 1  # it compares, with PLANT
+    assert [str(w.message) for w in caught] == [f"{path}: published for plant {file_plant!r}; compared here with "
+                                                f"{plant} (PLANT), as asked"]
+    assert "verdict: the publication DISAGREES" in capsys.readouterr().out
+
+
+def test_the_files_own_plant_named_on_the_command_line_is_not_noted(capsys, recwarn):
+    assert main(["validate", str(models_dir() / "plants" / "ifam_lqr.toml"), "--against", PUBLISHED]) == 1
+    assert not [w for w in recwarn if "published for plant" in str(w.message)]
 
 
 def test_an_against_file_that_is_missing_a_folder_or_binary(capsys, tmp_path):

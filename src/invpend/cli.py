@@ -182,6 +182,13 @@ def _cmd_validate(args) -> int:
         published = load_published(args.against)
         if args.plant:
             plant = load_plant(args.plant)
+            try:
+                same = os.path.samefile(load_plant(published.plant).path, plant.path)
+            except (InvpendError, OSError):  # the file's plant is none the tool can load
+                same = False
+            if not same:
+                warnings.warn(f"{args.against}: published for plant {published.plant!r}; compared here with "
+                              f"{args.plant} (PLANT), as asked")
         else:
             try:
                 plant = load_plant(published.plant)

@@ -103,6 +103,21 @@ def _table(where, raw, key) -> dict:
     return value
 
 
+KEYS = {"": ("name", "plant", "source", "convention", "parameters", "published"),
+        "convention": ("state", "theta_sign", "about", "input"), "published": ("A", "B", "eigenvalues", "K", "Q", "R")}
+"""The keys a published-matrices file may have, at the top and in its tables (``[parameters]`` holds plant
+fields, checked by the plant): any other is a misspelling, refused as a plant file refuses one."""
+
+
+def _unknown_keys(where, raw) -> None:
+    for section, known in KEYS.items():
+        table = raw.get(section, {}) if section else raw
+        for key in table if isinstance(table, dict) else ():
+            if key not in known:
+                raise PublishedError(f"{where}: unknown key {f'{section}.{key}' if section else key!r} "
+                                     f"(expected one of {', '.join(known)})")
+
+
 def load_published(path: str | Path) -> Published:
     """Load and check a published-matrices file; every fault is a :class:`PublishedError` naming the file."""
     path = Path(path)
@@ -151,6 +166,7 @@ def load_published(path: str | Path) -> Published:
     if R is not None and not R > 0:
         raise PublishedError(f"{path}: published.R: must be > 0, got {R:g}")
     params = {str(k): _number(path, v, f"parameters.{k}") for k, v in _table(path, raw, "parameters").items()}
+    _unknown_keys(path, raw)
     return Published(path, raw["name"], raw.get("source", ""), raw["plant"], state, sign, about, params,
                      A, B, eig, K, Q, R)
 
