@@ -314,7 +314,7 @@ def test_an_output_naming_the_commands_own_input_is_refused_even_with_force(tmp_
     rig = tmp_path / "my.toml"
     rig.write_text(GOOD_PLANT)
     assert main([*command, "--plant", "my.toml", "--json", "./my.toml", "--force"]) == 2
-    assert capsys.readouterr().err == ("invpend: error: --json ./my.toml: is the command's input (--plant my.toml); "
+    assert capsys.readouterr().err == ("invpend: error: --json ./my.toml: is the plant file (--plant my.toml); "
                                        "give the output its own file\n")
     assert rig.read_text() == GOOD_PLANT and sorted(p.name for p in tmp_path.iterdir()) == ["my.toml"]
 

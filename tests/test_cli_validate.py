@@ -225,6 +225,21 @@ def test_the_files_own_plant_named_on_the_command_line_is_not_noted(capsys, recw
     assert not [w for w in recwarn if "published for plant" in str(w.message)]
 
 
+@pytest.mark.parametrize("argv, what", [
+    (["validate", "{plant}", "--json", "{plant}"], "the plant file"),
+    (["validate", "--against", "{pub}", "--json", "{pub}"], "the published-matrices file"),
+    (["validate", "{plant}", "--against", "{pub}", "--json", "{plant}"], "the plant file"),
+])
+def test_force_does_not_let_the_json_overwrite_an_input(capsys, tmp_path, argv, what):
+    plant, pub = tmp_path / "rig.toml", _published(tmp_path, lambda t: t)
+    plant.write_bytes(IP01.read_bytes())
+    before = {p: p.read_bytes() for p in (plant, pub)}
+    argv = [a.format(plant=plant, pub=pub) for a in argv] + ["--force"]
+    err = _refused(capsys, argv)
+    assert err == f"invpend: error: --json {argv[-2]}: is {what}; give the output its own file"
+    assert {p: p.read_bytes() for p in before} == before
+
+
 def test_an_against_file_that_is_missing_a_folder_or_binary(capsys, tmp_path):
     missing = tmp_path / "nope.toml"
     assert _refused(capsys, ["validate", "--against", str(missing)]) == f"invpend: error: {missing}: no such file"

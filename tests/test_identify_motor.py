@@ -157,6 +157,15 @@ def test_options_for_the_motor_block_are_held_to_the_plant_files_ranges(tmp_path
     assert not out.exists()
 
 
+def test_force_does_not_let_the_json_overwrite_the_bench_data(tmp_path, capsys):
+    data = tmp_path / "bench.csv"
+    data.write_bytes(QUADRO1.read_bytes())
+    assert main(["identify", "motor", str(data), "--json", str(data), "--force"]) == 2
+    assert capsys.readouterr() == ("", f"invpend: error: --json {data}: is the bench data; give the output its own "
+                                       "file\n")
+    assert data.read_bytes() == QUADRO1.read_bytes()
+
+
 def test_spin_down_speed_without_its_time_is_refused(capsys):
     assert main(["identify", "motor", str(QUADRO1), "--spin-down-from", "1786"]) == 2
     assert capsys.readouterr().err == "invpend: error: --spin-down-from: needs --spin-down-tau (the time the spin-down took)\n"

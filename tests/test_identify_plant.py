@@ -240,6 +240,32 @@ def test_out_dash_is_refused_not_written_as_a_file_named_dash(tmp_path, capsys, 
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("option, target, what", [
+    ("--out", "rec", "the input recording"), ("--json", "rec", "the input recording"),
+    ("--out", "plant", "the starting plant file"), ("--json", "plant", "the starting plant file"),
+])
+def test_force_does_not_let_an_output_overwrite_an_input(tmp_path, capsys, option, target, what):
+    rec, plant = tmp_path / "rt.csv", tmp_path / "rig.toml"
+    rec.write_bytes(CSV.read_bytes())
+    plant.write_bytes(load_plant("quanser_ip01").path.read_bytes())
+    before = {p: p.read_bytes() for p in (rec, plant)}
+    path = {"rec": rec, "plant": plant}[target]
+    more = ["--out", str(tmp_path / "fit.toml")] if option == "--json" else []
+    code = main(["identify", "plant", str(rec), "--plant", str(plant), "--fit", "cart.viscous_friction=1", option,
+                 str(path), *more, "--force"])
+    assert code == 2
+    assert capsys.readouterr() == ("", f"invpend: error: {option} {path}: is {what}; give the output its own file\n")
+    assert {p: p.read_bytes() for p in before} == before and sorted(tmp_path.iterdir()) == sorted(before)
+
+
+def test_out_and_json_on_one_file_are_refused(tmp_path, capsys):
+    both = tmp_path / "x.toml"
+    assert _identify(CSV, both, "--json", str(both)) == 2
+    assert capsys.readouterr().err == f"invpend: error: --json {both}: is also the file of --out {both}; give each " \
+                                      "output its own file\n"
+    assert not both.exists()
+
+
 def test_a_fit_that_did_not_converge_is_not_written_unless_forced(tmp_path, capsys):
     out = tmp_path / "fitted.toml"
     args = ["identify", "plant", str(CSV), "--plant", "quanser_ip01", "--fit", "cart.viscous_friction=1.0",

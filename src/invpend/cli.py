@@ -182,6 +182,16 @@ def _cmd_validate(args) -> int:
         published = load_published(args.against)
         if args.plant:
             plant = load_plant(args.plant)
+        else:
+            try:
+                plant = load_plant(published.plant)
+            except InvpendError as exc:
+                raise InvpendError(f"{args.against}: plant: {exc}") from None
+        plant = plant.with_values(_parse_set(args.set))
+        _distinct_outputs(_json_output(args), [("the published-matrices file", args.against),
+                                               ("the plant file", plant.path)])
+        _check_json(args)
+        if args.plant:
             try:
                 same = os.path.samefile(load_plant(published.plant).path, plant.path)
             except (InvpendError, OSError):  # the file's plant is none the tool can load
@@ -189,13 +199,6 @@ def _cmd_validate(args) -> int:
             if not same:
                 warnings.warn(f"{args.against}: published for plant {published.plant!r}; compared here with "
                               f"{args.plant} (PLANT), as asked")
-        else:
-            try:
-                plant = load_plant(published.plant)
-            except InvpendError as exc:
-                raise InvpendError(f"{args.against}: plant: {exc}") from None
-        plant = plant.with_values(_parse_set(args.set))
-        _check_json(args)
         comparison = compare(published, plant)
         if args.json != "-":
             print_comparison(comparison)
@@ -216,6 +219,7 @@ def _cmd_validate(args) -> int:
     names = plant_names() if args.all else [args.plant]
     changes = _parse_set(args.set)
     plants: list[Plant] = [load_plant(name).with_values(changes) for name in names]
+    _distinct_outputs(_json_output(args), [("the plant file", p.path) for p in plants])
     _check_json(args)
     reports = []
     for i, plant in enumerate(plants):
@@ -239,6 +243,7 @@ def _cmd_identify_motor(args) -> int:
     for field in ("inductance", "gear_ratio", "pinion_radius", "voltage_limit"):  # the [motor] block's, as a plant file
         if getattr(args, field) is not None:  # holds them
             _check_number("--" + field.replace("_", "-"), f"motor.{field}", getattr(args, field), field_spec(f"motor.{field}"))
+    _distinct_outputs(_json_output(args), [("the bench data", args.data)])
     _check_json(args)
     fit = fit_motor(read_bench_csv(args.data), spin_down_tau=args.spin_down_tau, spin_down_from=args.spin_down_from,
                     inductance=args.inductance)
@@ -305,11 +310,13 @@ def _cmd_identify_plant(args) -> int:
                 why = str(exc).rpartition(f"{field}: ")[2] or str(exc)
                 raise InvpendError(f"--fit {item!r}: the starting value {why}") from None
     plant = plant.with_values(starts)
-    _check_json(args)
     if args.out == "-":  # as --csv - and --rrd - are: standard output carries the report (or --json -)
         raise InvpendError("--out -: the fitted plant is written to a file, not to standard output; give its path, "
                            "e.g. --out fitted.toml")
     out = Path(args.out) if args.out else Path(f"{Path(plant.path).stem}-fitted.toml")
+    _distinct_outputs([(f"--out {out}", out)] + _json_output(args), [("the input recording", args.recording),
+                                                                     ("the starting plant file", plant.path)])
+    _check_json(args)
     if out.is_dir():
         raise InvpendError(f"--out {out}: is a folder; give the path of the plant file to write")
     if out.exists() and not args.force:
@@ -633,7 +640,8 @@ def _variant_outputs(option: str, path, labels: list[str], overwrite: bool, suff
 
 def _distinct_outputs(outputs: list[tuple[str, object]], inputs: list[tuple[str, object]] = ()) -> None:
     """Refuse two outputs that name one file (``(what, path)`` pairs, ``what`` as "--rrd a.rrd"): the second
-    written would destroy the first; and an output naming one of the command's ``inputs`` (``--force`` or not)."""
+    written would destroy the first; and an output that names one of the command's ``inputs`` (``(what,
+    path)``, ``what`` as "the input recording"), even with --force: writing it would destroy what was read."""
     import os
 
     read = {os.path.realpath(path): what for what, path in inputs if path is not None}
@@ -641,7 +649,7 @@ def _distinct_outputs(outputs: list[tuple[str, object]], inputs: list[tuple[str,
     for what, path in outputs:
         key = os.path.realpath(path)
         if key in read:
-            raise InvpendError(f"{what}: is the command's input ({read[key]}); give the output its own file")
+            raise InvpendError(f"{what}: is {read[key]}; give the output its own file")
         if key in seen:
             raise InvpendError(f"{what}: is also the file of {seen[key]}; give each output its own file")
         seen[key] = what
@@ -649,10 +657,16 @@ def _distinct_outputs(outputs: list[tuple[str, object]], inputs: list[tuple[str,
 
 def _inputs(args, scenario=None) -> list[tuple[str, object]]:
     """The files a run or sweep reads that an output must not overwrite: its plant file and scenario script."""
-    files = [(f"--plant {args.plant}", load_plant(args.plant).path)] if getattr(args, "plant", None) else []
+    files = [(f"the plant file (--plant {args.plant})", load_plant(args.plant).path)] if getattr(args, "plant", None) \
+        else []
     if scenario is not None and scenario.endswith(".py"):
         files.append((f"the scenario script {scenario}", scenario))
     return files
+
+
+def _json_output(args) -> list[tuple[str, object]]:
+    """The --json file as an output for :func:`_distinct_outputs` (none for standard output)."""
+    return [(f"--json {args.json}", args.json)] if args.json and args.json != "-" else []
 
 
 class _OutputsInterrupted(Interrupted):
