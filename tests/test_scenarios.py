@@ -276,8 +276,10 @@ def test_robust_balance_the_certified_design_holds_where_the_lqr_fails(results):
         assert r[f"{prefix}guaranteed_cost: certificate, worst V(x⁺)/V(x) over the vertices"].value < 1
         assert r[f"{prefix}guaranteed_cost: stability certified on the whole set (1) or not (0)"].value == 1
         assert r[f"{prefix}robust_lqr: designed (1) or not (0)"].value == 0
+        assert r[f"{prefix}hinf: H∞ level γ (< 1: stable on the norm-bounded set)"].value > 0
     text = " ".join(result.findings)
     assert "the nominal LQR fails where the certified design holds" in text
+    assert "; γ = " in text and "stopped early (a fall or the end stop)" in text  # the stressed LQR's misses
     assert "cancelling E_F·x + E_G·u" in text
 
 
@@ -381,6 +383,11 @@ def test_robust_findings_do_not_claim_the_lqr_suffices_when_nothing_succeeds():
     result = run_scenario(scenario=scenario)
     assert rows(result)["lqr: success_rate"].value == 0 and not result.passed
     assert "no design reaches 95 %" in result.findings[-1] and "already succeeds" not in " ".join(result.findings)
+    # each design's sentence says which condition its samples missed (it pointed at rows that do not exist)
+    assert "tracked the steps on 0 of 4 plants (0.0 %, 95 % interval 0.0–49.0 %); of the 4 missed, 4 do not track a " \
+           "step, " in result.findings[0]
+    assert "certified on the whole set (of stability: it says nothing of how close to upright or how fast to the " \
+           "step)" in result.findings[0]
 
 
 def test_tracking_integral_says_when_the_push_is_beyond_the_drive(write_plant, capsys):

@@ -27,6 +27,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from invpend.errors import InvpendError
+from invpend.gains import RobustFeedback
 from invpend.metrics import Row, figures
 from invpend.params import Plant
 from invpend.checks import TrackingSteps
@@ -58,6 +59,9 @@ class Outcome:
         certified: a common Lyapunov matrix proves the linear loop stable on the whole set (an LMI, checked
             without the solver): for guaranteed_cost its own P, for the others the one analyse finds.
         contraction: with that P, V(x⁺) ≤ c·V(x) at every vertex, this c (NaN when none was found).
+        stopped, off_angle, untracked: the samples that did not succeed, by the first condition they miss: the
+            run stopped early (a fall, the end stop), its final |θ| above ``theta_ok``, a stretch not tracked.
+        gamma: the H∞ level the hinf design reached (< 1: stable on the norm-bounded set by small gain), else NaN.
     """
 
     method: str
@@ -75,10 +79,21 @@ class Outcome:
     sample_radius: float = math.nan
     certified: bool = False
     contraction: float = math.nan
+    stopped: int = 0
+    off_angle: int = 0
+    untracked: int = 0
+    gamma: float = math.nan
 
     @property
     def rate(self) -> float:
         return self.balanced / self.samples if self.samples else math.nan
+
+    def misses(self) -> str:
+        """The samples that did not succeed, by condition, as a clause ("" when none missed)."""
+        parts = [f"{n} {what}" for n, what in ((self.stopped, "stopped early (a fall or the end stop)"),
+                                                (self.off_angle, "end off upright"),
+                                                (self.untracked, "do not track a step")) if n]
+        return f"; of the {self.samples - self.balanced} missed, {', '.join(parts)}" if parts else ""
 
 
 def _relative_cost(design: Outcome, lqr: Outcome) -> str:
@@ -90,13 +105,18 @@ def _relative_cost(design: Outcome, lqr: Outcome) -> str:
     return f"{ratio:.2f}× the LQR's cost"
 
 
+def _left_out(plant: Plant, o: Outcome) -> str:
+    """What a linear certificate leaves out that a design's runs met: the clamp its command reaches, or else
+    the sensors, the estimator or the track."""
+    limit = plant.input_limit
+    return (f"here the ±{limit:g}{f' {plant.input_unit}'.rstrip()} clamp, which its command reaches (peak |u| "
+            f"{o.u_peak:.3g})" if o.u_peak >= 0.999 * limit else "the sensors, the estimator or the track")
+
+
 def _outside_certificate(plant: Plant, lqr: Outcome) -> str:
     """Why a gain certified for the linear loop still fails plants: what the certificate leaves out."""
-    limit = plant.input_limit
-    clamp = (f"here the ±{limit:g}{f' {plant.input_unit}'.rstrip()} clamp, which its command reaches (peak |u| "
-             f"{lqr.u_peak:.3g})" if lqr.u_peak >= 0.999 * limit else "the sensors, the estimator or the track")
     return (f" Both gains are certified for the linear loop on the whole set: the LQR's failures come from what a "
-            f"linear certificate leaves out, {clamp}.")
+            f"linear certificate leaves out, {_left_out(plant, lqr)}.")
 
 
 def _cost(trace, q, r) -> float:
@@ -173,6 +193,8 @@ class RobustCampaign:
                      Row.info(f"{name}: stability certified on the whole set (1) or not (0)", float(out.certified))]
             if out.method == "guaranteed_cost":
                 rows.append(Row.bound(f"{name}: certificate, worst V(x⁺)/V(x) over the vertices", out.contraction, 1.0))
+            if out.method == "hinf":
+                rows.append(Row.info(f"{name}: H∞ level γ (< 1: stable on the norm-bounded set)", out.gamma))
         return rows
 
     def findings(self, plant: Plant, runs) -> list[str]:
@@ -197,8 +219,16 @@ class RobustCampaign:
                 out.append(f"{where}, {o.why_not}.")
                 continue
             proof = "certified on the whole set" if o.certified else "no common Lyapunov matrix found"
+            if o.certified and o.stopped:
+                proof += f", which leaves out what these runs met: {_left_out(plant, o)}"
+            elif o.certified and o.rate < self.required:
+                proof += " (of stability: it says nothing of how close to upright or how fast to the step)"
+            if math.isfinite(o.gamma):
+                proof += f"; γ = {o.gamma:.3g}" + (" (< 1: small-gain stable on the norm-bounded set)" if o.gamma < 1
+                                                   else " (≥ 1: no small-gain guarantee)")
             out.append(f"{where}, {o.method} {verb} {o.balanced} of {o.samples} plants ({100 * o.rate:.1f} %, 95 % "
-                       f"interval {100 * o.interval[0]:.1f}–{100 * o.interval[1]:.1f} %), peak |u| {o.u_peak:.3g}, "
+                       f"interval {100 * o.interval[0]:.1f}–{100 * o.interval[1]:.1f} %){o.misses()}, peak |u| "
+                       f"{o.u_peak:.3g}, "
                        + (f"median cost {o.cost_median:.3g}" if o.balanced else "no cost to give (none succeeded)")
                        + f"; linear loop: worst spectral radius {o.vertex_radius:.6f} "
                        f"at the vertices, {proof}.")
@@ -215,7 +245,7 @@ class RobustCampaign:
         elif lqr.rate < self.required:
             out.append(f"{where} no design reaches {100 * self.required:.0f} %: the nominal LQR succeeds on "
                        f"{100 * lqr.rate:.0f} % of the plants, the certified design on {100 * gc.rate:.0f} % "
-                       "(see the rows for which condition they miss: the run, the final angle or the tracking).")
+                       "(which condition their samples miss is in each design's sentence above).")
         else:
             buys = ("a common Lyapunov matrix certifies the LQR on the whole set too, so robust design buys neither "
                     "a certificate nor more successes here, only its guaranteed contraction" if lqr.certified else
@@ -265,12 +295,19 @@ def _outcome(campaign: RobustCampaign, plant: Plant, scenario, method: str, draw
     sc = replace(scenario, controller=lambda *_, c=controller: c)  # designed once; each run resets it
     nominal, *_ = simulate(sc, plant)
     balanced, costs, settling, u_peak = 0, [], [], 0.0
+    missed = {"stopped": 0, "off_angle": 0, "untracked": 0}
     for i, draw in enumerate(draws):
         trace, *_ = simulate(replace(sc, seed=campaign.seed + i), plant.with_values(draw.values), design_plant=plant)
         values = figures(trace)
         u_peak = max(u_peak, values["u_peak_applied"])
         tracked = campaign.tracking is None or all(row.passed for row in campaign.tracking(plant, [_Run(trace)]))
-        if trace.completed and values["final_theta"] < campaign.theta_ok and tracked:
+        if not trace.completed:
+            missed["stopped"] += 1
+        elif not values["final_theta"] < campaign.theta_ok:
+            missed["off_angle"] += 1
+        elif not tracked:
+            missed["untracked"] += 1
+        else:
             balanced += 1
             costs.append(_cost(trace, campaign.q, campaign.r))
             if math.isfinite(values["pendulum_settling_time"]):
@@ -292,4 +329,9 @@ def _outcome(campaign: RobustCampaign, plant: Plant, scenario, method: str, draw
         cost_median=float(np.median(costs)) if costs else math.nan, cost_nominal=_cost(nominal, campaign.q, campaign.r),
         u_peak=u_peak, settling_median=float(np.median(settling)) if settling else math.nan,
         vertex_radius=linear.vertex_radius, sample_radius=linear.sample_radius, certified=certified,
-        contraction=contraction)
+        contraction=contraction, **missed, gamma=_gamma(gain))
+
+
+def _gamma(gain) -> float:
+    """The H∞ level of a hinf design's gain, NaN for the others (and for an integral design, which keeps none)."""
+    return gain.gamma if isinstance(gain, RobustFeedback) and gain.gamma is not None else math.nan
