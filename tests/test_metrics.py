@@ -103,3 +103,19 @@ def test_step_info_gives_python_controls_numbers():
         ours, theirs = step_info(y, t, final), control.step_info(y, t, yfinal=final)
         for key in ("RiseTime", "SettlingTime", "Overshoot"):
             assert ours[key] == pytest.approx(theirs[key], rel=1e-12, abs=1e-12, nan_ok=True), key
+
+
+def test_a_run_that_stopped_early_has_no_final_values():
+    """A fall: the last 0.5 s are the fall itself (0.4–0.5 rad "final" |θ| in a sweep's results); n/a, and a
+    final_theta bound fails on it."""
+    from dataclasses import replace
+
+    from invpend.metrics import Spec
+
+    t = np.arange(0, 2.0, 1e-3)
+    fell = replace(_trace(t, np.zeros_like(t), np.linspace(0, 1.6, len(t)), np.zeros_like(t)),
+                   stop_reason="pendulum fell")
+    v = figures(fell)
+    assert math.isnan(v["final_theta"]) and math.isnan(v["final_x"]) and v["pendulum_peak"] == pytest.approx(1.6)
+    [row] = Spec(final_theta=0.05, info=()).check(v)[1:]
+    assert not row.passed

@@ -42,8 +42,8 @@ FIGURES: dict[str, tuple[str, str]] = {
     "u_peak_applied": ("V", "largest |u| applied"),
     "saturation_time": ("s", "time the input spent clamped"),
     "x_peak": ("m", "largest |x|"),
-    "final_x": ("m", "final cart position"),
-    "final_theta": ("rad", "final |θ| from upright"),
+    "final_x": ("m", "final cart position (mean of the last 0.5 s; n/a for a run that stopped early)"),
+    "final_theta": ("rad", "final |θ| from upright (mean of the last 0.5 s; n/a for a run that stopped early)"),
 }
 
 
@@ -113,8 +113,9 @@ def figures(trace: Trace, *, step_time: float = 0.0, tail: float = 0.5, pendulum
     mag = np.abs(wrap(th))  # |θ| from upright, whatever the turns: computed once for the three figures
     out["pendulum_peak"] = float(mag.max())
     end = t >= t[-1] - tail
-    out["final_x"] = float(x[end].mean())
-    out["final_theta"] = float(mag[end].mean())
+    if trace.completed:  # a stopped run has no final value: its last 0.5 s are the fall or the crash
+        out["final_x"] = float(x[end].mean())
+        out["final_theta"] = float(mag[end].mean())
 
     after = t >= step_time
     if not after.any():  # the run ended before the step
