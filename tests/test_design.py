@@ -1,10 +1,13 @@
 """Design on python-control: poles, closed forms, conventions and clear errors."""
 
+import re
+
 import control
 import numpy as np
 import pytest
 
 from invpend import InvpendError, design, linearize, load_plant
+from invpend.design import DesignError
 from invpend.recipes import LQR, Integral, Kalman
 
 FINAL = [-2.5 + 1.65j, -2.5 - 1.65j, -10, -9]
@@ -165,3 +168,18 @@ def test_weights_that_cannot_be_are_refused_before_python_control_sees_them(make
     with pytest.raises(InvpendError) as info:
         make(load_plant("quanser_ip01"))
     assert str(info.value) == message
+
+
+@pytest.mark.parametrize("Q, R, message", [
+    (np.eye(4), -0.1, "lqr: R must be positive definite (R > 0); its smallest eigenvalue is -0.1"),
+    (-np.eye(4), 1.0, "lqr: Q must be positive semidefinite (Q ⪰ 0); its smallest eigenvalue is -1"),
+    (np.eye(3), 1.0, "lqr: Q must be 4×4, got 3×3"),
+    (np.triu(np.ones((4, 4))), 1.0, "lqr: Q must be symmetric and finite"),
+])
+def test_lq_weights_that_are_not_a_cost_are_named(Q, R, message):
+    """A negative R got python-control's "Hamiltonian" failure, which names neither R nor its sign."""
+    from invpend.recipes import design_model
+
+    A, B = design_model(load_plant("quanser_ip01"))
+    with pytest.raises(DesignError, match=f"^{re.escape(message)}$"):
+        design.lqr(A, B, Q, R)

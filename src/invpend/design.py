@@ -204,15 +204,31 @@ def lqr(A, B, Q, R, *, dt: float | None = None, x0=None, u0: float = 0.0, decay:
     if decay and dt is not None:
         raise DesignError("lqr: a prescribed decay is for the continuous design (no dt)")
     Ap, Bp = _pair(A, B, dt)
+    Q, R = _lq_weights("lqr", Q, R, *Bp.shape)
     fn = control.lqr if dt is None else control.dlqr
     with solving("lqr"):
-        K, P, E = fn(Ap + decay * np.eye(Ap.shape[0]), Bp, np.atleast_2d(Q), np.atleast_2d(R))
+        K, P, E = fn(Ap + decay * np.eye(Ap.shape[0]), Bp, Q, R)
     K = np.asarray(K)
     achieved = np.sort_complex(np.asarray(E, dtype=complex) - decay)
     stable = np.all(np.abs(achieved) < 1) if dt else np.all(achieved.real < 0)
     if not stable:
         raise DesignError(f"lqr: closed loop not stable, poles {_text(achieved)}")
     return StateFeedback(K=K, poles=achieved, requested=None, dt=dt, P=np.asarray(P), x0=x0, u0=u0)
+
+
+def _lq_weights(what: str, Q, R, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Q (n×n, symmetric, ⪰ 0) and R (m×m, symmetric, ≻ 0) as arrays, or a DesignError saying which is not."""
+    Q, R = np.atleast_2d(np.asarray(Q, float)), np.atleast_2d(np.asarray(R, float))
+    for name, M, size, definite in (("Q", Q, n, False), ("R", R, m, True)):
+        if M.shape != (size, size):
+            raise DesignError(f"{what}: {name} must be {size}×{size}, got {M.shape[0]}×{M.shape[1]}")
+        if not np.all(np.isfinite(M)) or not np.allclose(M, M.T):
+            raise DesignError(f"{what}: {name} must be symmetric and finite")
+        low = float(np.linalg.eigvalsh(M).min())
+        if low <= 0 if definite else low < -1e-12 * max(1.0, float(np.abs(M).max())):
+            need = "positive definite (R > 0)" if definite else "positive semidefinite (Q ⪰ 0)"
+            raise DesignError(f"{what}: {name} must be {need}; its smallest eigenvalue is {low:.3g}")
+    return Q, R
 
 
 def _augment(A, B, C, dt):
@@ -251,7 +267,7 @@ def integral_lqr(A, B, C, Q, R, *, dt: float | None = None, x0=None, u0: float =
     Aa, Ba, C, n = _augment(A, B, C, dt)
     fn = control.lqr if dt is None else control.dlqr
     with solving("integral_lqr"):
-        Ka, P, E = fn(Aa, Ba, np.atleast_2d(Q), np.atleast_2d(R))
+        Ka, P, E = fn(Aa, Ba, *_lq_weights("integral_lqr", Q, R, *Ba.shape))
     K, ki = _split(np.asarray(Ka), n)
     poles = np.sort_complex(np.asarray(E, dtype=complex))
     return IntegralFeedback(K=K, ki=ki, C=C, poles=poles, requested=None, dt=dt, P=np.asarray(P), x0=x0, u0=u0)
