@@ -141,3 +141,10 @@ def test_a_terminal_cost_slycot_cannot_solve_is_one_line(capsys):
     assert capsys.readouterr().err == (
         "invpend: error: MPC terminal cost (dlqr): python-control could not solve it for this plant: The computed "
         "solution may be inaccurate due to poor scaling or eigenvalues too close to the boundary of the unit circle.\n")
+
+
+def test_a_variant_that_cannot_start_on_a_short_track_is_named_before_any_run(write_plant, capsys):
+    short = write_plant(GOOD_PLANT.replace("travel = 0.8", "travel = 0.5"))
+    assert main(["run", "mpc_step", "--plant", str(short)]) == 2
+    assert capsys.readouterr().err == ("invpend: error: mpc_step, variant '0.55 m, MPC': starts the cart at x = -0.275 m, "
+                                       "beyond this rig's end stops at ±0.25 m; it needs a track of at least 0.55 m\n")

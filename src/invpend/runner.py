@@ -192,6 +192,13 @@ def run_scenario(*, scenario: Scenario, plant: Plant | None = None,
     """
     plant = load_plant(scenario.plant) if plant is None else plant
     variants = scenario.variants or (Variant(""),)
+    for v in variants:  # before any runs: a variant that cannot start on this rig is named at once
+        sc = replace(scenario, **dict(v.changes))
+        half = (plant.with_values(dict(sc.plant_changes)) if sc.plant_changes else plant).cart.travel / 2
+        if sc.x0 and abs(sc.x0[0]) > half:
+            which = f"{scenario.name}, variant {v.label!r}" if v.label else scenario.name
+            raise InvpendError(f"{which}: starts the cart at x = {sc.x0[0]:g} m, beyond this rig's end stops at "
+                               f"±{half:g} m; it needs a track of at least {2 * abs(sc.x0[0]):g} m")
     runs, opened = [], []
     for v in variants:
         sc = replace(scenario, **dict(v.changes))
