@@ -169,12 +169,14 @@ def test_cli_bad_input_exits_2(capsys):
     assert main(["sweep", "pole_placement"]) == 2
     assert main(["sweep", "pole_placement", "--vary", "pendulum.mass=±10%", "--grid", "cart.mass=0.4..0.5:3"]) == 2
     assert main(["sweep", "pole_placement", "--grid", "cart.mass=0.4..0.5:3", "--samples", "7"]) == 2
+    assert main(["sweep", "pole_placement", "--grid", "pendulum.mass=0.3..0.1:3"]) == 2
     assert capsys.readouterr().err == (
         "invpend: error: --vary 'pendulum.mass=heavy': SPEC must be a..b, 0.8x..1.2x, ±10%, ±0.02 or a list a,b,c\n"
         "invpend: error: sweep: give --vary FIELD=SPEC ... (random samples) or --grid FIELD=a..b:n (a grid)\n"
         "invpend: error: sweep: --vary (random samples) and --grid (a grid) do not mix; give one or the other\n"
         "invpend: error: --samples 7: a --grid makes its own samples (the product of its counts); "
-        "give --samples with --vary\n")
+        "give --samples with --vary\n"
+        "invpend: error: --grid 'pendulum.mass=0.3..0.1:3': the range must run from low to high\n")
 
 
 @pytest.mark.parametrize("option, value, expected", [
@@ -530,3 +532,18 @@ def test_a_sweep_that_finishes_no_sample_leaves_an_earlier_sweeps_results_alone(
     fresh = tmp_path / "fresh"
     assert main(["sweep", "pole_placement", *grid, "--no-batch", "--out", str(fresh)]) == 2
     assert not fresh.exists()
+
+
+def test_the_scatter_labels_a_force_drives_input_as_a_command(tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    from invpend.plots import scatter_png
+
+    drawn = []
+    monkeypatch.setattr(Figure, "savefig", lambda self, *a, **k: drawn.append(self))
+    rows = [{"index": i, "valid": True, "passed": True, "pendulum.mass": m, "u_peak_applied": 2.0 + i}
+            for i, m in enumerate((0.2, 0.3))]
+    for unit, label in (("", "u_peak_applied [command]"), ("V", "u_peak_applied [V]")):
+        scatter_png(rows, "pendulum.mass", None, tmp_path / "s.png", limits={"u_peak_applied": (5.0, False)},
+                    input_unit=unit)
+        assert drawn[-1].axes[0].get_ylabel() == label

@@ -19,7 +19,7 @@ def _axis_label(field: str) -> str:
 
 
 def scatter_png(rows: list[dict], fx: str, fy: str | None, path: Path, *, nominal: dict[str, float] | None = None,
-                limits: dict[str, tuple[float, bool]] | None = None, title: str = "") -> None:
+                limits: dict[str, tuple[float, bool]] | None = None, title: str = "", input_unit: str = "V") -> None:
     """The sweep's picture, written to ``path``.
 
     One parameter: each bounded spec figure against it (one panel each, its limit as a line, passing samples
@@ -32,6 +32,7 @@ def scatter_png(rows: list[dict], fx: str, fy: str | None, path: Path, *, nomina
         nominal: the nominal plant's value of each parameter.
         limits: ``figure -> (limit, at_least)`` of the spec's bounded figures.
         title: what was swept (scenario, plant, rate).
+        input_unit: the plant's input unit, "V" or "" (a force drive's command, labelled "[command]").
     """
     from matplotlib.figure import Figure
 
@@ -52,6 +53,7 @@ def scatter_png(rows: list[dict], fx: str, fy: str | None, path: Path, *, nomina
             if fx in nominal:
                 ax.axvline(nominal[fx], color="tab:blue", ls=":", lw=1, label="nominal")
             unit = FIGURES.get(name, ("",))[0]
+            unit = (input_unit or "command") if unit == "V" else unit
             ax.set_ylabel(f"{name} [{unit}]" if unit else name)
             ax.grid(alpha=0.3)
             ax.legend(loc="best", fontsize=7)

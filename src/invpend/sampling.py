@@ -134,6 +134,8 @@ def parse_grid(item: str, plant: Plant) -> tuple[str, np.ndarray]:
     nominal = _nominal("--grid", item, field, plant)
     lo = float(m[1]) * (nominal if m[2] else 1.0)
     hi = float(m[3]) * (nominal if m[4] else 1.0)
+    if not lo < hi:  # as --vary refuses it: a reversed grid is a typing slip
+        raise InvpendError(f"--grid {item!r}: the range must run from low to high")
     values = np.linspace(lo, hi, int(m[5]))
     for v in (lo, hi):  # the ends; a field's physical range is an interval
         _check_physical("--grid", item, plant, field, v, "the grid point")
