@@ -464,3 +464,12 @@ def test_a_scenario_script_that_cannot_be_loaded_is_one_line(tmp_path, capsys, t
     script.write_text(text)
     assert main([command[0], str(script), *command[1:]]) == 2
     assert capsys.readouterr().err == f"invpend: error: {script}: {message}\n"
+
+
+def test_a_tracking_run_too_short_for_any_stretch_fails_instead_of_passing_unjudged(capsys):
+    assert main(["run", "tracking_integral", "--duration", "1", "--json", "-"]) == 1
+    out = json.loads(capsys.readouterr().out)
+    row = next(m for m in out["metrics"] if m["metric"] == "stretches of the reference long enough to judge")
+    assert (row["value"], row["limit"], row["pass"]) == (0.0, 1.0, False)
+    assert out["notes"] == ["the disturbances at t = 21.5 s come at or after the run's end (1 s): they never act"]
+    assert out["findings"] == ["The tracking with integral action is not judged: the run is too short."]

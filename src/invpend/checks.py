@@ -202,7 +202,8 @@ class Recovery:
 @dataclass(frozen=True)
 class TrackingSteps:
     """Steady-state error at the end of each constant stretch of the reference, and the track. A stretch that a
-    stopped run did not finish has no row: a sweep's rows keep the same columns whatever the samples do.
+    stopped run did not finish has no row: a sweep's rows keep the same columns whatever the samples do. A
+    completed run too short for any stretch fails one row saying so (it judged no tracking).
 
     Attributes:
         tail: length of the window before each reference change that defines
@@ -234,6 +235,8 @@ class TrackingSteps:
             err = np.abs(tr.state[window, 0] - r[window]).mean() / step
             rows.append(Row.bound(f"r = {r[start]:+.2f} m until t = {tr.t[stop - 1]:.1f} s: |x − r| / step", err,
                                   self.tolerance))
+        if not rows and tr.completed:  # a run too short for any stretch (--duration): it judged no tracking at all
+            rows.append(Row.bound("stretches of the reference long enough to judge", 0.0, 1.0, at_least=True))
         half = plant.cart.travel / 2
         rows.append(Row.bound("largest |x| / (travel/2)", np.abs(tr.state[:, 0]).max() / half, 1.0))
         return rows

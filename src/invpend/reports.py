@@ -197,19 +197,20 @@ def _nominal_outside(plant: Plant) -> list[str]:
 def _after_the_end(runs) -> list[str]:
     """Sentences for what a run's scenario schedules at or after its end (a run shortened by ``--duration``):
     disturbances that never act, an input delay the plant never sees a command through."""
-    notes = []
+    found: dict[str, list[str]] = {}  # sentence -> the variants it holds for
     for run in runs:
         sc = run.scenario
         late = sorted({d.time for d in sc.disturbances if d.time >= sc.duration})
-        label = f" ({run.label})" if run.label else ""
         if late:
             times = ", ".join(f"{t:g}" for t in late)
-            notes.append(f"the disturbances at t = {times} s come at or after the run's end ({sc.duration:g} s){label}: "
-                         "they never act")
+            found.setdefault(f"the disturbances at t = {times} s come at or after the run's end ({sc.duration:g} s)"
+                             "{}: they never act", []).append(run.label)
         if sc.delay >= sc.duration:
-            notes.append(f"the input delay of {sc.delay:g} s is as long as the run ({sc.duration:g} s){label}: the plant "
-                         "never receives a command")
-    return list(dict.fromkeys(notes))
+            found.setdefault(f"the input delay of {sc.delay:g} s is as long as the run ({sc.duration:g} s){{}}: the "
+                             "plant never receives a command", []).append(run.label)
+    every = len(runs)
+    return [text.format("" if len(labels) == every or not any(labels) else f" ({', '.join(labels)})")
+            for text, labels in found.items()]
 
 
 def _reference_reach(run) -> float:
