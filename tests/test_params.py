@@ -84,6 +84,8 @@ BAD = {
     "both drives": (GOOD_PLANT + "[force]\ngain = 1.0\ncommand_limit = 5.0\n", "exactly one of [motor] or [force], found both"),
     "neither drive": (GOOD_PLANT.split("[motor]")[0], "exactly one of [motor] or [force], found neither"),
     "missing name": (GOOD_PLANT.replace('name = "test rig"\n', ""), "name: missing"),
+    "name of two lines": (GOOD_PLANT.replace('name = "test rig"', 'name = "test\\nrig"'),
+                          "name: must be one line of printable text, got 'test\\nrig'"),
     "not TOML": (GOOD_PLANT + "this is = = not toml\n", "not valid TOML"),
 }
 

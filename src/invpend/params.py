@@ -713,6 +713,8 @@ def _from_raw(raw: dict, path: Path | None, where: str | None = None) -> Plant:
             raise PlantError(f"{where}: {field}: missing")
         if not isinstance(raw[field], str) or not raw[field].strip():
             raise PlantError(f"{where}: {field}: must be a non-empty string")
+        if not raw[field].isprintable():  # a line break or a control character breaks every report's header
+            raise PlantError(f"{where}: {field}: must be one line of printable text, got {raw[field]!r}")
     for section in ("cart", "pendulum"):
         if section not in raw:
             raise PlantError(f"{where}: [{section}]: missing")
