@@ -473,3 +473,11 @@ def test_a_tracking_run_too_short_for_any_stretch_fails_instead_of_passing_unjud
     assert (row["value"], row["limit"], row["pass"]) == (0.0, 1.0, False)
     assert out["notes"] == ["the disturbances at t = 21.5 s come at or after the run's end (1 s): they never act"]
     assert out["findings"] == ["The tracking with integral action is not judged: the run is too short."]
+
+
+def test_a_librarys_warning_over_several_lines_is_printed_on_one():
+    """python-control's "Convergence was not reached ..." came over two lines."""
+    from invpend.cli import _one_line_warning
+
+    assert _one_line_warning("Convergence was not reached\n  after maxiter iterations.", UserWarning) == \
+        "invpend: warning: Convergence was not reached after maxiter iterations.\n"

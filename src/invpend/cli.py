@@ -1295,7 +1295,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _one_line_warning(message, category, *_args, **_kwargs) -> str:
-    return f"invpend: warning: {message}\n"
+    return f"invpend: warning: {' '.join(str(message).split())}\n"  # a library's message over lines: one line
 
 
 def main(argv: list[str] | None = None) -> int:
