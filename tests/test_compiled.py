@@ -296,6 +296,20 @@ def test_by_default_the_compiled_path_is_taken_when_it_pays():
     assert _in_subprocess(code).stdout.split() == ["python", "compiled", "compiled"]
 
 
+def test_a_short_swing_up_says_it_has_no_compiled_program_not_that_it_is_short():
+    """A swing-up always runs in Python: the reason given is the controller without a program, also for a short run
+    in a fresh process (where the short-run rule would otherwise answer first)."""
+    code = ("import sys, invpend.sim as sim; from invpend import load_plant; from invpend.recipes import SwingUp\n"
+            "p = load_plant('usp_lasi'); c = SwingUp()(p, 1e-3, p.input_limit)\n"
+            "s = sim.LoopSettings.checked(p, duration=0.2, control_period=1e-3, timestep=None, input_limit=None,\n"
+            "    delay=0.0, disturbances=(), stop=sim.StopRules())\n"
+            "loop = sim.ClosedLoop(p, c, None, sim.Sensors(), None, s, x0=[0, 3.1, 0, 0], seed=0); loop.execute()\n"
+            "print(loop.path, '|', loop.path_note, '|', 'numba' in sys.modules)")
+    path, note, numba = (part.strip() for part in _in_subprocess(code).stdout.split("|"))
+    assert path == "python" and numba == "False"
+    assert note == "the controller (Switching) is not a linear piece with a program"
+
+
 def test_a_configuration_s_kernel_is_written_once_and_loaded_from_the_cache_after(tmp_path):
     """The first process compiles the kernel of its configuration into the cache; the next loads it (a cache hit)."""
     code = ("import sys, invpend.sim as sim; from invpend import kernels, load_plant; from invpend.recipes import LQR\n"

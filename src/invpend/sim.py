@@ -693,12 +693,13 @@ class ClosedLoop:
         if self.compiled is False or os.environ.get(PYTHON_LOOP, "") not in ("", "0"):
             self.path_note = "the Python loop was asked for" + (f" ({PYTHON_LOOP}=1)" if self.compiled else "")
             return None
-        if self.compiled is None and "numba" not in sys.modules and self.settings.physics_steps < COMPILE_PAYS_STEPS:
-            self.path_note = "a short run in a process without numba loaded: the Python loop is quicker"
-            return None
         from invpend import compiled
 
         try:
+            compiled.programs(self.controller, self.estimator)  # a piece without a program: the real reason, first
+            if self.compiled is None and "numba" not in sys.modules and self.settings.physics_steps < COMPILE_PAYS_STEPS:
+                self.path_note = "a short run in a process without numba loaded: the Python loop is quicker"
+                return None
             engine = compiled.prepare(self)
         except compiled.Unavailable as why:
             self.path_note = str(why)
