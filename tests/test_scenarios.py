@@ -360,16 +360,34 @@ def test_swingup_campaign_follows_the_seed_and_explains_its_misses():
     from invpend.checks import SwingUpChecks
 
     check = SwingUpChecks(campaign=3, required=3)
-    assert check.starts(0) == SwingUpChecks(campaign=3).starts() and check.starts(0) != check.starts(1)
-    base = replace(load_scenario("swingup"), checks=check, duration=6.0)
     plant = load_plant("ifam_lqr")  # its long pendulum cannot be swung up inside its track: every start misses
+    assert check.starts(plant, 0) == SwingUpChecks(campaign=3).starts(plant)
+    assert check.starts(plant, 0) != check.starts(plant, 1)
+    base = replace(load_scenario("swingup"), checks=check, duration=6.0)
     starts = check.run_campaign(plant, base)
-    assert [s.x0 for s in starts] == check.starts(0) and not any(s.caught for s in starts)
+    assert [s.x0 for s in starts] == check.starts(plant, 0) and not any(s.caught for s in starts)
     assert all("of the 0.88 J it needs" in s.why and "closest to upright" in s.why for s in starts)
     moved = check.run_campaign(plant, replace(base, seed=1))
-    assert [s.x0 for s in moved] == check.starts(1)
+    assert [s.x0 for s in moved] == check.starts(plant, 1)
     text = check.campaign_finding(plant, run_scenario(scenario=base, plant=plant).runs[0])
-    assert text.startswith("0 of 3 random hanging starts were caught; missed #0 (θ0 = ")
+    assert text.startswith(f"0 of 3 random hanging starts were caught; missed #0 (x0 = {starts[0].x0[0]:+.3f} m, θ0 = ")
+
+
+def test_swingup_campaign_starts_on_the_rig_s_own_track(write_plant):
+    """The random starts' cart positions: ±0.1 m on the shipped rigs' tracks, a quarter of the half-travel on a
+    shorter one (a ±0.1 m start on a 0.1 m track is beyond the end stops: the whole command aborted)."""
+    from invpend import load_plant
+    from invpend.checks import SwingUpChecks
+
+    check = SwingUpChecks(campaign=50)
+    for name in ("quanser_ip01", "usp_lasi", "ifam_lqr"):
+        assert check.start_spread(load_plant(name)) == 0.1
+    short = load_plant(write_plant(GOOD_PLANT.replace("travel = 0.8", "travel = 0.1")))
+    x0 = np.array([s[0] for s in check.starts(short)])
+    assert np.abs(x0).max() <= 0.25 * 0.05 and np.abs(x0).max() > 0.2 * 0.05
+    few = replace(check, campaign=2, required=2)
+    scenario = replace(load_scenario("swingup"), checks=few, duration=1.0)
+    assert len(few.run_campaign(short, scenario)) == 2  # every start runs (none is refused as beyond the end stops)
 
 
 def test_robust_findings_do_not_claim_the_lqr_suffices_when_nothing_succeeds():

@@ -255,7 +255,7 @@ class CampaignStart:
 @functools.lru_cache(maxsize=8)
 def _campaign(check: SwingUpChecks, plant: Plant, scenario) -> list[CampaignStart]:
     out = []
-    for i, x0 in enumerate(check.starts(scenario.seed)):
+    for i, x0 in enumerate(check.starts(plant, scenario.seed)):
         trace, controller, _, _ = simulate(replace(scenario, x0=x0, seed=check.seed + scenario.seed + i), plant)
         caught = check.caught(plant, trace)
         why = "" if caught else _missed(check, plant, trace, controller)
@@ -276,9 +276,9 @@ class SwingUpChecks:
     """Swing-up and catch: caught in time, balanced after, inside the track and the input limit.
 
     Also runs a campaign of random hanging starts (θ within ``spread`` of
-    hanging, θ̇ within ±1 rad/s, x within ±0.1 m; the scenario's sensors
-    and estimator, a fresh noise seed each) and counts those caught with the
-    same margins.
+    hanging, θ̇ within ±1 rad/s, x within ±``start_offset`` but at most
+    ``start_room`` of the half-travel; the scenario's sensors and estimator,
+    a fresh noise seed each) and counts those caught with the same margins.
 
     Attributes:
         deadline: caught (last switch to balance) by this time [s].
@@ -288,6 +288,10 @@ class SwingUpChecks:
         campaign: number of random starts; 0 for none.
         required: how many of them must be caught.
         spread: half-width of the random hanging angle [rad].
+        start_offset: half-width of the random cart position [m] ...
+        start_room: ... or this fraction of the half-travel, if smaller [-]: a start at most a quarter of the way
+            out, so that the pumping's own swing (half of the guarded 70 %, see :class:`invpend.swingup.EnergySwingUp`)
+            still fits within the guard on any track (every shipped rig's track keeps the full ±0.1 m).
         seed: seed of the random starts.
     """
 
@@ -299,6 +303,8 @@ class SwingUpChecks:
     campaign: int = 50
     required: int = 48
     spread: float = 0.3
+    start_offset: float = 0.1
+    start_room: float = 0.25
     seed: int = 2026
 
     def catch_time(self, trace) -> float:
@@ -329,10 +335,16 @@ class SwingUpChecks:
         """Whether a run completes and meets every margin."""
         return trace.completed and all(r.passed for r in self.margins(plant, trace))
 
-    def starts(self, offset: int = 0) -> list[tuple[float, float, float, float]]:
-        """The campaign's random hanging starts, drawn with seed ``seed + offset`` (the run's ``--seed``)."""
+    def start_spread(self, plant: Plant) -> float:
+        """Half-width [m] of the campaign's random cart positions on this plant's track."""
+        return min(self.start_offset, self.start_room * plant.cart.travel / 2)
+
+    def starts(self, plant: Plant, offset: int = 0) -> list[tuple[float, float, float, float]]:
+        """The campaign's random hanging starts on this plant's track, drawn with seed ``seed + offset`` (the run's
+        ``--seed``)."""
         rng = np.random.default_rng(self.seed + offset)
-        return [(rng.uniform(-0.1, 0.1), math.pi + rng.uniform(-self.spread, self.spread), 0.0, rng.uniform(-1.0, 1.0))
+        dx = self.start_spread(plant)
+        return [(rng.uniform(-dx, dx), math.pi + rng.uniform(-self.spread, self.spread), 0.0, rng.uniform(-1.0, 1.0))
                 for _ in range(self.campaign)]
 
     def run_campaign(self, plant: Plant, scenario) -> list[CampaignStart]:
@@ -381,7 +393,8 @@ class SwingUpChecks:
         head = f"{len(starts) - len(missed)} of {len(starts)} random hanging starts were caught"
         if not missed:
             return head + "."
-        shown = "; ".join(f"#{s.index} (θ0 = {s.x0[1]:.2f} rad, θ̇0 = {s.x0[3]:+.2f} rad/s): {s.why}" for s in missed[:3])
+        shown = "; ".join(f"#{s.index} (x0 = {s.x0[0]:+.3f} m, θ0 = {s.x0[1]:.2f} rad, θ̇0 = {s.x0[3]:+.2f} rad/s): "
+                          f"{s.why}" for s in missed[:3])
         more = f"; and {len(missed) - 3} more" if len(missed) > 3 else ""
         return f"{head}; missed {shown}{more}."
 
