@@ -6,14 +6,17 @@ the state enters the catch region of the balancing LQR (a level set of its
 Riccati solution, twice the largest on which its command stays within the
 voltage limit) the controller switches to balance, and back if the
 pendulum falls again. Full state. Judged: caught by 10 s; from 5 s after
-the catch |θ| < 0.05 rad and |x| < 0.05 m; the cart within 90 % of the
-half-travel; |u| within the plant's own limit; and 48 of 50 random hanging
-starts caught with the same margins. On a plant that cannot do it within
+the catch |θ| < 0.05 rad and |x| within 10 % of the half-travel (0.046 m on
+quanser_ip01's 0.914 m track); the cart within 90 % of the half-travel; |u|
+within the plant's own limit; and 48 of 50 random hanging starts (the cart
+within ±0.1 m, or a quarter of the half-travel if less) passing the same
+margins. On a plant that cannot do it within
 its limits, the finding says so: infeasible when even ideal pumping within
 the swing-up's acceleration bound needs more than half the 10 s (rows
 "ideal pumping time within a_max", "feasible within the deadline"), else
 which budget ran out; the campaign's finding
-says how many starts were caught and, for those missed, why. ``--seed``
+says how many starts passed every margin (naming them) and, for the others,
+whether they were caught and which margin they failed by how much. ``--seed``
 moves the campaign's starts and noise.
 """
 
@@ -36,7 +39,7 @@ def findings(plant, runs):
         return [f"The {ended:g} s run is too short to judge the swing-up: it is allowed {CHECK.deadline:g} s "
                 "(give a longer --duration); the random starts, run as long, fail for the same reason."]
     campaign = [CHECK.campaign_finding(plant, run)] if CHECK.campaign else []  # after: the starts run as long
-    if CHECK.caught(plant, run.trace):
+    if CHECK.passed(plant, run.trace):
         turns = len([e for e in run.trace.events if e[1] == "mode"])
         how = "from the sensors alone, through one nonlinear observer for both modes" if run.estimator else "full state"
         return [f"From hanging at rest ({how}) the pendulum is caught at t = {t_catch:.2f} s "

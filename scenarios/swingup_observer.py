@@ -6,7 +6,7 @@ through many turns while swinging), each with noise, through one
 estimator for both modes: an observer on the nonlinear model with a
 constant correction gain (error poles −40…−43 1/s at upright), its angle
 innovation wrapped, started at hanging at rest. Same verdict, including
-48 of 50 random hanging starts caught.
+48 of 50 random hanging starts passing every margin.
 """
 
 import math

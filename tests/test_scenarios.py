@@ -164,8 +164,8 @@ def test_swingup_on_quanser_within_its_limits(results, name):
     assert r["max |θ| from 5 s after the catch"] < 0.05 and r["max |x| from 5 s after the catch"] < 0.05
     assert r["largest |x| / (travel/2)"] < 0.9  # no end-stop contact, with margin
     assert np.abs(result.trace.u_applied).max() <= result.plant.input_limit
-    print(f"{name}: {r['random hanging starts caught (of 50)']:.0f} of 50 random hanging starts caught")
-    assert r["random hanging starts caught (of 50)"] >= 48
+    print(f"{name}: {r['random hanging starts that passed every margin (of 50)']:.0f} of 50 random hanging starts passed")
+    assert r["random hanging starts that passed every margin (of 50)"] >= 48
     from invpend.model import wrap
 
     assert np.abs(wrap(result.trace.state[:, 1])).min() < 0.05 and result.trace.state[0, 1] > np.pi - 0.3  # it came up
@@ -365,12 +365,36 @@ def test_swingup_campaign_follows_the_seed_and_explains_its_misses():
     assert check.starts(plant, 0) != check.starts(plant, 1)
     base = replace(load_scenario("swingup"), checks=check, duration=6.0)
     starts = check.run_campaign(plant, base)
-    assert [s.x0 for s in starts] == check.starts(plant, 0) and not any(s.caught for s in starts)
+    assert [s.x0 for s in starts] == check.starts(plant, 0) and not any(s.passed for s in starts)
     assert all("of the 0.88 J it needs" in s.why and "closest to upright" in s.why for s in starts)
     moved = check.run_campaign(plant, replace(base, seed=1))
     assert [s.x0 for s in moved] == check.starts(plant, 1)
     text = check.campaign_finding(plant, run_scenario(scenario=base, plant=plant).runs[0])
-    assert text.startswith(f"0 of 3 random hanging starts were caught; missed #0 (x0 = {starts[0].x0[0]:+.3f} m, θ0 = ")
+    assert text.startswith("0 of 3 random hanging starts passed every margin (caught by 10 s; from 5 s after the "
+                           "catch |θ| ≤ 0.05 rad and |x| ≤ 0.04 m; |x| within 90 % of the half-travel; |u| within its "
+                           f"limit); not passed: #0 (x0 = {starts[0].x0[0]:+.3f} m, θ0 = ")
+
+
+def test_swingup_campaign_counts_starts_that_passed_every_margin_and_says_which_a_caught_one_failed():
+    """Dry cart friction: the balance holds θ but leaves the cart off centre. The start is caught in time and fails
+    only the |x| margin: the count says "passed every margin", the finding says it was caught and which margin it
+    failed, by how much. That |x| margin is a share of the half-travel, not one figure for every track."""
+    from invpend import load_plant
+    from invpend.checks import SwingUpChecks
+
+    check = SwingUpChecks(campaign=1, required=1)
+    assert check.position_limit(load_plant("quanser_ip01")) == pytest.approx(0.0457)
+    sticky = load_plant("quanser_ip01").with_values({"cart.coulomb_friction": 0.8})
+    scenario = replace(load_scenario("swingup"), checks=check, duration=10.0)
+    result = run_scenario(scenario=scenario, plant=sticky)
+    assert rows(result)["random hanging starts that passed every margin (of 1)"].value == 0
+    [start] = check.run_campaign(sticky, result.runs[0].scenario)
+    assert start.t_catch < 10.0 and start.why.startswith(f"caught at {start.t_catch:.2f} s; failed: max |x| from 5 s "
+                                                         "after the catch (0.05")
+    assert start.why.endswith(" m > 0.0457 m)")
+    text = check.campaign_finding(sticky, result.runs[0])
+    assert "0 of 1 random hanging starts passed every margin" in text
+    assert "; 1 of the 1 that did not were caught in time and failed a margin after; not passed: #0 (x0 = " in text
 
 
 def test_swingup_campaign_starts_on_the_rig_s_own_track(write_plant):

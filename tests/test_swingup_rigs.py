@@ -23,7 +23,7 @@ SEEDS = range(3000, 3020)
 
 
 def campaign(seed: int) -> tuple[int, bool, float, int, str | None]:
-    """(seed, feasible, ideal pumping time [s], starts caught of 50, the finding's reason when infeasible)."""
+    """(seed, feasible, ideal pumping time [s], starts of 50 that passed every margin, the finding's reason when infeasible)."""
     from invpend.catalogue import load_scenario
     from invpend.runner import run_scenario
 
@@ -31,7 +31,8 @@ def campaign(seed: int) -> tuple[int, bool, float, int, str | None]:
     rows = {r.name: r.value for r in result.rows}
     run = result.runs[0]
     return (seed, bool(rows["feasible within the deadline (1) or not (0)"]), rows["ideal pumping time within a_max"],
-            int(rows["random hanging starts caught (of 50)"]), result.scenario.checks.infeasible(result.plant, run))
+            int(rows["random hanging starts that passed every margin (of 50)"]),
+            result.scenario.checks.infeasible(result.plant, run))
 
 
 @pytest.fixture(scope="module")

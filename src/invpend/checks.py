@@ -244,11 +244,13 @@ class TrackingSteps:
 
 @dataclass(frozen=True)
 class CampaignStart:
-    """One random start of a swing-up campaign: where it began, whether it was caught, and if not why."""
+    """One random start of a swing-up campaign: where it began, whether it passed every margin, when it was caught
+    (inf: never), and if it failed why."""
 
     index: int
     x0: tuple[float, float, float, float]
-    caught: bool
+    passed: bool
+    t_catch: float = math.inf
     why: str = ""
 
 
@@ -257,18 +259,31 @@ def _campaign(check: SwingUpChecks, plant: Plant, scenario) -> list[CampaignStar
     out = []
     for i, x0 in enumerate(check.starts(plant, scenario.seed)):
         trace, controller, _, _ = simulate(replace(scenario, x0=x0, seed=check.seed + scenario.seed + i), plant)
-        caught = check.caught(plant, trace)
-        why = "" if caught else _missed(check, plant, trace, controller)
-        out.append(CampaignStart(i, x0, caught, why))
+        passed = check.passed(plant, trace)
+        why = "" if passed else _missed(check, plant, trace, controller)
+        out.append(CampaignStart(i, x0, passed, check.catch_time(trace), why))
     return out
 
 
 def _missed(check: SwingUpChecks, plant: Plant, trace, controller) -> str:
-    """Why a start was not caught: the energy reached, the closest approach to upright, the track budget."""
+    """Why a start did not pass every margin: those it failed with their values; for one not caught in time also
+    the energy reached, the closest approach to upright and the budget that ran out."""
+    failed = ", ".join(f"{r.name} ({_value(r)} {'<' if r.at_least else '>'} {r.limit:.3g}{_unit(r)})"
+                       for r in check.margins(plant, trace) if not r.passed) or (trace.stop_reason or "not completed")
+    t_catch = check.catch_time(trace)
+    if t_catch <= check.deadline:
+        return f"caught at {t_catch:.2f} s; failed: {failed}"
     closest = float(np.abs(wrap(trace.state[:, 1])).min())
-    margins = [r for r in check.margins(plant, trace) if not r.passed]
-    failed = ", ".join(r.name for r in margins) or (trace.stop_reason or "not completed")
     return f"{check.budget(plant, trace, controller)}; closest to upright {closest:.2f} rad; failed: {failed}"
+
+
+def _unit(row: Row) -> str:
+    return f" {row.unit}" if row.unit else ""
+
+
+def _value(row: Row) -> str:
+    """A failed row's value as the finding gives it (n/a: not measured)."""
+    return "n/a" if math.isnan(row.value) else f"{row.value:.3g}{_unit(row)}"
 
 
 @dataclass(frozen=True)
@@ -278,15 +293,17 @@ class SwingUpChecks:
     Also runs a campaign of random hanging starts (θ within ``spread`` of
     hanging, θ̇ within ±1 rad/s, x within ±``start_offset`` but at most
     ``start_room`` of the half-travel; the scenario's sensors and estimator,
-    a fresh noise seed each) and counts those caught with the same margins.
+    a fresh noise seed each) and counts those that pass the same margins.
 
     Attributes:
         deadline: caught (last switch to balance) by this time [s].
         settle: after the catch, within this long [s] ...
-        angle, position: ... |θ| and |x| stay below these [rad, m].
+        angle: ... |θ| stays below this [rad] ...
+        centre: ... and |x| below this fraction of the half-travel [-] (10 %: 0.046 m on the 0.914 m track of
+            quanser_ip01), so that "balanced near the centre" means the same on a short track and on a long one.
         margin: largest |x| as a fraction of the half-travel [-].
         campaign: number of random starts; 0 for none.
-        required: how many of them must be caught.
+        required: how many of them must pass every margin.
         spread: half-width of the random hanging angle [rad].
         start_offset: half-width of the random cart position [m] ...
         start_room: ... or this fraction of the half-travel, if smaller [-]: a start at most a quarter of the way
@@ -298,7 +315,7 @@ class SwingUpChecks:
     deadline: float = 10.0
     settle: float = 5.0
     angle: float = 0.05
-    position: float = 0.05
+    centre: float = 0.1
     margin: float = 0.9
     campaign: int = 50
     required: int = 48
@@ -314,6 +331,10 @@ class SwingUpChecks:
             return math.inf
         return switches[-1][0]
 
+    def position_limit(self, plant: Plant) -> float:
+        """The largest |x| [m] allowed from ``settle`` after the catch on this plant's track."""
+        return self.centre * plant.cart.travel / 2
+
     def margins(self, plant: Plant, trace) -> list[Row]:
         """The catch time, the balance after it, the track and input margins, as rows."""
         t_catch = self.catch_time(trace)
@@ -325,14 +346,14 @@ class SwingUpChecks:
         return [
             Row.bound("caught (last switch to balance) at", t_catch, self.deadline, "s"),
             Row.bound(f"max |θ| from {self.settle:g} s after the catch", late_th, self.angle, "rad"),
-            Row.bound(f"max |x| from {self.settle:g} s after the catch", late_x, self.position, "m"),
+            Row.bound(f"max |x| from {self.settle:g} s after the catch", late_x, self.position_limit(plant), "m"),
             Row.bound("largest |x| / (travel/2)", np.abs(trace.state[:, 0]).max() / (plant.cart.travel / 2), self.margin),
             Row.bound("largest |u| applied / limit", np.abs(trace.u_applied).max() / trace.input_limit, 1.0,
                       guaranteed=True),
         ]
 
-    def caught(self, plant: Plant, trace) -> bool:
-        """Whether a run completes and meets every margin."""
+    def passed(self, plant: Plant, trace) -> bool:
+        """Whether a run completes and meets every margin (caught in time, balanced after, track, input)."""
         return trace.completed and all(r.passed for r in self.margins(plant, trace))
 
     def start_spread(self, plant: Plant) -> float:
@@ -381,22 +402,28 @@ class SwingUpChecks:
                  Row.info("ideal pumping time within a_max", needed, "s"),
                  Row.info("feasible within the deadline (1) or not (0)", float(feasible))]
         if self.campaign:
-            caught = [start.caught for start in self.run_campaign(plant, run.scenario)]
-            rows.append(Row.bound(f"random hanging starts caught (of {self.campaign})", sum(caught), self.required,
-                                  at_least=True))
+            passed = [start.passed for start in self.run_campaign(plant, run.scenario)]
+            rows.append(Row.bound(f"random hanging starts that passed every margin (of {self.campaign})", sum(passed),
+                                  self.required, at_least=True))
         return rows
 
     def campaign_finding(self, plant: Plant, run) -> str:
-        """The campaign in one sentence: how many starts were caught, and for the missed ones why."""
+        """The campaign in one sentence: how many starts passed every margin (named), and for the others why."""
         starts = self.run_campaign(plant, run.scenario)
-        missed = [s for s in starts if not s.caught]
-        head = f"{len(starts) - len(missed)} of {len(starts)} random hanging starts were caught"
+        missed = [s for s in starts if not s.passed]
+        head = (f"{len(starts) - len(missed)} of {len(starts)} random hanging starts passed every margin (caught by "
+                f"{self.deadline:g} s; from {self.settle:g} s after the catch |θ| ≤ {self.angle:g} rad and |x| ≤ "
+                f"{self.position_limit(plant):.3g} m; |x| within {100 * self.margin:.0f} % of the half-travel; |u| "
+                "within its limit)")
         if not missed:
             return head + "."
+        late = sum(s.t_catch <= self.deadline for s in missed)
+        if late:
+            head += f"; {late} of the {len(missed)} that did not were caught in time and failed a margin after"
         shown = "; ".join(f"#{s.index} (x0 = {s.x0[0]:+.3f} m, θ0 = {s.x0[1]:.2f} rad, θ̇0 = {s.x0[3]:+.2f} rad/s): "
                           f"{s.why}" for s in missed[:3])
         more = f"; and {len(missed) - 3} more" if len(missed) > 3 else ""
-        return f"{head}; missed {shown}{more}."
+        return f"{head}; not passed: {shown}{more}."
 
     def diagnosis(self, plant: Plant, run) -> str:
         """Why a swing-up did not make it: the energy, force or track budget."""
