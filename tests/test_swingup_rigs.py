@@ -63,3 +63,31 @@ def test_feasible_rigs_are_swung_up_and_caught(campaigns):
     caught = np.array(list(feasible.values()))
     print({seed: n for seed, n in feasible.items()})
     assert caught.min() >= 48
+
+
+def test_dry_cart_friction_is_pushed_past_and_counted_in_the_pumping_bound():
+    """A sticky cart (quanser_ip01 with 6 N·s/m and 0.8 N of dry friction, a new-user trial's rig): every small push
+    of the energy pumping was held by the dry friction and the pendulum never left hanging (1.1 V of 6 V used); the
+    swing-up adds the friction to its force and is caught in time. A drive weaker than the friction cannot pump
+    at all: infeasible, and the finding says it is the dry friction."""
+    from dataclasses import replace
+
+    from invpend import load_plant
+    from invpend.catalogue import load_scenario
+    from invpend.runner import run_scenario
+
+    quanser = load_plant("quanser_ip01")
+    sticky = quanser.with_values({"cart.viscous_friction": 6.0, "cart.coulomb_friction": 0.8})
+    base = load_scenario("swingup")
+    scenario = replace(base, checks=replace(base.checks, campaign=0), duration=10.0)
+    result = run_scenario(scenario=scenario, plant=sticky)
+    rows = {r.name: r for r in result.rows}
+    assert rows["caught (last switch to balance) at"].passed and rows["feasible within the deadline (1) or not (0)"].value
+    swing = result.runs[0].controller.modes["swing"]
+    beta = quanser.motor.torque_constant * quanser.motor.transmission / quanser.motor.resistance
+    w0 = (swing.m * swing.g * swing.l / swing.jp) ** 0.5
+    assert swing.a_drive == pytest.approx((6.0 * beta - 0.8) / (swing.mass + (swing.friction + swing.gamma) / w0))
+    held = quanser.with_values({"motor.voltage_limit": 2.5, "cart.coulomb_friction": 4.5})  # 2.5 V drive 4.3 N
+    blocked = run_scenario(scenario=replace(scenario, duration=1.0), plant=held)
+    assert "(the drive sustains 0 m/s² at the pendulum's frequency after the 4.5 N of the cart's dry friction" \
+        in blocked.runs[0].scenario.checks.infeasible(held, blocked.runs[0])

@@ -389,10 +389,11 @@ class SwingUpChecks:
         if feasible:
             return None
         swing = run.controller.modes["swing"]
+        dry = f" after the {swing.dry_friction:.3g} N of the cart's dry friction" if swing.dry_friction else ""
         return (f"{plant.name}: a swing-up within the {self.deadline:g} s allowed is not feasible by the rule: even "
                 f"ideal bang-bang pumping within a_max = {a_max:.3g} m/s² (the drive sustains {swing.a_drive:.3g} m/s² "
-                f"at the pendulum's frequency, the track allows {swing.a_track:.3g}) needs {needed:.3g} s to bring it "
-                "up, more than half of that time (a swing-up that must also catch takes up to twice the ideal)")
+                f"at the pendulum's frequency{dry}, the track allows {swing.a_track:.3g}) needs {needed:.3g} s to "
+                "bring it up, more than half of that time (a swing-up that must also catch takes up to twice the ideal)")
 
     def __call__(self, plant: Plant, runs) -> list[Row]:
         run = runs[0]

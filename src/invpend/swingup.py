@@ -20,16 +20,20 @@ The acceleration becomes a voltage through the plant's own equations
 gives the cart acceleration a with the pendulum's reaction included,
 :math:`F = (M + m)a + m l\cos θ\,\ddot θ(a) - m l \sin θ\,\dot θ^2 + c\dot x`
 with :math:`\ddot θ(a) = (m g l \sin θ - b\dot θ - m l \cos θ\, a)/J_p`,
+plus the cart's dry friction :math:`F_c` (:attr:`~invpend.params.Plant.coulomb_limits`)
+against its motion, or against the push while it is at rest,
 then :math:`u = (F + K_t K_e G^2/R\,\dot x)/(K_t G/R)` (the drive's force
 law, back-EMF included). Without the reaction terms a heavy pendulum on a
-light cart (m/M of a half) turns the pumping into noise.
+light cart (m/M of a half) turns the pumping into noise; without the dry
+friction a cart that sticks never starts the swing (every small push is
+held by it).
 
 Derived from the plant (:class:`EnergySwingUp`), so that a rig it was not
 tuned on is swung up: the bound :math:`a_{max}` on the pumping
 acceleration is the smaller of what the drive sustains while the cart
 oscillates at the pendulum's own frequency :math:`ω_0 = \sqrt{m g l/J_p}`
 with velocity amplitude :math:`a/ω_0` (back-EMF and friction take their
-share: :math:`a_{drive} = β u_{max}/(M + m + (c + γ)/ω_0)`), and what the
+share: :math:`a_{drive} = (β u_{max} - F_c)/(M + m + (c + γ)/ω_0)`), and what the
 track holds (a cart oscillating at :math:`ω_0` with acceleration amplitude a
 swings :math:`±a/ω_0^2`; half of the guarded travel is allowed:
 :math:`a_{track} = ω_0^2 x_{soft}/2`); the energy gain is a multiple of
@@ -112,6 +116,8 @@ class EnergySwingUp(Controller):
         centring: (k_x [1/s²], k_v [1/s]) of the spring keeping the cart near 0.
         soft_limit: fraction of the half-travel the track guard keeps the cart within [-].
         track_fraction: the share of that guarded half-travel the pumping may swing the cart over [-].
+        stick_speed: below this |ẋ| [m/s] the cart counts as at rest for the dry-friction feed-forward, which then
+            pushes the way the acceleration is asked rather than the way the cart (barely) moves.
 
     Attributes:
         a_drive, a_track, a_max: the bounds of the module docstring [m/s²]; a_max = min(accel_fraction·a_drive,
@@ -120,7 +126,7 @@ class EnergySwingUp(Controller):
 
     def __init__(self, plant: Plant, limit: float, *, energy_margin: float = 0.05, gain: float = 10.0,
                  accel_fraction: float = 1.0, centring: tuple[float, float] = (2.0, 2.4), soft_limit: float = 0.7,
-                 track_fraction: float = 0.5):
+                 track_fraction: float = 0.5, stick_speed: float = 0.01):
         p = plant.pendulum
         self.plant = plant
         self.m, self.l, self.g = p.mass, p.com_distance, plant.gravity
@@ -128,11 +134,13 @@ class EnergySwingUp(Controller):
         self.mass = plant.cart_mass_total + p.mass
         self.beta, self.gamma = drive_coefficients(plant)
         self.friction = plant.cart_viscous_total
+        self.dry_friction = plant.coulomb_limits[0]
+        self.stick_speed = stick_speed
         self.pivot_friction = p.viscous_friction
         self.energy_needed = 2 * self.m * self.g * self.l
         self.x_soft = soft_limit * plant.cart.travel / 2
         w0 = math.sqrt(self.m * self.g * self.l / self.jp)
-        self.a_drive = limit * self.beta / (self.mass + (self.friction + self.gamma) / w0)
+        self.a_drive = max(0.0, limit * self.beta - self.dry_friction) / (self.mass + (self.friction + self.gamma) / w0)
         self.a_track = track_fraction * w0 * w0 * self.x_soft
         self.a_max = min(accel_fraction * self.a_drive, self.a_track)
         self.e_ref = energy_margin * self.energy_needed
@@ -167,6 +175,9 @@ class EnergySwingUp(Controller):
         mlc = self.m * self.l * c
         thdd = (self.m * self.g * self.l * s - self.pivot_friction * thd - mlc * a) / self.jp
         force = self.mass * a + mlc * thdd - self.m * self.l * s * thd * thd + self.friction * vel
+        if self.dry_friction:  # against the motion while the cart slides; against the push while it sticks
+            way = vel if abs(vel) > self.stick_speed else a
+            force += math.copysign(self.dry_friction, way) if way else 0.0
         return (force + self.gamma * vel) / self.beta
 
 
