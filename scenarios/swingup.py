@@ -14,7 +14,9 @@ margins. On a plant that cannot do it within
 its limits, the finding says so: infeasible when even ideal pumping within
 the swing-up's acceleration bound needs more than half the 10 s (rows
 "ideal pumping time within a_max", "feasible within the deadline"), else
-which budget ran out; the campaign's finding
+which budget ran out or, when none did, what the run shows (a command kept
+small, the energy still rising at the end, or levelled off against the
+losses it names); caught in time, which margin failed after; the campaign's finding
 says how many starts passed every margin (naming them) and, for the others,
 whether they were caught and which margin they failed by how much. ``--seed``
 moves the campaign's starts and noise.
@@ -44,7 +46,9 @@ def findings(plant, runs):
         how = "from the sensors alone, through one nonlinear observer for both modes" if run.estimator else "full state"
         return [f"From hanging at rest ({how}) the pendulum is caught at t = {t_catch:.2f} s "
                 f"({turns} mode switch{'es' if turns != 1 else ''}) and balanced within the margins."] + campaign
-    why = CHECK.infeasible(plant, run) or f"{plant.name} is not swung up within its limits: {CHECK.diagnosis(plant, run)}"
+    swung = "is swung up and caught in time but fails a margin after" if t_catch <= CHECK.deadline else \
+        "is not swung up within its limits"
+    why = CHECK.infeasible(plant, run) or f"{plant.name} {swung}: {CHECK.diagnosis(plant, run)}"
     return [why + "."] + campaign
 
 

@@ -397,6 +397,26 @@ def test_swingup_campaign_counts_starts_that_passed_every_margin_and_says_which_
     assert "; 1 of the 1 that did not were caught in time and failed a margin after; not passed: #0 (x0 = " in text
 
 
+def test_swingup_diagnosis_says_what_the_run_shows_not_a_fallback():
+    """No budget ran out: the finding says what the run shows, not "the pumping could not add energy faster than the
+    losses" (which it said on a rig without any friction, and when the command stayed far below its limit)."""
+    from invpend import load_plant
+
+    base = load_scenario("swingup")
+    scenario = replace(base, checks=replace(base.checks, campaign=0))
+    quanser = load_plant("quanser_ip01")
+    weak = quanser.with_values({"motor.voltage_limit": 1.5})  # no friction at all: slow pumping
+    run = run_scenario(scenario=scenario, plant=weak).runs[0]
+    why = base.checks.diagnosis(weak, run)
+    assert "the energy was still rising when the run ended (" in why and "losses" not in why
+    assert why.endswith("pumping this slow needs longer than the 10 s allowed; closest to upright 1.35 rad; failed: "
+                        "never caught")
+    held = quanser.with_values({"pendulum.coulomb_friction": 0.1})  # the pivot sticks; the swing-up leaves it out
+    result = run_scenario(scenario=scenario, plant=held)
+    assert "the command stayed within 32 % of its limit: the swing-up did not push harder; dry friction may have held " \
+           "it: the pivot's 0.1 N·m (the pendulum swung 0.03 rad at most)" in result.findings[0]
+
+
 def test_swingup_campaign_starts_on_the_rig_s_own_track(write_plant):
     """The random starts' cart positions: ±0.1 m on the shipped rigs' tracks, a quarter of the half-travel on a
     shorter one (a ±0.1 m start on a 0.1 m track is beyond the end stops: the whole command aborted)."""

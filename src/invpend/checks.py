@@ -268,22 +268,19 @@ def _campaign(check: SwingUpChecks, plant: Plant, scenario) -> list[CampaignStar
 def _missed(check: SwingUpChecks, plant: Plant, trace, controller) -> str:
     """Why a start did not pass every margin: those it failed with their values; for one not caught in time also
     the energy reached, the closest approach to upright and the budget that ran out."""
-    failed = ", ".join(f"{r.name} ({_value(r)} {'<' if r.at_least else '>'} {r.limit:.3g}{_unit(r)})"
-                       for r in check.margins(plant, trace) if not r.passed) or (trace.stop_reason or "not completed")
     t_catch = check.catch_time(trace)
+    failed = ["never caught"] if t_catch == math.inf else []
+    for r in check.margins(plant, trace):
+        unit = f" {r.unit}" if r.unit else ""
+        if r.passed or math.isinf(r.value):  # inf: a window after a catch that never came
+            continue
+        failed.append(f"{r.name} (not measured: caught too late)" if math.isnan(r.value) else
+                      f"{r.name} ({r.value:.3g}{unit} {'<' if r.at_least else '>'} {r.limit:.3g}{unit})")
+    failed = ", ".join(failed) or (trace.stop_reason or "not completed")
     if t_catch <= check.deadline:
         return f"caught at {t_catch:.2f} s; failed: {failed}"
     closest = float(np.abs(wrap(trace.state[:, 1])).min())
     return f"{check.budget(plant, trace, controller)}; closest to upright {closest:.2f} rad; failed: {failed}"
-
-
-def _unit(row: Row) -> str:
-    return f" {row.unit}" if row.unit else ""
-
-
-def _value(row: Row) -> str:
-    """A failed row's value as the finding gives it (n/a: not measured)."""
-    return "n/a" if math.isnan(row.value) else f"{row.value:.3g}{_unit(row)}"
 
 
 @dataclass(frozen=True)
@@ -427,13 +424,16 @@ class SwingUpChecks:
         return f"{head}; not passed: {shown}{more}."
 
     def diagnosis(self, plant: Plant, run) -> str:
-        """Why a swing-up did not make it: the energy, force or track budget."""
-        return self.budget(plant, run.trace, run.controller)
+        """Why a swing-up did not pass: caught in time, the margins it failed after; else the energy reached, the
+        budget that ran out (or what the run shows), the closest approach to upright and the margins failed."""
+        return _missed(self, plant, run.trace, run.controller)
 
     def budget(self, plant: Plant, tr, controller) -> str:
-        """The energy reached and which budget ran out (track, force or energy), for a trace and its controller."""
+        """The energy reached and which budget ran out (track, force) or, when none did, what the run shows (the
+        command kept small, the energy still rising, or levelled off against named losses)."""
         need = 2 * plant.pendulum.mass * plant.gravity * plant.pendulum.com_distance
-        reached = (float(np.max(pendulum_energy(plant, tr.state[:, 1], tr.state[:, 3]))) + need) / need
+        energy = (pendulum_energy(plant, tr.state[:, 1], tr.state[:, 3]) + need) / need
+        reached = float(np.max(energy))
         swing = controller.modes.get("swing") if isinstance(controller, Switching) else None
         guard = swing.guard_steps / max(1, swing.steps) if swing is not None else 0.0
         saturated = float(tr.saturated.mean())
@@ -452,5 +452,40 @@ class SwingUpChecks:
         elif saturated > 0.3:
             budget = f"force budget: the input was at its limit {100 * saturated:.0f} % of the time"
         else:
-            budget = "energy budget: the pumping could not add energy faster than the losses"
+            budget = self._unspent(plant, tr, energy, saturated)
         return (f"the swing reached {100 * min(reached, 9.99):.0f} % of the {need:.2f} J it needs to reach the top; {budget}")
+
+    SMALL_COMMAND = 0.5
+    """A peak |command| below this fraction of the input limit: the swing-up did not push hard (the budget left)."""
+    STILL_RISING = 0.02
+    """A rise of the swing's energy (fraction of the energy needed) over the run's last third above which it counts
+    as still rising, not levelled off."""
+
+    def _unspent(self, plant: Plant, tr, energy: np.ndarray, saturated: float) -> str:
+        """What a run that was stopped by no budget shows: a small command (and the dry friction that may have held
+        it), an energy still rising when the run ended (too slow), or levelled off (against the losses it names)."""
+        peak = float(np.abs(tr.u_commanded).max()) / tr.input_limit
+        cart_dry, pivot_dry = plant.coulomb_limits
+        if peak < self.SMALL_COMMAND:
+            held = []
+            if cart_dry:
+                moved = float(np.abs(tr.state[:, 0] - tr.state[0, 0]).max())
+                held.append(f"the cart's {cart_dry:.3g} N (the cart moved {1000 * moved:.0f} mm at most)")
+            if pivot_dry:
+                swung = float(np.abs(wrap(tr.state[:, 1] - math.pi)).max())
+                held.append(f"the pivot's {pivot_dry:.3g} N·m (the pendulum swung {swung:.2f} rad at most)")
+            dry = f"; dry friction may have held it: {' and '.join(held)}" if held else ""
+            return f"the command stayed within {100 * peak:.0f} % of its limit: the swing-up did not push harder{dry}"
+        third = float(tr.t[-1]) / 3
+        last, before = energy[tr.t >= 2 * third], energy[(tr.t >= third) & (tr.t < 2 * third)]
+        at_limit = f"the input at its limit {100 * saturated:.0f} % of the time"
+        if last.max() - before.max() > self.STILL_RISING:
+            return (f"the energy was still rising when the run ended ({100 * before.max():.0f} % to "
+                    f"{100 * last.max():.0f} % over its last {2 * third:.3g} s, {at_limit}): pumping this slow needs "
+                    f"longer than the {self.deadline:g} s allowed")
+        losses = [name for name, value in (("the cart's viscous friction", plant.cart_viscous_total),
+                                           ("the cart's dry friction", cart_dry),
+                                           ("the pivot's viscous friction", plant.pendulum.viscous_friction),
+                                           ("the pivot's dry friction", pivot_dry)) if value]
+        took = f": the pumping added no more than {' and '.join(losses)} took" if losses else ""
+        return f"the energy levelled off at {100 * last.max():.0f} % ({at_limit}){took}"
