@@ -7,7 +7,7 @@ pumping within it needs to bring the pendulum up; a rig is feasible when that
 is at most half the 10 s deadline. Each rig then runs the ``swingup``
 scenario's campaign of 50 random hanging starts.
 
-Every feasible rig must catch at least 48 of the 50 (all 15 catch 50 today).
+Every feasible rig must pass every margin on at least 48 of the 50 (all 15 pass on 50 today).
 The same holds, checked by hand, for seeds 1000–1019, 4000–4019 and twenty
 force-driven rigs 2000–2019.
 """
