@@ -27,8 +27,10 @@ def _error(pair, other) -> float:
 
 
 def _slightly_off(plant, bound):
-    """The plant with its pendulum mass off by 10·bound, relative: a model error the bound must catch."""
-    return plant.with_values({"pendulum.mass": plant.pendulum.mass * (1 + 10 * bound)})
+    """The plant with its pendulum mass off by 10·bound, relative, its inertia kept (a defaulted rod's would follow
+    the mass and partly cancel the error): a model error the bound must catch."""
+    return plant.with_values({"pendulum.mass": plant.pendulum.mass * (1 + 10 * bound),
+                              "pendulum.inertia": plant.pendulum.inertia})
 
 
 @pytest.mark.parametrize("plant", list(shipped_variants()))

@@ -85,7 +85,7 @@ BAD = {
     "neither drive": (GOOD_PLANT.split("[motor]")[0], "exactly one of [motor] or [force], found neither"),
     "missing name": (GOOD_PLANT.replace('name = "test rig"\n', ""), "name: missing"),
     "name of two lines": (GOOD_PLANT.replace('name = "test rig"', 'name = "test\\nrig"'),
-                          "name: must be one line of printable text, got 'test\\nrig'"),
+                          "name: must be one line of text without control characters, got 'test\\nrig'"),
     "not TOML": (GOOD_PLANT + "this is = = not toml\n", "not valid TOML"),
 }
 

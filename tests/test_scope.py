@@ -159,9 +159,9 @@ def test_json_of_every_command_parses_has_one_shape_and_carries_numbers(tmp_path
     fit = _document(capsys, "identify plant")
     assert fit["files"] == [str(out)] and isinstance(fit["fields"]["cart.viscous_friction"]["value"], float)
     rrd = tmp_path / "ti.rrd"
-    assert main(["run", "tracking_integral", "--duration", "1", "--rrd", str(rrd), "--json"]) == 0
+    assert main(["run", "tracking_integral", "--duration", "1", "--rrd", str(rrd), "--json"]) == 1  # too short to judge
     run = _document(capsys, "run")
-    assert run["verdict"] == "pass" and run["files"] == [str(tmp_path / "ti-integral.rrd"),
+    assert run["verdict"] == "fail" and run["files"] == [str(tmp_path / "ti-integral.rrd"),
                                                          str(tmp_path / "ti-no-integral.rrd")]
     gains = run["runs"][0]["controller"]
     assert len(gains["K"]) == 4 and all(isinstance(k, float) for k in gains["K"]) and len(gains["ki"]) == 1

@@ -77,6 +77,7 @@ import json
 import math
 import re
 import tomllib
+import unicodedata
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -713,8 +714,9 @@ def _from_raw(raw: dict, path: Path | None, where: str | None = None) -> Plant:
             raise PlantError(f"{where}: {field}: missing")
         if not isinstance(raw[field], str) or not raw[field].strip():
             raise PlantError(f"{where}: {field}: must be a non-empty string")
-        if not raw[field].isprintable():  # a line break or a control character breaks every report's header
-            raise PlantError(f"{where}: {field}: must be one line of printable text, got {raw[field]!r}")
+        if any(unicodedata.category(c) in ("Cc", "Zl", "Zp") for c in raw[field]):  # a line break breaks headers
+            raise PlantError(f"{where}: {field}: must be one line of text without control characters, got "
+                             f"{raw[field]!r}")
     for section in ("cart", "pendulum"):
         if section not in raw:
             raise PlantError(f"{where}: [{section}]: missing")
