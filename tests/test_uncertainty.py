@@ -173,6 +173,7 @@ def test_uncertain_replaces_and_adds_ranges():
     ("pendulum.mass", "expected FIELD=RANGE, e.g. pendulum.mass=0.8x..1.2x"),
     ("pendulum.colour=0..1", "unknown field 'pendulum.colour'"),
     ("pendulum.mass=2x..1x", "the range must run from low to high"),
+    ("pendulum.mass=0.5x...2x", "write a range with two dots, a..b or 0.8x..1.2x"),  # read as 0.5x to .2x
     ("pendulum.mass=0.1,0.2", "expected a uniform range a..b (absolute) or 0.8x..1.2x (relative to the nominal 0.21 kg)"),
     ("pendulum.mass=0..1", "the low end 0 is outside the physical range (pendulum.mass: must be in [0.0001, 10000] kg, got 0)"),
 ])

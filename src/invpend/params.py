@@ -506,6 +506,8 @@ def uniform_range(spec: str, field: str, nominal: float) -> tuple[float, float] 
             option's name in front): a relative range about a nominal of 0,
             or a range that does not run from low to high.
     """
+    if "..." in spec:  # 0.5x...2x would read as 0.5x to .2x
+        raise ValueError("write a range with two dots, a..b or 0.8x..1.2x")
     m = _UNIFORM.fullmatch(spec)
     if not m:
         return None
