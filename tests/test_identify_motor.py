@@ -181,6 +181,15 @@ def test_a_negative_resistance_is_a_negative_verdict(tmp_path, capsys):
     assert err == ""
     assert ("warning: R came out -1 Ω, which is not physical (it must be > 0); the [motor] block below would be "
             "refused: measure R with a locked-rotor test (shaft held, ω = 0, then R = V/I).") in out
+    assert "verdict: not a physical motor (motor.resistance = -1 is outside [0.0001, 100000] Ω)" in out
+
+
+def test_a_resistance_a_plant_file_refuses_is_a_negative_verdict(tmp_path):
+    """R > 0 but below the plant files' 1e-4 Ω: the printed [motor] block would be refused, so the fit is not
+    physical (it exited 0)."""
+    i, w = np.array([0.5, 0.8, 0.6, 0.9]), np.array([100.0, 200.0, 300.0, 400.0])
+    fit = fit_motor(BenchData(1e-5 * i + 0.01 * w, i, w))
+    assert fit.refusal.startswith("motor.resistance = 1e-05 is outside [0.0001, 100000] Ω") and not fit.physical
 
 
 def test_no_inertia_when_the_fitted_friction_would_not_slow_the_motor():

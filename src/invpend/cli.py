@@ -272,7 +272,7 @@ def _cmd_identify_motor(args) -> int:
         print(f"warning: {warning}")
     print()
     print(fit.toml(gear_ratio=args.gear_ratio, pinion_radius=args.pinion_radius, voltage_limit=args.voltage_limit), end="")
-    print("verdict: " + ("a physical motor" if fit.physical else "not a physical motor (R and Ke must be > 0)")
+    print("verdict: " + ("a physical motor" if fit.physical else f"not a physical motor ({fit.refusal})")
           + (f", {len(fit.warnings)} warning{'s' if len(fit.warnings) > 1 else ''}" if fit.warnings else ""))
     return 0 if fit.physical else 1  # a negative R or Ke: a negative verdict on the data
 
@@ -1231,7 +1231,7 @@ def _parser() -> argparse.ArgumentParser:
                               "--help`.")
     kinds = p.add_subparsers(dest="kind", required=True)
     m = kinds.add_parser("motor", help="DC motor from steady-state bench rows (CSV: voltage, current, speed)",
-                         epilog="Exit codes: 0 a physical fit (R > 0, Ke > 0), 1 not physical (the data's verdict), "
+                         epilog="Exit codes: 0 a physical fit (R, Ke and J in a plant file's ranges), 1 not physical (the data's verdict), "
                                 "2 bad input.")
     m.add_argument("data", help="CSV file with columns voltage [V], current [A], speed [rad/s]")
     m.add_argument("--spin-down-tau", type=positive_float, metavar="S",

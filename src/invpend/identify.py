@@ -151,10 +151,22 @@ class MotorFit:
     warnings: list[str] = field(default_factory=list)
 
     @property
+    def refusal(self) -> str:
+        """Why a plant file would refuse the fitted R, Ke (as Kt too) or J, in its own words; "" when it takes them."""
+        from invpend.params import field_spec
+
+        for dotted, value in (("motor.resistance", self.resistance.value),
+                              ("motor.back_emf_constant", self.back_emf_constant.value),
+                              ("motor.rotor_inertia", self.inertia)):
+            spec = field_spec(dotted)
+            if value is not None and not spec.accepts(value):
+                return f"{dotted} = {value:.3g} is outside {spec.text()}"
+        return ""
+
+    @property
     def physical(self) -> bool:
-        """R and Ke are positive (a plant file would accept them) and J, when estimated, too."""
-        return self.resistance.value > 0 and self.back_emf_constant.value > 0 and (
-            self.inertia is None or self.inertia > 0)
+        """R, Ke and J (when estimated) lie in a plant file's ranges (R and Ke > 0 among them)."""
+        return not self.refusal
 
     def toml(self, *, gear_ratio: float = 1.0, pinion_radius: float | None = None,
              voltage_limit: float | None = None) -> str:
