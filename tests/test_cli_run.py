@@ -481,3 +481,15 @@ def test_a_librarys_warning_over_several_lines_is_printed_on_one():
 
     assert _one_line_warning("Convergence was not reached\n  after maxiter iterations.", UserWarning) == \
         "invpend: warning: Convergence was not reached after maxiter iterations.\n"
+
+
+def test_json_documents_hold_no_infinity_or_nan_tokens(capsys):
+    """An undetermined field's interval (inf) went out as `Infinity`, which JSON readers other than Python's refuse."""
+    import math
+
+    from invpend.cli import _write_json
+
+    _write_json("-", "identify plant", {"fields": {"cart.mass": {"ci95": [0.1, math.inf], "value": math.nan}}})
+    text = capsys.readouterr().out
+    assert "Infinity" not in text and "NaN" not in text
+    assert json.loads(text)["fields"]["cart.mass"] == {"ci95": [0.1, "inf"], "value": "nan"}

@@ -133,7 +133,10 @@ def _document(capsys, command):
     """The --json document on standard output, checked for the shape every command shares."""
     import json
 
-    data = json.loads(capsys.readouterr().out)
+    def strict(constant):  # NaN, Infinity: Python's, not JSON's (other readers refuse them)
+        raise AssertionError(f"{command}: {constant} in the JSON")
+
+    data = json.loads(capsys.readouterr().out, parse_constant=strict)
     assert data["command"] == command and data["version"] == version("invpend")
     assert data["verdict"] in ("pass", "fail", None) and isinstance(data["files"], list)
     return data

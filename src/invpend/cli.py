@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import warnings
@@ -72,6 +73,18 @@ def _json_option(parser, *, force: bool = False) -> None:
         parser.add_argument("--force", action="store_true", help="overwrite an existing --json file")
 
 
+def _finite_json(value):
+    """``value`` with every non-finite float written as its text ("nan", "inf", "-inf"), as
+    :func:`invpend.metrics.json_number` does: JSON has no number for them (Python wrote ``Infinity``)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {k: _finite_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_json(v) for v in value]
+    return value
+
+
 def _write_json(target: str, command: str, data: dict, *, verdict: str | None = None, files=()) -> None:
     """The command's JSON to standard output ('-') or to the file (then its path is printed).
 
@@ -83,8 +96,8 @@ def _write_json(target: str, command: str, data: dict, *, verdict: str | None = 
 
     import invpend
 
-    text = json.dumps({"command": command, "version": invpend.__version__, "verdict": verdict,
-                       "files": [str(f) for f in files], **data}, indent=2)
+    text = json.dumps(_finite_json({"command": command, "version": invpend.__version__, "verdict": verdict,
+                                    "files": [str(f) for f in files], **data}), indent=2, allow_nan=False)
     if target == "-":
         print(text)
         return
