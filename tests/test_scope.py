@@ -24,7 +24,7 @@ def test_the_figure_has_units_on_every_axis_and_the_verdict_in_its_title(pole_pl
     x, th, u = fig.axes
     assert (x.get_ylabel(), th.get_ylabel(), u.get_ylabel(), u.get_xlabel()) == (
         "cart x [m]", "pendulum θ [rad]", "input u [V]", "time t [s]")
-    assert fig._suptitle.get_text() == "pole_placement — FAIL"
+    assert fig._suptitle.get_text() == "pole_placement — FAIL\nQuanser IP01, long pendulum (seed 000)"
     drawn = {line.get_label(): line for line in x.get_lines()}
     np.testing.assert_array_equal(drawn["x"].get_ydata(), run.trace.state[:, 0])
     np.testing.assert_array_equal(drawn["reference"].get_ydata(), run.trace.reference)
@@ -119,7 +119,8 @@ def test_plot_of_a_recording_draws_what_run_plot_draws(tmp_path, capsys):
     trace = run_scenario(scenario=replace(load_scenario("pole_placement"), duration=2.0)).runs[0].trace
     from_file, from_run = scope_figure(data, title=title, verdict=verdict), trace.plot(title="pole_placement",
                                                                                         verdict="FAIL")
-    assert from_file._suptitle.get_text() == from_run._suptitle.get_text() == "pole_placement — FAIL"
+    assert from_file._suptitle.get_text() == from_run._suptitle.get_text() == \
+        "pole_placement — FAIL\nQuanser IP01, long pendulum (seed 000)"
     for a, b in zip(from_file.axes, from_run.axes):
         assert a.get_ylabel() == b.get_ylabel()
         for la, lb in zip(a.get_lines(), b.get_lines()):
@@ -253,7 +254,7 @@ def test_an_informative_variant_s_figure_is_titled_so_not_with_the_verdict():
     from invpend.scope import run_figures
 
     result = run_scenario(scenario=replace(load_scenario("tracking_integral"), duration=2.0))
-    titles = {label: fig._suptitle.get_text() for label, fig in run_figures(result).items()}
+    titles = {label: fig._suptitle.get_text().splitlines()[0] for label, fig in run_figures(result).items()}
     verdict = "PASS" if result.passed else "FAIL"
     assert titles == {"integral": f"tracking_integral — integral — {verdict}",
                       "no integral": "tracking_integral — no integral — informative"}

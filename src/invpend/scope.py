@@ -84,6 +84,7 @@ class ScopeData:
         half_travel: the end stops at ±this [m]; input_limit: the clamp [V or command units].
         input_unit: "V" or "command".
         stop_reason: why the run ended early, or None (from a recording: its first stop or interrupted event).
+        plant_name: the rig's name, under the title (from a recording: its summary's).
     """
 
     t: np.ndarray
@@ -98,12 +99,14 @@ class ScopeData:
     input_limit: float
     input_unit: str
     stop_reason: str | None = None
+    plant_name: str = ""
 
     @classmethod
     def of(cls, trace: Trace) -> ScopeData:
         return cls(trace.t, trace.state[:, 0], trace.measured[:, 0], trace.reference, wrap(trace.state[:, 1]),
                    wrap(trace.measured[:, 1]), trace.u_commanded, trace.u_applied, trace.plant.cart.travel / 2,
-                   trace.input_limit, "V" if trace.plant.motor is not None else "command", trace.stop_reason)
+                   trace.input_limit, "V" if trace.plant.motor is not None else "command", trace.stop_reason,
+                   trace.plant.name)
 
 
 def read_scope_data(path: str | Path) -> tuple[ScopeData, str, str | None]:
@@ -133,7 +136,7 @@ def read_scope_data(path: str | Path) -> tuple[ScopeData, str, str | None]:
                      wrap(values["theta_measured"]), values["u_commanded"], values["u_applied"],
                      float(values["half_travel"][0]), float(values["input_limit"][0]),
                      "V" if "u applied [V]" in labels.get("input/voltage", []) else "command",
-                     ended[0] if ended else None)
+                     ended[0] if ended else None, rig.group(1) if (rig := re.search(r"## plant\n\n(.+)\n", summary)) else "")
     from invpend.reports import INFORMATIVE
 
     return data, title, "informative" if INFORMATIVE in summary else found.group(1) if found else None
@@ -188,6 +191,8 @@ def scope_figure(run: Trace | ScopeData, *, title: str = "", verdict: str | None
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
     head = " — ".join(s for s in (title, verdict) if s)
+    if d.plant_name:  # five rigs' figures of one scenario told apart
+        head += f"\n{d.plant_name}" if head else d.plant_name
     if d.stop_reason:
         head += f"\nstopped at t = {t[-1]:.3f} s: {d.stop_reason}" if len(t) else f"\n{d.stop_reason}"
     fig.suptitle(head or "run")
