@@ -509,3 +509,17 @@ def test_a_stretch_cut_by_the_stop_has_no_row(write_plant, capsys):
     data = json.loads(capsys.readouterr().out)
     ends = [m["metric"].split("until t = ")[1].split(" s")[0] for m in data["metrics"] if m["metric"].startswith("r = ")]
     assert data["runs"][0]["stop_reason"] and ends == ["6.0", "11.0", "16.0", "21.0"]
+
+
+def test_open_loop_directions_are_read_at_the_horizontal_on_a_fast_rig(write_plant):
+    """A light 0.1 m pendulum (unstable pole ~8.6 /s) is past hanging by 0.5 s, its cart pulled back right: the
+    fall's directions are read when it reaches the horizontal (at 0.5 s the tilt read "cart moved right", FAIL)."""
+    from conftest import GOOD_PLANT
+
+    text = GOOD_PLANT.replace("mass = 0.2", "mass = 0.03").replace("com_distance = 0.3", "com_distance = 0.1\n"
+                                                                   "inertia = 1e-4")
+    result = run_scenario(scenario=load_scenario("open_loop_tilt"), plant=load_plant(write_plant(text)))
+    r = rows(result)
+    assert r["cart moves left: x − x(0) by 0.5 s or the horizontal"].value < 0 and result.passed
+    assert result.findings[0].startswith("By 0.")
+    assert ", when the pendulum reaches the horizontal, the pendulum has fallen on" in result.findings[0]

@@ -39,8 +39,9 @@ class OpenLoopChecks:
 
     Attributes:
         window: how long the comparison runs [s].
-        theta_sign: the sign the pendulum's change θ(window) − θ(0) must have.
-        x_sign: the sign the cart's displacement x(window) − x(0) must have.
+        theta_sign: the sign the pendulum's change must have, over the window or until it reaches the
+            horizontal (:meth:`fall_end`).
+        x_sign: the sign the cart's displacement must have, over the same time.
         tolerance: largest nonlinear-model difference from MuJoCo [m, rad].
     """
 
@@ -68,6 +69,19 @@ class OpenLoopChecks:
         """Whether the run lasted the whole window (otherwise nothing here is measurable)."""
         return run.trace.t[-1] >= self.window - 1e-9
 
+    def fall_end(self, tr) -> int:
+        """The sample the directions are read at: the window's end, or where the pendulum first reaches the
+        horizontal (|θ| = π/2 from upright) if that comes sooner. A fast rig's pendulum has swung past hanging
+        by 0.5 s, and its cart is then pulled back the other way: the fall's directions are over by then."""
+        inside = np.flatnonzero(tr.t <= self.window + 1e-12)
+        level = np.flatnonzero(np.abs(wrap(tr.state[inside, 1])) >= math.pi / 2)
+        return int(level[0]) if len(level) and abs(wrap(tr.state[0, 1])) < math.pi / 2 else int(inside[-1])
+
+    def _when(self, tr, k: int) -> str:
+        if tr.t[k] < self.window - 1e-9:
+            return f"{tr.t[k]:.3g} s, when the pendulum reaches the horizontal"
+        return f"{self.window:g} s"
+
     def findings(self, plant: Plant, runs) -> list[str]:
         """The directions and the model agreement in two sentences."""
         tr = runs[0].trace
@@ -78,8 +92,9 @@ class OpenLoopChecks:
                 return [out + "."]
             return [out + f"; over the {tr.t[-1]:g} s it ran, " + self._directions(tr.state[-1] - tr.state[0])]
         physics, nonlinear, linear = self.models(plant, runs[0])
+        k = self.fall_end(tr)
         return [
-            f"After {self.window:g} s, " + self._directions(physics[-1] - physics[0]),
+            f"By {self._when(tr, k)}, " + self._directions(physics[k] - physics[0]),
             f"The nonlinear model stays within {abs(nonlinear[:, 1] - physics[:, 1]).max():.1e} rad of MuJoCo; the "
             f"linear one drifts {abs(linear[:, 1] - physics[:, 1]).max():.1e} rad away as the angle grows.",
         ]
@@ -96,15 +111,18 @@ class OpenLoopChecks:
         w = f"{self.window:g} s"
         if self.long_enough(runs[0]):
             physics, nonlinear, linear = self.models(plant, runs[0])
+            k = self.fall_end(runs[0].trace)
         else:  # every row NaN: not measurable
             physics = nonlinear = linear = np.full((2, 2), math.nan)
-        dth = physics[-1, 1] - physics[0, 1]
-        dx = physics[-1, 0] - physics[0, 0]
+            k = -1
+        dth = physics[k, 1] - physics[0, 1]
+        dx = physics[k, 0] - physics[0, 0]
         fall = "left (θ decreases)" if self.theta_sign < 0 else "on (θ keeps growing)"
         cart = "right" if self.x_sign > 0 else "left"
+        by = f"by {w} or the horizontal"
         return [
-            Row.bound(f"pendulum falls {fall}: θ({w}) − θ(0)", dth, 0.0, "rad", at_least=self.theta_sign > 0),
-            Row.bound(f"cart moves {cart}: x({w}) − x(0)", dx, 0.0, "m", at_least=self.x_sign > 0),
+            Row.bound(f"pendulum falls {fall}: θ − θ(0) {by}", dth, 0.0, "rad", at_least=self.theta_sign > 0),
+            Row.bound(f"cart moves {cart}: x − x(0) {by}", dx, 0.0, "m", at_least=self.x_sign > 0),
             Row.bound(f"nonlinear model vs MuJoCo: max |Δθ| over {w}", np.abs(nonlinear[:, 1] - physics[:, 1]).max(),
                       self.tolerance, "rad"),
             Row.bound(f"nonlinear model vs MuJoCo: max |Δx| over {w}", np.abs(nonlinear[:, 0] - physics[:, 0]).max(),
