@@ -219,7 +219,42 @@ def test_limit_cycle_findings_follow_the_swings_measured(capsys):
     text = " ".join(json.loads(capsys.readouterr().out)["findings"])
     assert "The quantised readings make the cycle as much as the dry friction" in text
     assert "The dry friction makes the cycle" not in text and "close to the prediction" not in text
-    assert "; the rig's swing is still -59 % off the prediction." in text
+    assert "; the rig's cycle is still -59 % off the prediction in its swing and -29 % in its period." in text
+
+
+DESK_RIG = """\
+name = "desk rig (small)"
+source = "a trial's rig"
+gravity = 9.81
+[cart]
+mass = 0.25
+viscous_friction = 0.3
+travel = 0.45
+[pendulum]
+mass = 0.03
+com_distance = 0.1
+inertia = 0.0001
+viscous_friction = 0.00002
+[motor]
+torque_constant = 0.02
+back_emf_constant = 0.02
+resistance = 4.0
+inductance = 0.0
+rotor_inertia = 1e-06
+gear_ratio = 1.0
+pinion_radius = 0.01
+voltage_limit = 5.0
+"""
+
+
+def test_limit_cycle_is_not_called_close_to_its_prediction_when_only_its_swing_is(write_plant, capsys):
+    """A light desk rig: the swing within 1 % of the describing function's, the period +162 % (a trial's rig; the
+    finding said the cycle was close to the prediction)."""
+    rig = write_plant(DESK_RIG)
+    main(["run", "limit_cycle", "--plant", str(rig), "--json", "-"])
+    text = " ".join(json.loads(capsys.readouterr().out)["findings"])
+    assert "close to the prediction" not in text and "% in its period." in text
+    assert "0.4 % of the rig's swing" in text  # not "0 %"
 
 
 @pytest.mark.parametrize("args, what", [

@@ -178,7 +178,8 @@ class LimitCycleCheck:
         rig = cycles[0][1].amplitude  # the first run: the rig as it is, friction and quantised readings
         if math.isfinite(rig) and rig > 0 and smooth and cycles[0][0] not in [label for label, *_ in smooth]:
             jitter = max((m.amplitude for _, m, _ in smooth if math.isfinite(m.amplitude)), default=0.0)
-            share = f"±{1000 * jitter:.2g} mm, {100 * jitter / rig:.0f} % of the rig's swing"
+            pct = 100 * jitter / rig
+            share = f"±{1000 * jitter:.2g} mm, {pct:{'.0f' if pct >= 1 else '.1g'}} % of the rig's swing"
             if jitter < rig / 2:
                 out.append(f"The dry friction makes the cycle: without it the quantised readings alone move the cart "
                            f"by {share} (the relay's describing function makes the swing proportional to F_c and "
@@ -190,8 +191,14 @@ class LimitCycleCheck:
             (l0, m0, s0), (l1, m1, s1) = max(dry, key=lambda d: d[2]), min(dry, key=lambda d: d[2])
             predicted = cycles[0][2]
             off = rig / predicted.amplitude - 1 if predicted is not None else math.nan
-            close = ", which brings the rig's cycle close to the prediction." if abs(off) <= self.tolerance else \
-                f"; the rig's swing is still {100 * off:+.0f} % off the prediction." if math.isfinite(off) else "."
+            late = cycles[0][1].period / predicted.period - 1 if predicted is not None else math.nan
+            if abs(off) <= self.tolerance and abs(late) <= self.tolerance:
+                close = ", which brings the rig's cycle close to the prediction."
+            elif math.isfinite(off) and math.isfinite(late):  # both said: the swing may be close and the period not
+                close = (f"; the rig's cycle is still {100 * off:+.0f} % off the prediction in its swing and "
+                         f"{100 * late:+.0f} % in its period.")
+            else:
+                close = "."
             if m0.period > m1.period:
                 out.append(f"Where the cart sticks longer at each reversal ({l0}: {100 * s0:.0f} % of the time, "
                            f"against {100 * s1:.0f} % for {l1}) — until the controller's force exceeds F_c — the "
