@@ -65,8 +65,20 @@ def _clamp(plant, run) -> str:
     """How hard the run leaned on the clamp: its limit, the largest command and the time held there."""
     t = run.trace
     unit = f" {plant.input_unit}".rstrip()
-    held = f", held there for {run.values['saturation_time']:.2f} s" if run.values["saturation_time"] > 0 else ""
+    held = f", held there for {run.values['saturation_time']:.3g} s" if run.values["saturation_time"] > 0 else ""
     return f"the ±{t.input_limit:g}{unit} clamp (commanded up to {run.values['u_peak_commanded']:.3g}{unit}{held})"
+
+
+def _over_the_edge(plant, run) -> str:
+    """What took a run whose linear loop is stable over the edge: a reference beyond the end stops it met, the
+    clamp it was held at, or else what the linear model leaves out."""
+    half = plant.cart.travel / 2
+    if "end stop" in (run.trace.stop_reason or "") and np.abs(run.trace.reference).max() >= half:
+        return f"the step's reference lies at or beyond this rig's ±{half:g} m end stops (see the note)"
+    if run.values["saturation_time"] >= 0.01:
+        return f"{_clamp(plant, run)} and the step take it over the edge"
+    return (f"the clamp hardly acted ({_clamp(plant, run)}), so what the linear model leaves out, the swing's "
+            "nonlinearity and the sensors, takes it over the edge")
 
 
 def findings(plant, runs):
@@ -84,6 +96,8 @@ def findings(plant, runs):
         name = run.label[0].upper() + run.label[1:]
         if model.back_emf_kg and plant.motor is None:
             name += " (no motor on this rig: the back-EMF mistake does not apply)"
+        elif model.back_emf_kg and plant.motor.gear_ratio == 1:
+            name += " (Kg = 1 on this rig: Kg and Kg² are one, so the back-EMF mistake is no mistake here)"
         if _held(run):
             out.append(f"{name}, with {how}: still balances (slowest closed-loop pole {pole:+.2f} 1/s).")
         elif pole > 0:
@@ -92,8 +106,7 @@ def findings(plant, runs):
         else:
             margin = "barely stable" if pole > BARELY else "stable"
             out.append(f"{name}, with {how}: fails ({run.trace.stop_reason or 'it does not settle'}) though its linear "
-                       f"closed loop is {margin} (slowest pole {pole:+.2f} 1/s): {_clamp(plant, run)} and the step take "
-                       "it over the edge.")
+                       f"closed loop is {margin} (slowest pole {pole:+.2f} 1/s): {_over_the_edge(plant, run)}.")
     if not _held(correct):
         return out
     alone = {r.label: _held(r) for r in runs[1:3]}

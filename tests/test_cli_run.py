@@ -528,3 +528,15 @@ def test_json_documents_hold_no_infinity_or_nan_tokens(capsys):
     text = capsys.readouterr().out
     assert "Infinity" not in text and "NaN" not in text
     assert json.loads(text)["fields"]["cart.mass"] == {"ci95": [0.1, "inf"], "value": "nan"}
+
+
+def test_model_mismatch_names_the_reference_beyond_the_track_and_a_gear_ratio_of_1(write_plant, capsys):
+    """The trial's desk rig: its runs hit the end stop because the 0.3 m step lies beyond its ±0.225 m track, not the
+    clamp they never reached (the findings blamed it); with Kg = 1 the back-EMF mistake changes nothing."""
+    main(["run", "model_mismatch", "--plant", str(write_plant(DESK_RIG)), "--json", "-"])
+    findings = json.loads(capsys.readouterr().out)["findings"]
+    pivot = next(f for f in findings if f.startswith("Inertia about the pivot"))
+    assert pivot.endswith("the step's reference lies at or beyond this rig's ±0.225 m end stops (see the note).")
+    assert any(f.startswith("Back-EMF with Kg (Kg = 1 on this rig: Kg and Kg² are one, so the back-EMF mistake is no "
+                            "mistake here)") for f in findings)
+    assert not any("take it over the edge" in f for f in findings)
