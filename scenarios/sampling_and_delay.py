@@ -117,6 +117,15 @@ CLAMPED = 0.05
 """Above this fraction of the 1 kHz run at the clamp, the linear delay margin is shown, not checked."""
 
 
+SWING_TAIL = 3.0  # s: the window the swing of a sampled loop is compared over
+
+
+def _swing(run) -> float:
+    """The largest |θ| over the run's last SWING_TAIL seconds [rad]."""
+    tr = run.trace
+    return float(np.abs(tr.state[tr.t >= tr.t[-1] - SWING_TAIL, 1]).max())
+
+
 def _clamped(run) -> float:
     return run.values["saturation_time"] / run.scenario.duration
 
@@ -132,10 +141,17 @@ def findings(plant, runs):
             "it must end within"
 
     rate = (f"it breaks at {rate_fail.label} ({why(rate_fail)})" if rate_fail else "no tested rate breaks it")
+    alike = []
     if rate_fail is not None:
-        slower = [label for label in held_rates if float(label.split()[0]) < rate_fail.scenario.control_period ** -1]
-        if slower:
-            rate += f", yet balances again at {', '.join(slower)}: the limit is not a single rate"
+        slower = [r for r in runs if r.label in held_rates and r.scenario.control_period > rate_fail.scenario.control_period]
+        alike = [r for r in slower if rate_fail.trace.completed and _swing(r) >= 0.8 * _swing(rate_fail)]
+        if alike:  # the last 0.5 s's mean fell inside the band by chance: they swing as far as the failing rate
+            rate += (f"; {', '.join(r.label for r in alike)} end{'s' if len(alike) == 1 else ''} within the band only "
+                     f"by where the last 0.5 s falls: over the last {SWING_TAIL:g} s "
+                     f"{'it swings' if len(alike) == 1 else 'they swing'} as far "
+                     f"({', '.join(f'{_swing(r):.3g}' for r in alike)} rad, against {_swing(rate_fail):.3g} rad)")
+        elif slower:
+            rate += f", yet balances again at {', '.join(r.label for r in slower)}: the limit is not a single rate"
     delay = (f"it breaks with {delay_fail.label.split('+ ')[1]} ({why(delay_fail)})" if delay_fail
              else "no tested delay breaks it")
     longest = max((r.scenario.delay for r in held_delays), default=0.0)
@@ -145,7 +161,8 @@ def findings(plant, runs):
     inside = ("far inside that margin" if room >= 10 else f"within that margin, which is only {room:g} periods"
               if room >= 1 else "not within it: even one period of delay breaks the loop")
     return [
-        f"The continuous design balances at {', '.join(held_rates)}; {rate}. The velocities come from the "
+        f"The continuous design balances at {', '.join(r for r in held_rates if r not in {a.label for a in alike})}; "
+        f"{rate}. The velocities come from the "
         "ramp-invariant filtered derivative, which reads a sampled ramp's slope exactly at every rate, so this is "
         "the sampling's limit, not the filter's.",
         f"At 1 kHz, of the delays tried, it tolerates up to {longest * 1e3:g} ms; {delay}. "

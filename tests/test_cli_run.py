@@ -540,3 +540,38 @@ def test_model_mismatch_names_the_reference_beyond_the_track_and_a_gear_ratio_of
     assert any(f.startswith("Back-EMF with Kg (Kg = 1 on this rig: Kg and Kg² are one, so the back-EMF mistake is no "
                             "mistake here)") for f in findings)
     assert not any("take it over the edge" in f for f in findings)
+
+
+BIG_RIG = """\
+name = "big rig (long heavy pendulum)"
+source = "a trial's rig"
+gravity = 9.81
+[cart]
+mass = 2.5
+viscous_friction = 2.0
+travel = 1.8
+[pendulum]
+mass = 1.2
+com_distance = 0.6
+inertia = 0.144
+viscous_friction = 0.002
+[motor]
+torque_constant = 0.05
+back_emf_constant = 0.05
+resistance = 1.5
+inductance = 0.0
+rotor_inertia = 5e-05
+gear_ratio = 3.0
+pinion_radius = 0.02
+voltage_limit = 24.0
+"""
+
+
+def test_sampling_and_delay_does_not_credit_a_slower_rate_that_ends_in_the_band_by_chance(write_plant, capsys):
+    """The big rig at 8 Hz swings as far over its last 3 s as at 12.5 Hz, where it breaks; its last 0.5 s's mean fell
+    inside the band: the finding said "balances again at 8 Hz: the limit is not a single rate"."""
+    main(["run", "sampling_and_delay", "--plant", str(write_plant(BIG_RIG)), "--json", "-"])
+    first = json.loads(capsys.readouterr().out)["findings"][0]
+    assert first.startswith("The continuous design balances at 1000 Hz, 200 Hz, 50 Hz, 20 Hz; it breaks at 12.5 Hz")
+    assert "8 Hz ends within the band only by where the last 0.5 s falls: over the last 3 s it swings as far" in first
+    assert "not a single rate" not in first
