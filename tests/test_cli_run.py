@@ -575,3 +575,29 @@ def test_sampling_and_delay_does_not_credit_a_slower_rate_that_ends_in_the_band_
     assert first.startswith("The continuous design balances at 1000 Hz, 200 Hz, 50 Hz, 20 Hz; it breaks at 12.5 Hz")
     assert "8 Hz ends within the band only by where the last 0.5 s falls: over the last 3 s it swings as far" in first
     assert "not a single rate" not in first
+
+
+def test_a_scripts_plant_file_is_found_beside_the_script_wherever_it_is_run_from(tmp_path, monkeypatch, capsys):
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    (folder / "rig.toml").write_text(GOOD_PLANT)
+    (folder / "mine.py").write_text(STATIC_SCRIPT.replace('plant="quanser_ip01"', 'plant="rig.toml"'))
+    monkeypatch.chdir(tmp_path)  # not the script's folder
+    assert main(["run", "mine/mine.py", "--json", "-"]) in (0, 1)
+    assert json.loads(capsys.readouterr().out)["plant_file"] == str(folder / "rig.toml")
+
+
+def test_a_scenario_given_designed_pieces_or_sensors_of_numbers_is_refused_in_one_line(tmp_path, capsys):
+    from invpend import InvpendError
+    from invpend.sensors import Sensors
+
+    with pytest.raises(InvpendError, match=r"^Sensors\(position=\.\.\.\): got float 0\.0001; give a Channel"):
+        Sensors(position=1e-4, angle=1e-3)
+    script = tmp_path / "designed.py"
+    script.write_text(STATIC_SCRIPT.replace("from invpend.recipes import Hold", "from invpend import load_plant\n"
+                                            "from invpend.recipes import LQR")
+                      .replace("controller=Hold()", 'controller=LQR()(load_plant("quanser_ip01"), 1e-3, 6.0)'))
+    assert main(["run", str(script)]) == 2
+    assert capsys.readouterr().err == ("invpend: error: scenario static: controller= is a designed StateFeedbackControl; "
+                                       "give its recipe, which designs it for each run's plant (plant, dt, limit) "
+                                       "(e.g. LQR(...))\n")

@@ -190,6 +190,9 @@ def test_bad_timing_is_refused(quanser):
     ({"stop": StopRules(end_stop_margin=math.inf)},
      "stop.end_stop_margin must be in [0, 0.457) [m] (half the travel) or None, got inf"),
     ({"disturbances": [Disturbance(math.inf, 0.1, force=1.0)]}, "disturbance time must be finite and >= 0 [s], got inf"),
+    ({"disturbances": [Disturbance(0.5, 0.05, force="1")]}, "disturbance at t = 0.5: force must be a number, got '1'"),
+    ({"stop": {"fall_angle": 1.0}}, "stop: got dict; give invpend.sim.StopRules(fall_angle=..., end_stop_margin=...)"),
+    ({"recorder": "x.rrd"}, "recorder: got the path 'x.rrd'; give a recorder, e.g. `with invpend.record.Recorder("),
 ])
 def test_unusable_numbers_from_python_are_refused_in_one_line(quanser, kwargs, message):
     """sim.run refuses what it cannot run (non-finite, out of range) with an InvpendError, never a numpy/OverflowError."""
@@ -351,3 +354,13 @@ def test_a_step_that_changes_its_input_in_place_changes_no_log():
 
     trace = run(load_plant("quanser_ip01"), Zeroes(), x0=[0, 0.05, 0, 0], duration=0.05)
     assert np.array_equal(trace.estimate, trace.state[:, :4]) and trace.estimate[:, 1].min() > 0.04
+
+
+def test_a_plant_file_path_where_a_plant_belongs_is_refused_in_one_line():
+    with pytest.raises(InvpendError, match=r"^plant: got str 'mine/my_rig.toml'; give a Plant, e\.g\. "
+                                           r"invpend\.load_plant\('my_rig\.toml'\)$"):
+        run("mine/my_rig.toml", Constant(0.0), x0=[0, 0, 0, 0], duration=1.0)
+    from invpend.recipes import LQR
+
+    with pytest.raises(InvpendError, match=r"^plant: got str 'mine/my_rig.toml'; a recipe designs for a Plant"):
+        LQR()("mine/my_rig.toml", 1e-3, 6.0)

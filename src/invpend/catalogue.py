@@ -15,6 +15,7 @@ from __future__ import annotations
 import ast
 import importlib.util
 import traceback
+from dataclasses import replace
 from pathlib import Path
 
 from invpend.errors import InvpendError
@@ -123,4 +124,10 @@ def load_scenario(name: str):
     scenario = getattr(module, "SCENARIO", None)
     if not isinstance(scenario, Scenario):
         raise InvpendError(f"{path}: defines no SCENARIO")
+    if not isinstance(scenario.plant, str):
+        raise InvpendError(f"{path}: SCENARIO's plant= must be a shipped plant's name or a plant file's path, got "
+                           f"{type(scenario.plant).__name__}")
+    beside = path.parent / scenario.plant
+    if path.parent != scenarios_dir() and scenario.plant.endswith(".toml") and beside.is_file():
+        scenario = replace(scenario, plant=str(beside))  # a user's script names its rig relative to itself
     return scenario

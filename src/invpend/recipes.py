@@ -64,6 +64,9 @@ def design_plant(plant: Plant, model: Callable[[Plant], Plant] | None = None) ->
         model: the plant the design believes in, as a function of the real
             one (None: the real plant).
     """
+    if not isinstance(plant, Plant):
+        raise InvpendError(f"plant: got {type(plant).__name__} {plant!r:.60}; a recipe designs for a Plant, e.g. "
+                           "invpend.load_plant('my_rig.toml')")
     if model is not None:
         plant = model(plant)
     if plant.has_current_state:  # an inductance range with it: the design believes in no winding at all

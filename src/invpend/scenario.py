@@ -19,6 +19,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
+from invpend.errors import InvpendError
 from invpend.interfaces import Controller, Estimator
 from invpend.metrics import Row, Spec
 from invpend.params import Plant
@@ -115,6 +116,16 @@ class Scenario:
     findings: Callable[[Plant, list], list[str]] | None = None
     report: Callable[[Plant, list], list[str]] | None = None
     uses_uncertainty: bool = False
+
+    def __post_init__(self):
+        for what, piece, base, takes in (("controller", self.controller, Controller, "(plant, dt, limit)"),
+                                         ("estimator", self.estimator, Estimator, "(plant, dt)")):
+            if base in type(piece).__mro__:  # a designed piece subclasses the protocol
+                raise InvpendError(f"scenario {self.name}: {what}= is a designed {type(piece).__name__}; give its "
+                                   f"recipe, which designs it for each run's plant {takes} (e.g. LQR(...))")
+            if piece is not None and not callable(piece):
+                raise InvpendError(f"scenario {self.name}: {what}= must be a recipe called as {takes}, got "
+                                   f"{type(piece).__name__}")
 
 
 def main(scenario: Scenario, argv: list[str] | None = None) -> None:

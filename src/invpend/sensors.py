@@ -96,6 +96,13 @@ class Sensors:
     position: Channel = Channel()
     angle: Channel = Channel()
 
+    def __post_init__(self):
+        for name in ("position", "angle"):
+            channel = getattr(self, name)
+            if not isinstance(channel, Channel):
+                raise InvpendError(f"Sensors({name}=...): got {type(channel).__name__} {channel!r:.40}; give a "
+                                   "Channel, e.g. invpend.sensors.adc(12, low, high, noise_std=...) or Channel()")
+
     def start(self, rng: np.random.Generator, samples: int) -> Readout:
         """A readout for one run of ``samples`` samples, its noise drawn from ``rng``."""
         std = (self.position.noise_std, self.angle.noise_std)

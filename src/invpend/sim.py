@@ -111,6 +111,23 @@ the Python path costs about 4 µs per step more, numba's import and a cached ker
 configuration's first compile on a machine, about 3 s, once)."""
 
 
+def _check_kinds(plant, stop, disturbances) -> None:
+    """Refuse, in one line, a run's argument of the wrong kind: a path for the plant, a dict for the stop rules,
+    something else than a list of Disturbance, or a push whose force or torque is not a number."""
+    if not isinstance(plant, Plant):
+        raise InvpendError(f"plant: got {type(plant).__name__} {plant!r:.60}; give a Plant, e.g. "
+                           "invpend.load_plant('my_rig.toml')")
+    if not isinstance(stop, StopRules):
+        raise InvpendError(f"stop: got {type(stop).__name__}; give invpend.sim.StopRules(fall_angle=..., "
+                           "end_stop_margin=...)")
+    if not isinstance(disturbances, (list, tuple)) or not all(isinstance(d, Disturbance) for d in disturbances):
+        raise InvpendError(f"disturbances: give a list of invpend.sim.Disturbance, got {disturbances!r:.60}")
+    for dist in disturbances:
+        for name, value in (("force", dist.force), ("torque", dist.torque)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise InvpendError(f"disturbance at t = {dist.time!r}: {name} must be a number, got {value!r}")
+
+
 def _finite(name: str, value, unit: str, *, positive: bool = True) -> float:
     """``value`` as a float, or an error naming it unless it is finite and > 0 (>= 0 without ``positive``)."""
     try:
@@ -359,6 +376,7 @@ class LoopSettings:
     def checked(cls, plant: Plant, *, duration, control_period, timestep, input_limit, delay, disturbances,
                 stop: StopRules) -> LoopSettings:
         """The settings, or an InvpendError naming the first number that is not usable."""
+        _check_kinds(plant, stop, disturbances)
         control_period = _finite("control period", control_period, "s")
         h = control_period if timestep is None else _finite("physics timestep", timestep, "s")
         sub = round(control_period / h)
@@ -372,8 +390,6 @@ class LoopSettings:
         delay_steps = round(delay / h)
         if not math.isclose(delay_steps * h, delay, abs_tol=1e-12):
             raise InvpendError(f"delay {delay:g} s is not a whole number of {h:g} s physics steps")
-        if not isinstance(disturbances, (list, tuple)) or not all(isinstance(d, Disturbance) for d in disturbances):
-            raise InvpendError(f"disturbances: give a list of invpend.sim.Disturbance, got {disturbances!r:.60}")
         for dist in disturbances:
             _finite("disturbance time", dist.time, "s", positive=False)
             _finite("disturbance duration", dist.duration, "s", positive=False)
@@ -630,6 +646,9 @@ class ClosedLoop:
         an "interrupted" event, and :class:`RunInterrupted` carries them to
         the caller. Any other exception is recorded as an event and propagates.
         """
+        if isinstance(sink, (str, os.PathLike)):
+            raise InvpendError(f"recorder: got the path {str(sink)!r}; give a recorder, e.g. `with "
+                               f"invpend.record.Recorder({str(sink)!r}) as rec:` then recorder=rec")
         started = time.perf_counter()
         try:
             self._engine = self._compiled_run()  # None: the Python path
