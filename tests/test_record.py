@@ -330,3 +330,21 @@ def test_a_long_run_opens_whole_with_its_peaks_kept(plant, tmp_path):
                 if "SeriesLines:aggregation_policy" in chunk.to_record_batch().schema.names}
     assert set(policies) == {f"/{s.entity}" for s in recorded_series(plant, estimated=True)}
     assert all(p == [rr.components.AggregationPolicy.MinMax.value] for p in policies.values())
+
+
+def test_a_recorder_takes_one_run_and_none_after_its_with_block(tmp_path):
+    """A second run into the same recorder was silently lost from the plotted series; a run after the block
+    recorded a file without a summary."""
+    from invpend import InvpendError, load_plant, sim
+    from invpend.recipes import LQR
+    from invpend.record import Recorder
+
+    plant = load_plant("quanser_ip01")
+    controller = LQR()(plant, 1e-3, plant.input_limit)
+    with Recorder(tmp_path / "one.rrd") as rec:
+        sim.run(plant, controller, x0=[0, 0.05, 0, 0], duration=0.5, recorder=rec)
+        with pytest.raises(InvpendError, match=r"it holds a whole run already \(to t = 0.5 s\); give each run a "
+                                               r"Recorder of its own"):
+            sim.run(plant, controller, x0=[0, 0.1, 0, 0], duration=0.5, recorder=rec)
+    with pytest.raises(InvpendError, match=r"closed \(its `with` block has ended\): record inside it"):
+        sim.run(plant, controller, x0=[0, 0.1, 0, 0], duration=0.5, recorder=rec)

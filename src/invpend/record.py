@@ -357,6 +357,8 @@ class Recorder:
         self._interrupted = False  # an "interrupted" event has been sent
         self._stopped = False  # a stop, error or "interrupted" event has been sent
         self.created = False  # by begin: the file exists and is this recording
+        self._closed = False
+        self._last: np.ndarray | None = None  # the final state of the run sent whole (one run a recording)
 
     @property
     def t_end(self) -> float:
@@ -379,6 +381,7 @@ class Recorder:
         the recording with the event, one during the flush finds it complete.
         """
         if self._rec is None:
+            self._closed = True
             return
         rec = self._rec
         with _HeldSigint() as held:
@@ -392,7 +395,7 @@ class Recorder:
                 if held.caught:
                     self._mark_interrupted()
             finally:
-                self._rec = None
+                self._rec, self._closed = None, True
                 rec.disconnect()  # flushes, writes the footer and closes the file before returning
         if not interrupted:
             held.release()
@@ -452,6 +455,12 @@ class Recorder:
         (:func:`invpend.sim.run` called with it directly) begins here, titled
         with the plant's name.
         """
+        if self._closed:
+            raise InvpendError(f"recorder {self.path or self.stream_to}: closed (its `with` block has ended): record "
+                               "inside it")
+        if self._last is not None and not (len(trace) == self._sent and np.array_equal(trace.state[-1], self._last)):
+            raise InvpendError(f"recorder {self.path or self.stream_to}: it holds a whole run already (to t = "
+                               f"{self._t_end:g} s); give each run a Recorder of its own")
         if not self.created:  # full state: the "estimate" is the true state itself
             n = trace.estimate.shape[1]
             self.begin(trace.plant, title=trace.plant.name, input_limit=trace.input_limit,
@@ -470,6 +479,7 @@ class Recorder:
             if final:
                 self._send_events(trace.events[self._events_sent:])
                 self._events_sent = len(trace.events)
+                self._last = trace.state[-1].copy() if n else np.zeros(0)
         held.release()
 
     def _send_rows(self, trace, rows: slice) -> None:
