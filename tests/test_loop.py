@@ -224,7 +224,8 @@ def test_disturbance_tap_moves_the_pendulum_and_is_logged(quanser):
     after = tapped.t > 1.0
     assert np.abs(tapped.state[after, 1]).max() > 0.01 and tapped.completed
     assert np.all(tapped.state[tapped.t < 1.0, 1] == 0)
-    assert [e for e in tapped.events if e[1] == "disturbance"][0][0] == 1.0
+    assert [e for e in tapped.events if e[1] == "disturbance"] == [(1.0, "disturbance",
+                                                                    "tap +0.5 N·m on the pendulum for 0.01 s")]
 
 
 def test_switching_records_mode_changes(quanser):

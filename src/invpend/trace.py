@@ -123,8 +123,9 @@ def assemble(plant: Plant, times, state, measured, estimate, ref, u_cmd, u_app, 
     for dist in disturbances:
         if dist.time <= end:  # for as long as it acted
             acted = dist.steps(timestep) * timestep
-            events.append((dist.time, "disturbance",
-                           f"push {dist.force:+g} N on the cart, {dist.torque:+g} N·m on the pendulum for {acted:g} s"))
+            parts = [f"push {dist.force:+g} N on the cart"] * bool(dist.force) + \
+                [f"tap {dist.torque:+g} N·m on the pendulum"] * bool(dist.torque)
+            events.append((dist.time, "disturbance", f"{', '.join(parts) or 'a push of 0 N'} for {acted:g} s"))
     events += [(t, "mode", f"{old} -> {new}") for t, old, new in switches]
     if reason:
         events.append((float(end), "interrupted" if reason == INTERRUPTED else "stop", reason))
