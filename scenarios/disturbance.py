@@ -16,7 +16,35 @@ from invpend.sim import Disturbance
 CHECK = Recovery(band=0.01, within=2.0)
 
 
+def _sizes(plant, disturbances, peaks) -> list[str]:
+    """The disturbances set for seed 000's rig, measured against this one: a tap against the pendulum's own gravity
+    torque m·g·l, a push against the drive's largest force, and a tap too small to leave the band."""
+    p = plant.pendulum
+    gravity = p.mass * plant.gravity * p.com_distance
+    out = []
+    taps = max((abs(d.torque) for d in disturbances), default=0.0)
+    pushes = max((abs(d.force) for d in disturbances), default=0.0)
+    if taps and gravity and not 0.05 <= taps / gravity <= 5:
+        out.append(f"a {taps:g} N·m tap is {taps / gravity:.2g}× this pendulum's own gravity torque m·g·l = "
+                   f"{gravity:.3g} N·m")
+    if pushes and pushes > plant.largest_force:
+        out.append(f"the {pushes:g} N push is {pushes / plant.largest_force:.2g}× this drive's largest force "
+                   f"({plant.largest_force:.3g} N)")
+    if peaks and max(peaks) < CHECK.band:
+        out.append(f"no tap took the pendulum out of the {CHECK.band:g} rad band (at most {max(peaks):.3g} rad), so "
+                   "the recovery times judge nothing")
+    if not out:
+        return []
+    return ["The taps and the push are seed 000's, sized for its rig: on this one " + "; ".join(out) + "."]
+
+
 def findings(plant, runs):
+    scale = _sizes(plant, runs[0].scenario.disturbances,
+                   [r.value for r in CHECK(plant, runs) if r.name.endswith("peak |θ|") and r.value == r.value])
+    return _absorbed(plant, runs) + scale
+
+
+def _absorbed(plant, runs):
     rows = CHECK(plant, runs)
     peaks = [r.value for r in rows if r.name.endswith("peak |θ|") and r.value == r.value]  # NaN: never acted
     recoveries = [r for r in rows if "back within" in r.name and r.limit is not None]  # not those after the end

@@ -601,3 +601,14 @@ def test_a_scenario_given_designed_pieces_or_sensors_of_numbers_is_refused_in_on
     assert capsys.readouterr().err == ("invpend: error: scenario static: controller= is a designed StateFeedbackControl; "
                                        "give its recipe, which designs it for each run's plant (plant, dt, limit) "
                                        "(e.g. LQR(...))\n")
+
+
+@pytest.mark.parametrize("rig, sentence", [
+    ("desk", "The taps and the push are seed 000's, sized for its rig: on this one a 1 N·m tap is 34× this pendulum's "
+             "own gravity torque m·g·l = 0.0294 N·m; the 10 N push is 4× this drive's largest force (2.5 N)."),
+    ("big", "The taps and the push are seed 000's, sized for its rig: on this one no tap took the pendulum out of the "
+            "0.01 rad band (at most 0.00884 rad), so the recovery times judge nothing."),
+])
+def test_disturbance_says_when_its_taps_are_out_of_scale_for_the_rig(write_plant, capsys, rig, sentence):
+    main(["run", "disturbance", "--plant", str(write_plant({"desk": DESK_RIG, "big": BIG_RIG}[rig])), "--json", "-"])
+    assert json.loads(capsys.readouterr().out)["findings"][-1] == sentence
