@@ -272,7 +272,8 @@ def test_a_viewer_window_without_a_display_is_one_line(capsys, monkeypatch, args
 def test_disturbance_s_finding_says_when_a_tap_knocks_the_pendulum_over(capsys):
     assert main(["run", "disturbance", "--set", "pendulum.mass=0.02", "--set", "pendulum.com_distance=0.1",
                  "--set", "pendulum.inertia=0.0001", "--json", "-"]) == 1
-    [finding] = json.loads(capsys.readouterr().out)["findings"]
+    finding, scale = json.loads(capsys.readouterr().out)["findings"]
+    assert scale.startswith("The taps and the push are seed 000's, sized for its rig: on this one a 1 N·m tap is 51×")
     assert finding.startswith("Not every disturbance is absorbed: after the t = 1 s +1 N·m tap of 10 ms the pendulum is not "
                               "back within 0.01 rad in 2 s; the run stopped at t = 1.05 s: pendulum fell")
 
