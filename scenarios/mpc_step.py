@@ -17,6 +17,7 @@ step changed) seed 000's poles manage up to a 0.50 m step and the LQR up to
 
 from invpend.mpc import MPC, MPCChecks
 from invpend.recipes import LQR, Observer, PolePlacement, Step
+from invpend.reports import format_limit, format_value
 from invpend.scenario import Scenario, Variant, main
 from invpend.seeds import POLES_FINAL, SEED000_OBSERVER_POLES, SEED000_STEP, SEED000_VOLTAGE, rig_potentiometers, \
     seed000_spec
@@ -54,6 +55,11 @@ def findings(plant, runs):
         out.insert(0, f"On seed 000's 0.30 m step the MPC needs at most {needs:.2f}{volts}; seed 000's poles ask "
                       f"{asked:.2f}{volts} at the step's first sample (K_x·r), {poles_said} (what they ask later, "
                       "pole_placement shows).")
+    for r in runs:  # a judged variant that fails says on what: its table row alone left the verdict unexplained
+        failed = [row for row in r.scenario.spec.check(r.values) if not row.passed]
+        if failed and not r.informative and not r.label.startswith(f"{LARGE:g} m"):
+            out.append(f"On seed 000's 0.30 m step, {r.label.split(', ', 1)[1]} misses the spec: "
+                       + "; ".join(f"{row.name} {format_value(row)}, {format_limit(row)}" for row in failed) + ".")
     return out
 
 

@@ -613,3 +613,9 @@ def test_a_scenario_given_designed_pieces_or_sensors_of_numbers_is_refused_in_on
 def test_disturbance_says_when_its_taps_are_out_of_scale_for_the_rig(write_plant, capsys, rig, sentence):
     main(["run", "disturbance", "--plant", str(write_plant({"desk": DESK_RIG, "big": BIG_RIG}[rig])), "--json", "-"])
     assert json.loads(capsys.readouterr().out)["findings"][-1] == sentence
+
+
+def test_mpc_step_says_on_what_a_judged_variant_misses_its_spec(write_plant, capsys):
+    assert main(["run", "mpc_step", "--plant", str(write_plant(BIG_RIG)), "--json", "-"]) == 1
+    findings = json.loads(capsys.readouterr().out)["findings"]
+    assert "On seed 000's 0.30 m step, full state misses the spec: cart_rise_time 1.057 s, ≤ 1 s." in findings
