@@ -58,7 +58,8 @@ def findings(plant, runs):
     for r in runs:  # a judged variant that fails says on what: its table row alone left the verdict unexplained
         failed = [row for row in r.scenario.spec.check(r.values) if not row.passed]
         if failed and not r.informative and not r.label.startswith(f"{LARGE:g} m"):
-            out.append(f"On seed 000's 0.30 m step, {r.label.split(', ', 1)[1]} misses the spec: "
+            what = f"On seed 000's 0.30 m step, {r.label.split(', ', 1)[1]}" if ", " in r.label else "The run"
+            out.append(f"{what} misses the spec: "
                        + "; ".join(f"{row.name} {format_value(row)}, {format_limit(row)}" for row in failed) + ".")
     return out
 

@@ -104,7 +104,9 @@ def test_the_recipe_follows_the_plant_and_refuses_a_period_off_the_grid(plant):
         replace(MPC(), period=0.0905)(plant, 1e-3, 3.5)
     assert MPC()(plant, 1e-3, 3.5).step(0.0, np.zeros(4), 0.0) == pytest.approx(0.0, abs=1e-6)
     sc = replace(load_scenario("mpc_step"), variants=(), duration=1.0, reference=Step(0.1))
-    assert run_scenario(scenario=sc).runs[0].trace.completed
+    result = run_scenario(scenario=sc)  # no variants: one run with no label, which the findings must not split
+    assert result.runs[0].trace.completed
+    assert any(f.startswith("The run misses the spec: ") for f in result.findings)
 
 
 def test_a_force_drive_s_mpc_speaks_of_a_command_not_volts():
