@@ -119,3 +119,10 @@ def test_a_run_that_stopped_early_has_no_final_values():
     assert math.isnan(v["final_theta"]) and math.isnan(v["final_x"]) and v["pendulum_peak"] == pytest.approx(1.6)
     [row] = Spec(final_theta=0.05, info=()).check(v)[1:]
     assert not row.passed
+
+
+def test_traces_compare_by_identity_not_by_raising():
+    """``==`` on two traces was the dataclass's field-by-field comparison, which raises on numpy arrays."""
+    t = np.arange(0, 1.0001, 1e-3)
+    a, b = (_trace(t, np.zeros_like(t), np.zeros_like(t), np.zeros_like(t)) for _ in range(2))
+    assert a == a and a != b and a in [a]

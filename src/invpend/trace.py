@@ -22,7 +22,7 @@ INTERRUPTED = "the run was stopped by Ctrl-C"
 """The stop reason of an interrupted run (its event's kind is "interrupted")."""
 
 
-@dataclass
+@dataclass(eq=False)  # arrays: == would raise "truth value ambiguous"; compare a field with numpy
 class Trace:
     """A closed-loop run, one row per control sample (t = k·Ts).
 
