@@ -65,11 +65,29 @@ def _stays_small(plant, scenario, delay: float) -> bool:
     return trace.completed and float(np.abs(trace.state[late, 1]).max()) < MARGIN_AMPLITUDE
 
 
+MARGIN_MOST = 1.0  # s: the longest delay the bisection tries; a loop that stays small beyond it has no margin shown
+
+
 @functools.lru_cache(maxsize=8)
-def _margins(plant, scenario, K: tuple[float, ...], lo: float, hi: float) -> tuple[float, DelayMargin | None]:
-    """The delay margin measured in MuJoCo (bisection on whole ms between a delay that holds and one that does
-    not) and predicted for the gain K from the linear loop (:func:`invpend.margins.delay_margin`)."""
-    steps_lo, steps_hi = round(lo * 1e3), round(hi * 1e3)
+def _margins(plant, scenario, K: tuple[float, ...], lo: float, hi: float) -> tuple[float, DelayMargin | None] | None:
+    """The delay margin measured in MuJoCo and predicted for the gain K from the linear loop
+    (:func:`invpend.margins.delay_margin`); None when the loop stays small up to :data:`MARGIN_MOST`.
+
+    Measured: bisection on whole ms between a delay that stays small and one that does not, by
+    :func:`_stays_small` at both ends; ``lo`` and ``hi`` (the table's bracket, judged by the stricter
+    end-of-run test) are where it starts: ``hi`` is doubled while it stays small, ``lo`` dropped to 0 if it
+    does not. 0 when even the undelayed loop does not stay small.
+    """
+    steps_hi = max(1, round(hi * 1e3))
+    while _stays_small(plant, scenario, steps_hi * 1e-3):
+        if steps_hi >= round(MARGIN_MOST * 1e3):
+            return None
+        steps_hi = min(2 * steps_hi, round(MARGIN_MOST * 1e3))
+    steps_lo = min(round(lo * 1e3), steps_hi - 1)
+    if steps_lo > 0 and not _stays_small(plant, scenario, steps_lo * 1e-3):
+        steps_lo = 0
+    if steps_lo == 0 and not _stays_small(plant, scenario, 0.0):
+        steps_hi = 1  # no delay is tolerated
     while steps_hi - steps_lo > 1:
         mid = (steps_lo + steps_hi) // 2
         steps_lo, steps_hi = (mid, steps_hi) if _stays_small(plant, scenario, mid * 1e-3) else (steps_lo, mid)
@@ -81,7 +99,8 @@ def _margins(plant, scenario, K: tuple[float, ...], lo: float, hi: float) -> tup
 
 
 def _measured_and_predicted(plant, runs) -> tuple[float, DelayMargin | None] | None:
-    """The 1 kHz run's delay margin, measured and predicted, or None when no tested delay breaks the loop."""
+    """The 1 kHz run's delay margin, measured and predicted, or None when no delay breaks the loop (of those
+    tested, or up to :data:`MARGIN_MOST`)."""
     bracket = _delay_bracket(runs)
     if bracket is None:
         return None
@@ -107,10 +126,16 @@ def margin_rows(plant, runs) -> list[Row]:
     if predicted is not None:
         gap = abs(measured - predicted.margin)
         rows += [Row.info("delay_margin_predicted", predicted.margin, "s"),
-                 # a linear prediction is held to the measurement only where the loop is linear: not clamped
-                 Row.info("delay margin, |measured − predicted|", gap, "s") if _clamped(runs[0]) > CLAMPED else
+                 # a linear prediction is held to the measurement only where the loop is linear
+                 Row.info("delay margin, |measured − predicted|", gap, "s") if _nonlinear(plant, runs[0]) else
                  Row.bound("delay margin, |measured − predicted|", gap, 0.002, "s")]
     return rows
+
+
+def _nonlinear(plant, run) -> bool:
+    """The 1 kHz loop is clamped much of the time, or the rig has dry friction: the linear margin is not held to
+    the measured one."""
+    return _clamped(run) > CLAMPED or any(plant.coulomb_limits)
 
 
 CLAMPED = 0.05
@@ -160,11 +185,16 @@ def findings(plant, runs):
     room = (margins[0] if margins else longest) / period  # the bisected margin where a tested delay breaks it
     inside = ("far inside that margin" if room >= 10 else f"within that margin, which is only {room:g} periods"
               if room >= 1 else "not within it: even one period of delay breaks the loop")
+    if not _holds(runs[0]):  # the undelayed 1 kHz run: every delay is measured against it
+        inside = (f"not what limits this rig: the undelayed 1 kHz run does not hold either ({why(runs[0])}), so "
+                  "the delays tried are judged against a loop that already fails")
+    balanced = [r for r in held_rates if r not in {a.label for a in alike}]
     return [
-        f"The continuous design balances at {', '.join(r for r in held_rates if r not in {a.label for a in alike})}; "
-        f"{rate}. The velocities come from the "
+        f"The continuous design balances at {', '.join(balanced)}; {rate}. The velocities come from the "
         "ramp-invariant filtered derivative, which reads a sampled ramp's slope exactly at every rate, so this is "
-        "the sampling's limit, not the filter's.",
+        "the sampling's limit, not the filter's." if balanced else
+        f"The continuous design holds at none of the rates tried, 1 kHz included ({why(runs[0])}): on this rig "
+        "the sampling is not what limits it.",
         f"At 1 kHz, of the delays tried, it tolerates up to {longest * 1e3:g} ms; {delay}. "
         f"Seed 000's {period * 1e3:g} ms sampling period is {inside}.",
     ] + _margin_finding(plant, runs)
@@ -180,14 +210,25 @@ def _margin_finding(plant, runs) -> list[str]:
                 "crosses 1 on this plant, so it gives no phase margin to predict it from."]
     base = runs[0]
     unit = f" {plant.input_unit}".rstrip()
-    caveat = (f" The prediction is of the linear loop; here the input sits at its ±{base.trace.input_limit:g}{unit} "
-              f"clamp {100 * _clamped(base):.0f} % of the time even without delay (commanded up to "
-              f"{base.values['u_peak_commanded']:.3g}{unit}), so the two need not agree: their gap is shown, not "
-              "checked." if _clamped(base) > CLAMPED else "")
+    why = []
+    if _clamped(base) > CLAMPED:
+        why.append(f"the input sits at its ±{base.trace.input_limit:g}{unit} clamp {100 * _clamped(base):.0f} % of the "
+                   f"time even without delay (commanded up to {base.values['u_peak_commanded']:.3g}{unit})")
+    cart, pivot = plant.coulomb_limits
+    if cart or pivot:
+        why.append("the rig has dry friction (" + " and ".join(
+            text for value, text in ((cart, f"{cart:.3g} N on the cart"), (pivot, f"{pivot:.3g} N·m at the pivot"))
+            if value) + "), which the linear loop leaves out")
+    caveat = (f" The prediction is of the linear loop; here {' and '.join(why)}, so the two need not agree: their gap "
+              "is shown, not checked." if why else "")
+    predicts = (f"the linear loop predicts {predicted.margin * 1e3:.1f} ms (phase margin {predicted.phase_margin:.1f}° "
+                f"at the {predicted.crossover:.2f} rad/s crossover, python-control's stability_margins; PM/ω)"
+                if predicted.phase_margin > 0 else
+                f"the linear loop is unstable without any delay (phase margin {predicted.phase_margin:.1f}° at the "
+                f"{predicted.crossover:.2f} rad/s crossover, python-control's stability_margins), so it predicts "
+                "no margin")
     return [f"Bisected in MuJoCo, the delay margin is {measured * 1e3:.0f} ms (the longest whole-ms delay with "
-            f"|θ| under {MARGIN_AMPLITUDE:g} rad over the last 10 s of {MARGIN_RUN:g} s); the linear loop predicts {predicted.margin * 1e3:.1f} ms "
-            f"(phase margin {predicted.phase_margin:.1f}° at the {predicted.crossover:.2f} rad/s crossover, "
-            f"python-control's stability_margins; PM/ω)." + caveat]
+            f"|θ| under {MARGIN_AMPLITUDE:g} rad over the last 10 s of {MARGIN_RUN:g} s); {predicts}." + caveat]
 
 
 SCENARIO = Scenario(

@@ -619,3 +619,27 @@ def test_mpc_step_says_on_what_a_judged_variant_misses_its_spec(write_plant, cap
     assert main(["run", "mpc_step", "--plant", str(write_plant(BIG_RIG)), "--json", "-"]) == 1
     findings = json.loads(capsys.readouterr().out)["findings"]
     assert "On seed 000's 0.30 m step, full state misses the spec: cart_rise_time 1.057 s, ≤ 1 s." in findings
+
+
+def _delay_margins(capsys, *sets):
+    main(["run", "sampling_and_delay", *(a for s in sets for a in ("--set", s)), "--json", "-"])
+    data = json.loads(capsys.readouterr().out)
+    return data, {m["metric"]: m for m in data["metrics"] if "margin" in m["metric"]}
+
+
+def test_the_delay_margin_is_bisected_by_its_own_test_and_predicted_with_the_winding(capsys):
+    """A 40 ms winding (L/R): the prediction on the five-state model meets the bisection (it was the four-state
+    model's 82.9 ms against 28 ms measured, a FAIL). Dry friction: the bisection's ends are checked with the
+    bisection's own test (it said 0 ms, its bracket taken from the stricter end-of-run test, while 20 ms stayed
+    small), the gap is shown, not checked, and the findings say that the undelayed run fails already."""
+    _, margins = _delay_margins(capsys, "motor.inductance=0.104")
+    assert margins["delay_margin_measured"]["value"] == pytest.approx(0.028)
+    assert margins["delay margin, |measured − predicted|"]["pass"] is True
+    data, margins = _delay_margins(capsys, "cart.coulomb_friction=1.5", "cart.viscous_friction=6",
+                                   "pendulum.coulomb_friction=0.002")
+    assert 0.02 < margins["delay_margin_measured"]["value"] < 0.08
+    assert margins["delay margin, |measured − predicted|"]["pass"] is None
+    rates, delays, bisected = data["findings"]
+    assert rates.startswith("The continuous design holds at none of the rates tried, 1 kHz included")
+    assert "the undelayed 1 kHz run does not hold either" in delays
+    assert "the rig has dry friction (1.5 N on the cart and 0.002 N·m at the pivot)" in bisected

@@ -15,8 +15,10 @@ their digits) and handed to python-control's ``stability_margins`` as
 frequency-response data. A pure delay adds phase −ω·T and leaves |L|
 alone, so the loop stays stable for every delay below the least of
 ``PM_i / ω_i`` over the gain crossovers ω_i with phase margins PM_i [rad]:
-that is the predicted delay margin [s]. The model is linear: the input
-clamp and the sensors' quantisation are left out.
+that is the predicted delay margin [s]. The model is the one MuJoCo runs,
+linearised (with the winding's current as a fifth state when the plant has
+an inductance; K acts on the first four): the input clamp, the sensors'
+quantisation and dry friction are left out.
 """
 
 from __future__ import annotations
@@ -55,16 +57,15 @@ def delay_margin(plant: Plant, K, tau: float, dt: float, points: int = 8000) -> 
     """
     import control  # python-control: this is a design-time analysis
 
-    if plant.has_current_state:  # as the designs: the winding's inductance neglected
-        plant = plant.with_values({"motor.inductance": 0.0})
-    F, G = linearize_discrete(plant, dt, "upright")
+    F, G = linearize_discrete(plant, dt, "upright")  # the plant as simulated, its winding included
+    eye = np.eye(len(F))
     K = np.ravel(K)[:4]
     a, b0, b1 = ramp_coefficients(tau, dt)
     omega = np.logspace(-3, np.log10(np.pi / dt) - 0.01, points)
     response = np.empty(points, complex)
     for i, w in enumerate(omega):
         z = np.exp(1j * w * dt)
-        P = np.linalg.solve(z * np.eye(4) - F, G)[:2, 0]
+        P = np.linalg.solve(z * eye - F, G)[:2, 0]
         D = (1 - (b0 + b1 / z) / (1 - a / z)) / tau
         response[i] = (K[0] + K[2] * D) * P[0] + (K[1] + K[3] * D) * P[1]
     _, pm, _, _, wgc, _ = control.stability_margins(control.frd(response, omega), returnall=True)
