@@ -20,12 +20,18 @@ CHECK = EstimatorComparison(better="Kalman", worse="derivative", after=0.5)
 
 def findings(plant, runs):
     rows = {r.name: r.value for r in CHECK(plant, runs)}
-    return [
-        f"On the same noise the Kalman filter's velocity estimates are "
-        f"{1 / rows['RMS dx/dt error, Kalman / derivative']:.1f}× (cart) and "
-        f"{1 / rows['RMS dθ/dt error, Kalman / derivative']:.1f}× (pendulum) closer to the truth (RMS) than "
-        f"s/(0.03 s + 1) of the readings."
-    ]
+
+    def compared(ratio: float) -> str:  # ratio: the Kalman filter's RMS error over the derivative's
+        return f"{1 / ratio:.1f}× closer to the truth" if ratio <= 1 else f"{ratio:.1f}× further from the truth"
+
+    out = ["On the same noise, against s/(0.03 s + 1) of the readings (RMS), the Kalman filter's cart velocity "
+           f"estimate is {compared(rows['RMS dx/dt error, Kalman / derivative'])} and its pendulum velocity estimate "
+           f"{compared(rows['RMS dθ/dt error, Kalman / derivative'])}."]
+    stopped = [r for r in runs if r.trace.stop_reason]
+    if stopped:
+        out.append("The RMS errors cover different stretches: " + "; ".join(
+            f"the {r.label} run stopped at t = {r.trace.t[-1]:.3f} s ({r.trace.stop_reason})" for r in stopped) + ".")
+    return out
 
 
 SCENARIO = Scenario(

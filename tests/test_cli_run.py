@@ -643,3 +643,14 @@ def test_the_delay_margin_is_bisected_by_its_own_test_and_predicted_with_the_win
     assert rates.startswith("The continuous design holds at none of the rates tried, 1 kHz included")
     assert "the undelayed 1 kHz run does not hold either" in delays
     assert "the rig has dry friction (1.5 N on the cart and 0.002 N·m at the pivot)" in bisected
+
+
+def test_kalman_balance_says_further_when_the_filter_is_worse_and_names_a_stopped_run(capsys):
+    """1.5 N of dry friction on the cart: the Kalman run hits the end stop and its errors are above the
+    derivative's; the finding said "0.2× closer" (the inverse of a ratio above 1)."""
+    main(["run", "kalman_balance", "--set", "cart.coulomb_friction=1.5", "--set", "cart.viscous_friction=6",
+          "--json", "-"])
+    data = json.loads(capsys.readouterr().out)
+    ratio = next(m["value"] for m in data["metrics"] if m["metric"] == "RMS dx/dt error, Kalman / derivative")
+    assert ratio > 1 and f"cart velocity estimate is {ratio:.1f}× further from the truth" in data["findings"][0]
+    assert data["findings"][1].startswith("The RMS errors cover different stretches: the Kalman run stopped at t = ")
