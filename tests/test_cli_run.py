@@ -654,3 +654,25 @@ def test_kalman_balance_says_further_when_the_filter_is_worse_and_names_a_stoppe
     ratio = next(m["value"] for m in data["metrics"] if m["metric"] == "RMS dx/dt error, Kalman / derivative")
     assert ratio > 1 and f"cart velocity estimate is {ratio:.1f}× further from the truth" in data["findings"][0]
     assert data["findings"][1].startswith("The RMS errors cover different stretches: the Kalman run stopped at t = ")
+
+
+def _limit_cycle(capsys, *sets):
+    code = main(["run", "limit_cycle", *(a for s in sets for a in ("--set", s)), "--json", "-"])
+    data = json.loads(capsys.readouterr().out)
+    return code, data["findings"], {m["metric"]: m for m in data["metrics"]}
+
+
+def test_limit_cycle_shows_not_checks_the_prediction_of_a_clamped_loop_and_names_a_stopped_run(capsys):
+    """A 0.5 kg pendulum at 0.5 m: the rig run sits at the 3.5 V clamp a fifth of the time, where the describing
+    function (of the unclamped loop) does not apply: its gaps are informative, with the reason (it was a FAIL on
+    a 64 % gap). A 0.3 m track: the runs hit the end stop, and the findings say so (they said "no cycle of the
+    cart after 10 s" of a run that stopped at 0.8 s)."""
+    code, findings, rows = _limit_cycle(capsys, "pendulum.mass=0.5", "pendulum.com_distance=0.5",
+                                        "pendulum.inertia=0.041667", "cart.mass=1", "cart.travel=1.5")
+    assert code == 0 and rows["rig: amplitude: |measured / predicted − 1|"]["pass"] is None
+    assert any(f.startswith("The describing function is of the unclamped loop; the rig run sits at its ±3.5 V "
+                            "clamp ") for f in findings)
+    code, findings, _ = _limit_cycle(capsys, "cart.travel=0.3", "cart.mass=0.08", "pendulum.com_distance=0.075",
+                                     "pendulum.mass=0.01", "pendulum.inertia=0.00002")
+    assert code == 1 and findings[0].startswith("rig: the run stopped at t = ")
+    assert "so no cycle is measured" in findings[0] and not any("after 10 s" in f for f in findings)

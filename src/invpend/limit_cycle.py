@@ -107,6 +107,15 @@ def predict_cycle(plant: Plant, K, tau: float) -> Cycle | None:
     return Cycle(float(velocity / omega), float(2 * np.pi / omega))
 
 
+CLAMPED = 0.05
+"""Above this fraction of the run at the input clamp, the describing function's cycle is shown, not checked."""
+
+
+def clamped(run) -> float:
+    """The fraction of the run at the input clamp [-]."""
+    return run.values["saturation_time"] / run.scenario.duration
+
+
 @dataclass(frozen=True)
 class LimitCycleCheck:
     """The check of ``limit_cycle``: the first run's cycle measured and predicted; the others' measured.
@@ -140,12 +149,18 @@ class LimitCycleCheck:
         rows = [Row.info(f"{name}amplitude_measured", measured.amplitude, "m"),
                 Row.info(f"{name}period_measured", measured.period, "s")]
         if predicted is not None:
+            # the describing function is of the unclamped loop: held to a run that is, shown beside one that is not
+            unclamped = clamped(runs[0]) <= CLAMPED
+
+            def judged(row_name: str, value: float) -> Row:
+                return Row.bound(row_name, value, self.tolerance) if unclamped else Row.info(row_name, value)
+
             rows += [Row.info(f"{name}amplitude_predicted", predicted.amplitude, "m"),
                      Row.info(f"{name}period_predicted", predicted.period, "s"),
-                     Row.bound(f"{name}amplitude: |measured / predicted − 1|",
-                               abs(measured.amplitude / predicted.amplitude - 1), self.tolerance),
-                     Row.bound(f"{name}period: |measured / predicted − 1|",
-                               abs(measured.period / predicted.period - 1), self.tolerance)]
+                     judged(f"{name}amplitude: |measured / predicted − 1|",
+                            abs(measured.amplitude / predicted.amplitude - 1)),
+                     judged(f"{name}period: |measured / predicted − 1|",
+                            abs(measured.period / predicted.period - 1))]
         for other, cycle, _ in others:
             rows += [Row.info(f"{other}: amplitude_measured", cycle.amplitude, "m"),
                      Row.info(f"{other}: period_measured", cycle.period, "s")]
@@ -164,6 +179,10 @@ class LimitCycleCheck:
             friction = plant.with_values(dict(r.scenario.plant_changes)).coulomb_limits[0]
             (dry if friction > 0 else smooth).append((label, measured, self.stuck(r.trace)))
             what = f"{label}: " if label else ""
+            if r.trace.stop_reason:  # nothing after `after` to measure, or less than was asked for
+                out.append(f"{what}the run stopped at t = {r.trace.t[-1]:.3f} s ({r.trace.stop_reason}), so no cycle "
+                           f"is measured (dry friction {friction:g} N).")
+                continue
             if not math.isfinite(measured.amplitude):
                 out.append(f"{what}no cycle of the cart after {self.after:g} s (dry friction {friction:g} N).")
                 continue
@@ -175,6 +194,12 @@ class LimitCycleCheck:
                          f"every {predicted.period:.3g} s ({100 * (measured.amplitude / predicted.amplitude - 1):+.0f} %, "
                          f"{100 * (measured.period / predicted.period - 1):+.0f} %)")
             out.append(line + ".")
+        if cycles[0][2] is not None and clamped(runs[0]) > CLAMPED:
+            base, unit = runs[0], f" {plant.input_unit}".rstrip()
+            out.append(f"The describing function is of the unclamped loop; the {base.label or 'first'} run sits at its "
+                       f"±{base.trace.input_limit:g}{unit} clamp {100 * clamped(base):.0f} % of the time (commanded up "
+                       f"to {base.values['u_peak_commanded']:.3g}{unit}), so its cycle and the prediction need not "
+                       "agree: their gaps are shown, not checked.")
         rig = cycles[0][1].amplitude  # the first run: the rig as it is, friction and quantised readings
         if math.isfinite(rig) and rig > 0 and smooth and cycles[0][0] not in [label for label, *_ in smooth]:
             jitter = max((m.amplitude for _, m, _ in smooth if math.isfinite(m.amplitude)), default=0.0)
