@@ -52,7 +52,10 @@ def findings(plant, runs):
         asked = abs(float(poles.gain.K.ravel()[0]) * SEED000_STEP)  # u at the step, from rest: K_x · r
         needs, limit = abs(mpc.trace.u_commanded).max(), mpc.trace.input_limit
         poles_said = f"more than the {limit:g}{volts} limit" if asked > limit else f"within the {limit:g}{volts} limit"
-        out.insert(0, f"On seed 000's 0.30 m step the MPC needs at most {needs:.2f}{volts}; seed 000's poles ask "
+        used = (f"the MPC needs at most {needs:.2f}{volts}" if mpc.trace.completed else
+                f"the MPC's run stopped at t = {mpc.trace.t[-1]:.3f} s ({mpc.trace.stop_reason}), commanding up to "
+                f"{needs:.2f}{volts} before it")
+        out.insert(0, f"On seed 000's 0.30 m step {used}; seed 000's poles ask "
                       f"{asked:.2f}{volts} at the step's first sample (K_x·r), {poles_said} (what they ask later, "
                       "pole_placement shows).")
     for r in runs:  # a judged variant that fails says on what: its table row alone left the verdict unexplained

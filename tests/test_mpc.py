@@ -150,3 +150,12 @@ def test_a_variant_that_cannot_start_on_a_short_track_is_named_before_any_run(wr
     assert main(["run", "mpc_step", "--plant", str(short)]) == 2
     assert capsys.readouterr().err == ("invpend: error: mpc_step, variant '0.55 m, MPC': starts the cart at x = -0.275 m, "
                                        "beyond this rig's end stops at ±0.25 m; it needs a track of at least 0.55 m\n")
+
+
+def test_a_fallen_mpc_run_is_not_said_to_need_its_peak(capsys):
+    """1.5 N of dry friction on the cart: the MPC's 0.30 m step drops the pendulum; the finding said "the MPC needs
+    at most 3.50 V" of the run that fell."""
+    main(["run", "mpc_step", "--set", "cart.coulomb_friction=1.5", "--set", "cart.viscous_friction=6",
+          "--duration", "3", "--json", "-"])
+    first = json.loads(capsys.readouterr().out)["findings"][0]
+    assert first.startswith("On seed 000's 0.30 m step the MPC's run stopped at t = ") and "needs" not in first
