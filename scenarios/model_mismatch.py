@@ -85,9 +85,10 @@ def findings(plant, runs):
     out = []
     correct = runs[0]
     if not _held(correct):  # nothing to blame the mistakes against
+        clamp = f", {_clamp(plant, correct)}" if correct.values["saturation_time"] > 0 else ""
         out.append(f"The correct model's design fails too on this rig ({correct.trace.stop_reason or 'it does not settle'}; "
-                   f"slowest closed-loop pole {slowest_pole(plant, MODELS['correct model']):+.2f} 1/s, "
-                   f"{_clamp(plant, correct)}): the mistakes' runs below say nothing about the mistakes.")
+                   f"slowest closed-loop pole {slowest_pole(plant, MODELS['correct model']):+.2f} 1/s{clamp}): "
+                   "the mistakes' runs below say nothing about the mistakes.")
     for run in runs[1:]:
         model = MODELS[run.label.replace(", derivative", "")]
         derivative = run.label.endswith("derivative")
@@ -109,12 +110,16 @@ def findings(plant, runs):
                        f"closed loop is {margin} (slowest pole {pole:+.2f} 1/s): {_over_the_edge(plant, run)}.")
     if not _held(correct):
         return out
-    alone = {r.label: _held(r) for r in runs[1:3]}
-    culprits = [label for label, held in alone.items() if not held]
-    if culprits:
-        out.append(f"Alone, only “{', '.join(culprits)}” explains the instability seed 000 met with its observer.")
+    alone = [r for r in runs[1:3] if not _held(r)]  # each mistake on its own, where it failed
+    unstable = [r.label for r in alone if slowest_pole(plant, MODELS[r.label]) > 0]
+    if unstable:
+        out.append(f"Alone, only {' and '.join(f'“{label}”' for label in unstable)} explains the instability seed 000 "
+                   "met with its observer.")
     else:
-        out.append("Neither mistake alone destabilises this loop.")
+        failed = [f"“{r.label}”" for r in alone]
+        out.append("Neither mistake alone destabilises this loop" + (
+            f"; {' and '.join(failed)} fail{'s' if len(failed) == 1 else ''} on this rig with a stable linear loop "
+            "(see above)." if failed else "."))
     return out
 
 

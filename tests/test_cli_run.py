@@ -676,3 +676,20 @@ def test_limit_cycle_shows_not_checks_the_prediction_of_a_clamped_loop_and_names
                                      "pendulum.mass=0.01", "pendulum.inertia=0.00002")
     assert code == 1 and findings[0].startswith("rig: the run stopped at t = ")
     assert "so no cycle is measured" in findings[0] and not any("after 10 s" in f for f in findings)
+
+
+def test_model_mismatch_blames_only_an_unstable_mistake_and_a_clamp_that_acted(capsys):
+    """A 40 ms winding: "inertia about the pivot" fails at the clamp with a stable linear loop, so only the
+    back-EMF mistake explains an instability (both were named). A desk toy whose correct design fails without
+    ever reaching the clamp: its clamp is not cited."""
+    main(["run", "model_mismatch", "--set", "motor.inductance=0.104", "--json", "-"])
+    findings = json.loads(capsys.readouterr().out)["findings"]
+    assert findings[-1] == "Alone, only “back-EMF with Kg” explains the instability seed 000 met with its observer."
+    main(["run", "model_mismatch", "--set", "cart.travel=0.3", "--set", "cart.mass=0.08", "--set",
+          "pendulum.com_distance=0.075", "--set", "pendulum.mass=0.01", "--set", "pendulum.inertia=0.00002",
+          "--json", "-"])
+    data = json.loads(capsys.readouterr().out)
+    peak = next(m["value"] for m in data["metrics"] if m["metric"] == "correct model: u_peak_commanded")
+    first = data["findings"][0]
+    assert peak < 3.5 and first.startswith("The correct model's design fails too on this rig")
+    assert "clamp" not in first
