@@ -126,3 +126,14 @@ def test_traces_compare_by_identity_not_by_raising():
     t = np.arange(0, 1.0001, 1e-3)
     a, b = (_trace(t, np.zeros_like(t), np.zeros_like(t), np.zeros_like(t)) for _ in range(2))
     assert a == a and a != b and a in [a]
+
+
+def test_a_failing_value_is_printed_with_the_digits_that_tell_it_from_its_limit():
+    """tracking_integral on a 0.3 m track printed "largest |x| / (travel/2)  1  ≤ 1  FAIL" for 1.00016."""
+    from invpend.metrics import Row, apart
+    from invpend.reports import format_value
+
+    assert format_value(Row.bound("largest |x| / (travel/2)", 1.00016, 1.0)) == "1.0002"
+    assert format_value(Row.bound("caught at", 10.004, 10.0, "s")) == "10.004 s"
+    assert format_value(Row.bound("x", 0.123456, 1.0, "m")) == "0.1235 m"  # far from its limit: 4 digits
+    assert apart(1.0, 1.0) == "1" and apart(2.0, None) == "2"

@@ -16,7 +16,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from invpend.controllers import Switching
-from invpend.metrics import Row, ratio, recovery, rms
+from invpend.metrics import Row, apart, ratio, recovery, rms
 from invpend.model import dynamics, linearize, operating_point, wrap
 from invpend.params import Plant
 from invpend.runner import simulate
@@ -293,7 +293,7 @@ def _missed(check: SwingUpChecks, plant: Plant, trace, controller) -> str:
         if r.passed or math.isinf(r.value):  # inf: a window after a catch that never came
             continue
         failed.append(f"{r.name} (not measured: caught too late)" if math.isnan(r.value) else
-                      f"{r.name} ({r.value:.3g}{unit} {'<' if r.at_least else '>'} {r.limit:.3g}{unit})")
+                      f"{r.name} ({apart(r.value, r.limit, 3)}{unit} {'<' if r.at_least else '>'} {r.limit:.3g}{unit})")
     failed = ", ".join(failed) or (trace.stop_reason or "not completed")
     if t_catch <= check.deadline:
         return f"caught at {t_catch:.2f} s; failed: {failed}"

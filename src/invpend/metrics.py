@@ -27,7 +27,16 @@ import numpy as np
 from invpend.model import wrap
 from invpend.trace import Trace
 
-__all__ = ["FIGURES", "Row", "Spec", "figures", "pendulum_settling_time", "ratio", "recovery", "rms"]
+__all__ = ["FIGURES", "Row", "Spec", "apart", "figures", "pendulum_settling_time", "ratio", "recovery", "rms"]
+
+def apart(value: float, limit: float | None, digits: int = 4) -> str:
+    """``value`` to ``digits`` significant digits, or to as many more as it takes not to read as ``limit``
+    (1.00016 against a limit of 1 reads "1.0002", not "1", beside its FAIL)."""
+    if limit is not None and math.isfinite(value) and value != limit:
+        while digits < 15 and float(f"{value:.{digits}g}") == limit:
+            digits += 1
+    return f"{value:.{digits}g}"
+
 
 # name -> (unit, description)
 FIGURES: dict[str, tuple[str, str]] = {

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from invpend.metrics import FIGURES, Row
+from invpend.metrics import FIGURES, Row, apart
 from invpend.params import field_spec
 from invpend.trace import Trace
 
@@ -86,7 +86,7 @@ def format_value(row: Row) -> str:
         return "n/a"  # not measurable (a run too short for the figure)
     if math.isinf(row.value):
         return "never" if row.unit == "s" else f"{row.value}"
-    return f"{row.value:.4g} {row.unit}".strip()
+    return f"{apart(row.value, row.limit)} {row.unit}".strip()
 
 
 def format_limit(row: Row) -> str:
