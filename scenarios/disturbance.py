@@ -16,9 +16,10 @@ from invpend.sim import Disturbance
 CHECK = Recovery(band=0.01, within=2.0)
 
 
-def _sizes(plant, disturbances, peaks) -> list[str]:
+def _sizes(plant, disturbances, clamp: float, peaks) -> list[str]:
     """The disturbances set for seed 000's rig, measured against this one: a tap against the pendulum's own gravity
-    torque m·g·l, a push against the drive's largest force, and a tap too small to leave the band."""
+    torque m·g·l, a push against the largest force the drive holds at the run's ``clamp`` [V or command], and a
+    tap too small to leave the band."""
     p = plant.pendulum
     gravity = p.mass * plant.gravity * p.com_distance
     out = []
@@ -27,19 +28,22 @@ def _sizes(plant, disturbances, peaks) -> list[str]:
     if taps and gravity and not 0.05 <= taps / gravity <= 5:
         out.append(f"a {taps:g} N·m tap is {taps / gravity:.2g}× this pendulum's own gravity torque m·g·l = "
                    f"{gravity:.3g} N·m")
-    if pushes and pushes > plant.largest_force:
-        out.append(f"the {pushes:g} N push is {pushes / plant.largest_force:.2g}× this drive's largest force "
-                   f"({plant.largest_force:.3g} N)")
+    most = plant.largest_force * clamp / plant.input_limit  # the drive's force is linear in its input
+    if pushes and pushes > most:
+        unit = f" {plant.input_unit}".rstrip()
+        out.append(f"the {pushes:g} N push is {pushes / most:.2g}× the largest force this drive holds at the run's "
+                   f"±{clamp:g}{unit} clamp ({most:.3g} N)")
     if peaks and max(peaks) < CHECK.band:
         out.append(f"no tap took the pendulum out of the {CHECK.band:g} rad band (at most {max(peaks):.3g} rad), so "
                    "the recovery times judge nothing")
     if not out:
         return []
-    return ["The taps and the push are seed 000's, sized for its rig: on this one " + "; ".join(out) + "."]
+    return ["The taps and the push are seed 000's; on this rig " + "; ".join(out) + "."]
 
 
 def findings(plant, runs):
-    scale = _sizes(plant, runs[0].scenario.disturbances,
+    sc = runs[0].scenario
+    scale = _sizes(plant, [d for d in sc.disturbances if d.time < sc.duration], runs[0].trace.input_limit,
                    [r.value for r in CHECK(plant, runs) if r.name.endswith("peak |θ|") and r.value == r.value])
     return _absorbed(plant, runs) + scale
 

@@ -273,7 +273,7 @@ def test_disturbance_s_finding_says_when_a_tap_knocks_the_pendulum_over(capsys):
     assert main(["run", "disturbance", "--set", "pendulum.mass=0.02", "--set", "pendulum.com_distance=0.1",
                  "--set", "pendulum.inertia=0.0001", "--json", "-"]) == 1
     finding, scale = json.loads(capsys.readouterr().out)["findings"]
-    assert scale.startswith("The taps and the push are seed 000's, sized for its rig: on this one a 1 N·m tap is 51×")
+    assert scale.startswith("The taps and the push are seed 000's; on this rig a 1 N·m tap is 51×")
     assert finding.startswith("Not every disturbance is absorbed: after the t = 1 s +1 N·m tap of 10 ms the pendulum is not "
                               "back within 0.01 rad in 2 s; the run stopped at t = 1.05 s: pendulum fell")
 
@@ -605,9 +605,9 @@ def test_a_scenario_given_designed_pieces_or_sensors_of_numbers_is_refused_in_on
 
 
 @pytest.mark.parametrize("rig, sentence", [
-    ("desk", "The taps and the push are seed 000's, sized for its rig: on this one a 1 N·m tap is 34× this pendulum's "
-             "own gravity torque m·g·l = 0.0294 N·m; the 10 N push is 4× this drive's largest force (2.5 N)."),
-    ("big", "The taps and the push are seed 000's, sized for its rig: on this one no tap took the pendulum out of the "
+    ("desk", "The taps and the push are seed 000's; on this rig a 1 N·m tap is 34× this pendulum's "
+             "own gravity torque m·g·l = 0.0294 N·m; the 10 N push is 5.7× the largest force this drive holds at the run's ±3.5 V clamp (1.75 N)."),
+    ("big", "The taps and the push are seed 000's; on this rig no tap took the pendulum out of the "
             "0.01 rad band (at most 0.00884 rad), so the recovery times judge nothing."),
 ])
 def test_disturbance_says_when_its_taps_are_out_of_scale_for_the_rig(write_plant, capsys, rig, sentence):
