@@ -1,5 +1,6 @@
 """Robust state feedback (invpend.robust): each design against its nominal peer, its derivation, its certificate."""
 
+import json
 import control
 import numpy as np
 import pytest
@@ -215,3 +216,17 @@ def test_a_robust_recipe_with_a_fallback_designs_it_when_the_set_is_infeasible_a
     assert np.array_equal(fell_back.gain.K, Robust("lqr")(plant, 1e-3, plant.input_limit).gain.K)
     assert fell_back.describe()[-1].startswith("guaranteed_cost: infeasible for this uncertainty set (2 vertices)")
     assert fell_back.describe()[-1].endswith(": this run uses the lqr design instead")
+
+
+
+def test_a_rig_outside_its_own_uncertain_range_gets_a_verdict_not_a_traceback(capsys):
+    """com_distance 0.5 m against the file's absolute 0.295..0.335 m: a design stable at every vertex is unstable
+    on the nominal plant outside the set, whose Lyapunov solution (which scales the LMI) is then not positive;
+    the square root of its diagonal made NaN and cvxpy raised "Problem data contains NaN or Inf"."""
+    from invpend.cli import main
+
+    code = main(["run", "robust_balance", "--set", "pendulum.com_distance=0.5", "--set", "pendulum.inertia=0.0175",
+                 "--json", "-"])
+    data = json.loads(capsys.readouterr().out)
+    assert code in (0, 1) and data["verdict"] in ("pass", "fail")
+    assert any("lies outside its uncertain range" in note for note in data["notes"]), data["notes"]

@@ -548,7 +548,9 @@ def analyse(K, poly, *, dt: float | None = None) -> Analysis:
         P0 = sla.solve_discrete_lyapunov((poly.F - poly.G @ K).T, np.eye(n))
     except (np.linalg.LinAlgError, ValueError):
         return Analysis(vertex_radius, sample_radius, None, np.nan)
-    S = np.sqrt(np.diag(P0) / np.abs(P0).max())
+    scale = np.diag(P0) / np.abs(P0).max()
+    # the nominal loop's Lyapunov solution scales the LMI; one outside the set may be unstable (P0 not positive)
+    S = np.sqrt(scale) if np.all(np.isfinite(scale)) and np.all(scale > 0) else np.ones(n)
     P = cp.Variable((n, n), symmetric=True)
     constraints = [P >> np.eye(n)]
     for F, G in vertices:
@@ -560,7 +562,7 @@ def analyse(K, poly, *, dt: float | None = None) -> Analysis:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
             problem.solve(solver=cp.CLARABEL)
-    except cp.SolverError:
+    except (cp.SolverError, ValueError):  # ValueError: cvxpy's "problem data contains NaN or Inf"
         return Analysis(vertex_radius, sample_radius, None, np.nan)
     if P.value is None:
         return Analysis(vertex_radius, sample_radius, None, np.nan)
