@@ -128,3 +128,12 @@ def test_every_scenario_summary_is_read_without_running_its_script(name):
     summary = read_summary(scenarios_dir() / f"{name}.py")  # SummaryError: make summary= a string literal
     scenario = load_scenario(name)
     assert summary == scenario.summary and scenario.name == name
+
+
+def test_a_submodule_is_reached_from_import_invpend_alone():
+    """The README's `invpend.rigs.random_rig(77, drive="force")` after `import invpend` raised AttributeError: the
+    lazy attributes knew only the API's names."""
+    code = ("import invpend; print(invpend.rigs.random_rig(77, drive='force').to_toml().splitlines()[0])\n"
+            "try:\n    invpend.no_such_module\nexcept AttributeError as e:\n    print(e)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.startswith('name = "random rig') and "module 'invpend' has no attribute 'no_such_module'" in out

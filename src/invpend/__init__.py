@@ -21,6 +21,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     _os.environ.setdefault(_var, "1")
 
 import importlib as _importlib
+import importlib.util  # noqa: F401  (find_spec, for the submodules below)
 
 # The public API, imported on first use (PEP 562): `import invpend` — and so the
 # command line's start — does not pay for MuJoCo, SciPy or the solvers it may not need.
@@ -54,6 +55,8 @@ def __getattr__(name: str):
             return "0+unknown"
     if name in _API:
         return getattr(_importlib.import_module(_API[name]), name)
+    if not name.startswith("_") and _importlib.util.find_spec(f"invpend.{name}") is not None:
+        return _importlib.import_module(f"invpend.{name}")  # a submodule, e.g. invpend.rigs after `import invpend`
     raise AttributeError(f"module 'invpend' has no attribute {name!r}")
 
 
