@@ -693,3 +693,16 @@ def test_model_mismatch_blames_only_an_unstable_mistake_and_a_clamp_that_acted(c
     first = data["findings"][0]
     assert peak < 3.5 and first.startswith("The correct model's design fails too on this rig")
     assert "clamp" not in first
+
+
+def test_open_loop_step_on_a_stiff_drive_takes_the_implicit_integrator_and_never_a_traceback(capsys):
+    """A strong back-EMF (Kt = Ke = 0.1, R = 0.01 Ω) took 26 s in an explicit integrator; a far stiffer one
+    (Kt = Ke = 100, R = 0.1 mΩ, each within the plant file's ranges) ran for minutes and then raised from scipy.
+    Both now take the stiffness rule of `validate`, and a model solve_ivp cannot integrate is said not compared."""
+    for sets in (("motor.resistance=0.01", "motor.rotor_inertia=0", "motor.torque_constant=0.1",
+                  "motor.back_emf_constant=0.1"),
+                 ("motor.resistance=0.0001", "motor.torque_constant=100", "motor.back_emf_constant=100")):
+        code = main(["run", "open_loop_step", *(a for s in sets for a in ("--set", s)), "--json", "-"])
+        data = json.loads(capsys.readouterr().out)
+        assert code == 0, data["findings"]
+        assert data["findings"][1].startswith("The nonlinear model stays within ")

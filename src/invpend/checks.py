@@ -17,7 +17,7 @@ from scipy.integrate import solve_ivp
 
 from invpend.controllers import Switching
 from invpend.metrics import Row, apart, ratio, recovery, rms
-from invpend.model import dynamics, linearize, operating_point, wrap
+from invpend.model import dynamics, linearize, ode_method, operating_point, wrap
 from invpend.params import Plant
 from invpend.runner import simulate
 from invpend.model import pendulum_energy
@@ -31,6 +31,19 @@ def run_named(runs, label: str):
         if r.label == label:
             return r
     raise KeyError(label)
+
+
+def _integrated(fun, t: np.ndarray, x0: np.ndarray, method: str) -> np.ndarray:
+    """``solve_ivp`` of ``fun`` from ``x0`` at the times ``t``; NaN where it fails (a model too stiff for it to
+    integrate: a drive's back-EMF damping many orders above the mechanics)."""
+    try:
+        with np.errstate(all="ignore"):
+            sol = solve_ivp(fun, (0, t[-1]), x0, t_eval=t, method=method, rtol=1e-10, atol=1e-12)
+    except (ValueError, np.linalg.LinAlgError):
+        sol = None
+    if sol is None or not sol.success or sol.y.shape[1] != len(t):
+        return np.full((len(t), len(x0)), math.nan)
+    return sol.y.T
 
 
 @dataclass(frozen=True)
@@ -57,12 +70,11 @@ class OpenLoopChecks:
         t, physics = tr.t[keep], tr.state[keep]
         u = run.controller.u
         x0 = physics[0]
-        nonlinear = solve_ivp(lambda _t, s: dynamics(plant, s, u), (0, t[-1]), x0, t_eval=t,
-                              method="Radau" if plant.has_current_state else "DOP853", rtol=1e-10, atol=1e-12).y.T
+        method = ode_method(plant, float(t[-1]))  # implicit where the motor makes the model stiff
         A, B = linearize(plant, "upright")
         op = operating_point(plant, "upright")
-        linear = solve_ivp(lambda _t, s: A @ (s - op) + B[:, 0] * u, (0, t[-1]), x0, t_eval=t,
-                           rtol=1e-10, atol=1e-12).y.T
+        nonlinear = _integrated(lambda _t, s: dynamics(plant, s, u), t, x0, method)
+        linear = _integrated(lambda _t, s: A @ (s - op) + B[:, 0] * u, t, x0, method)
         return physics, nonlinear, linear
 
     def long_enough(self, run) -> bool:
@@ -93,11 +105,13 @@ class OpenLoopChecks:
             return [out + f"; over the {tr.t[-1]:g} s it ran, " + self._directions(tr.state[-1] - tr.state[0])]
         physics, nonlinear, linear = self.models(plant, runs[0])
         k = self.fall_end(tr)
-        return [
-            f"By {self._when(tr, k)}, " + self._directions(physics[k] - physics[0]),
-            f"The nonlinear model stays within {abs(nonlinear[:, 1] - physics[:, 1]).max():.1e} rad of MuJoCo; the "
-            f"linear one drifts {abs(linear[:, 1] - physics[:, 1]).max():.1e} rad away as the angle grows.",
-        ]
+        failed = "could not be integrated on this rig (solve_ivp failed: too stiff), so it is not compared"
+        near = (f"stays within {abs(nonlinear[:, 1] - physics[:, 1]).max():.1e} rad of MuJoCo"
+                if np.isfinite(nonlinear).all() else failed)
+        drift = (f"drifts {abs(linear[:, 1] - physics[:, 1]).max():.1e} rad away as the angle grows"
+                 if np.isfinite(linear).all() else failed)
+        return [f"By {self._when(tr, k)}, " + self._directions(physics[k] - physics[0]),
+                f"The nonlinear model {near}; the linear one {drift}."]
 
     def _directions(self, change) -> str:
         """The pendulum's and the cart's change (``change``: the state's end minus its start), against seed 000."""

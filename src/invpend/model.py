@@ -190,6 +190,14 @@ def operating_point(plant: Plant, about: str = "upright") -> np.ndarray:
     return x0
 
 
+def ode_method(plant: Plant, duration: float) -> str:
+    """The ``solve_ivp`` method for the analytic model over ``duration`` [s]: "Radau" (implicit) when it is
+    stiff — the motor current, or a back-EMF damping far faster than the run, where an explicit method takes
+    about |λ|·duration steps — else "DOP853"."""
+    fastest = np.abs(np.linalg.eigvals(linearize(plant)[0])).max()
+    return "Radau" if plant.has_current_state or fastest * duration > 1e3 else "DOP853"
+
+
 def linearize(plant: Plant, about: str = "upright") -> tuple[np.ndarray, np.ndarray]:
     r"""Continuous-time ``(A, B)`` of eqs. 1-3 at an equilibrium, in closed form.
 

@@ -38,7 +38,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from invpend.mujoco_linearize import linearize_mujoco, transition_mujoco
-from invpend.model import dynamics, linearize, linearize_discrete, operating_point
+from invpend.model import dynamics, linearize, linearize_discrete, ode_method, operating_point
 from invpend.mjcf import motor_constant_note
 from invpend.params import Plant
 from invpend.pbh import CONTROLLABILITY_TOLERANCE, Controllability, controllability
@@ -234,13 +234,9 @@ def compare_nonlinear(
         ``t`` [s], MuJoCo states and analytic states at the same times.
     """
     t, X_mj = rollout(plant, x0, duration, timestep=timestep)
-    # Stiff (the motor current, or a back-EMF damping far faster than the run): an implicit method;
-    # an explicit one would take ~|λ|·duration steps.
-    fastest = np.abs(np.linalg.eigvals(linearize(plant)[0])).max()
-    method = "Radau" if plant.has_current_state or fastest * duration > 1e3 else "DOP853"
     sol = solve_ivp(
         lambda _t, s: dynamics(plant, s, 0.0), (0.0, t[-1]), np.asarray(x0, float),
-        method=method, t_eval=t, rtol=1e-11, atol=1e-12,
+        method=ode_method(plant, duration), t_eval=t, rtol=1e-11, atol=1e-12,
     )
     return t, X_mj, sol.y.T
 
