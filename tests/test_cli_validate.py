@@ -285,3 +285,14 @@ def test_a_nonlinear_mismatch_suggests_a_finer_step(capsys):
     assert line.startswith("FAIL") and line.endswith(
         "; a finer --nonlinear-timestep (e.g. 2e-05 s) tells the integrators' error from the models'")
     assert main(toy + ["--nonlinear-timestep", "2e-05"]) == 0 and nonlinear_line().startswith("ok")
+
+
+def test_a_short_track_ends_the_nonlinear_comparison_at_the_end_stop(capsys):
+    """On a 0.1 m track the 10° fall reaches MuJoCo's end stop, which the analytic model does not have: the
+    comparison said the models DISAGREE (0.06 m, 0.12 rad) and blamed the timestep."""
+    assert main(["validate", "quanser_ip01", "--set", "cart.travel=0.1", "--json"]) == 0
+    nonlinear = json.loads(capsys.readouterr().out)["nonlinear"]
+    assert nonlinear["until_end_stop"] is True and 0.5 < nonlinear["duration"] < 1.0
+    assert nonlinear["max_abs_error_theta"] < 1e-3
+    assert main(["validate", "quanser_ip01"]) == 0
+    assert "until the cart reaches the end stop" not in capsys.readouterr().out

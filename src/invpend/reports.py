@@ -332,7 +332,8 @@ def print_validation(report, named: bool = False) -> None:
     )
     print(
         f"{mark[ok['nonlinear x'] and ok['nonlinear theta']]} nonlinear, {np.rad2deg(report.nonlinear_initial_angle):g}° "
-        f"from {report.about}, no input, {report.nonlinear_duration:g} s at h = {report.nonlinear_timestep:g} s: "
+        f"from {report.about}, no input, {report.nonlinear_duration:g} s at h = {report.nonlinear_timestep:g} s"
+        f"{' (until the cart reaches the end stop, which the analytic model does not have)' if report.nonlinear_end_stop else ''}: "
         f"max |Δx| = {report.nonlinear_x:.2e} m, max |Δθ| = {report.nonlinear_theta:.2e} rad "
         f"(tolerance {tol.position:g} m, {tol.angle:g} rad)"
         + ("" if ok["nonlinear x"] and ok["nonlinear theta"] else

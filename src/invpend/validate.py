@@ -97,7 +97,9 @@ class ValidationReport:
 
     Matrices are continuous time (the discrete check keeps only its error). Poles are
     sorted by real part. ``nonlinear_*`` are the largest absolute
-    differences over the run [m, rad]. :attr:`agree` says whether the
+    differences over the run [m, rad], up to the end stop if the cart reaches
+    it (``nonlinear_end_stop``; the analytic model has no stops), and
+    ``nonlinear_duration`` is the time compared [s]. :attr:`agree` says whether the
     models agree, :attr:`controllable` whether the plant is controllable;
     :attr:`ok` is both.
     """
@@ -121,6 +123,7 @@ class ValidationReport:
     nonlinear_x: float
     nonlinear_theta: float
     tolerances: Tolerances
+    nonlinear_end_stop: bool = False
 
     @property
     def max_rel_error(self) -> float:
@@ -213,6 +216,7 @@ class ValidationReport:
                 "timestep": self.nonlinear_timestep,
                 "max_abs_error_x": self.nonlinear_x,
                 "max_abs_error_theta": self.nonlinear_theta,
+                "until_end_stop": self.nonlinear_end_stop,
             },
             "tolerances": vars(self.tolerances),
             "checks": self.checks,
@@ -271,8 +275,10 @@ def validate(
 
     x0 = operating_point(plant, about)
     x0[1] += initial_angle
-    _, X_mj, X_an = compare_nonlinear(plant, x0, duration, nonlinear_timestep)
-    diff = np.abs(X_mj - X_an)
+    t, X_mj, X_an = compare_nonlinear(plant, x0, duration, nonlinear_timestep)
+    stops = np.flatnonzero(np.abs(X_mj[:, 0]) >= plant.cart.travel / 2)  # MuJoCo's joint limit acts from here
+    end = int(stops[0]) if len(stops) else len(t)
+    diff = np.abs(X_mj[:end] - X_an[:end])
     return ValidationReport(
         plant=plant,
         about=about,
@@ -288,7 +294,8 @@ def validate(
         timestep=timestep,
         discrete_rel_error=float(max(errAd.max(), errBd.max())),
         nonlinear_initial_angle=float(initial_angle),
-        nonlinear_duration=float(duration),
+        nonlinear_duration=float(t[end - 1]),
+        nonlinear_end_stop=bool(len(stops)),
         nonlinear_timestep=float(nonlinear_timestep),
         nonlinear_x=float(diff[:, 0].max()),
         nonlinear_theta=float(diff[:, 1].max()),
