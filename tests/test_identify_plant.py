@@ -277,6 +277,11 @@ def test_a_fit_that_did_not_converge_is_not_written_unless_forced(tmp_path, caps
     assert f"not written: {out} (use --force to write it anyway)" in text and not out.exists()
     assert main(args + ["--force"]) == 0
     assert "warning: the fit is not one to trust" in capsys.readouterr().out and load_plant(out)
+    out.unlink()
+    assert main(args + ["-q"]) == 1  # -q keeps the verdict: it printed nothing at all
+    quiet = capsys.readouterr().out
+    assert quiet.startswith("verdict: not converged (least_squares spent its budget of 2 evaluations "
+                            "(--max-evaluations) before meeting its tolerances") and quiet.count("\n") == 1
 
 
 def test_a_value_on_its_bound_is_not_converged(recording):

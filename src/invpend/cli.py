@@ -382,6 +382,7 @@ def _cmd_identify_plant(args) -> int:
     if not fit.converged:
         print(f"warning: the fit is not one to trust: {'; '.join(fit.problems)}. Try other starting values "
               "(FIELD=START), fewer fields or a longer, richer recording.")
+    print("verdict: " + ("fitted" if fit.converged else f"not converged ({'; '.join(fit.problems)})"))
     if not write:
         print(f"not written: {out} (use --force to write it anyway)")
         return 1
