@@ -29,7 +29,7 @@ def checks(plant, runs):
 
 SCENARIO = Scenario(
     name="mpc_tracking",
-    summary="MPC (OSQP): a square wave to ±0.35 m on the ±0.457 m track within 3.5 V, how close to the stops",
+    summary="MPC (OSQP): steps through +0.35, 0, −0.35, 0 m on the ±0.457 m track within 3.5 V, how close to the stops",
     plant="quanser_ip01",
     duration=20.0,
     controller=MPC(),
