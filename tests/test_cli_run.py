@@ -706,3 +706,20 @@ def test_open_loop_step_on_a_stiff_drive_takes_the_implicit_integrator_and_never
         data = json.loads(capsys.readouterr().out)
         assert code == 0, data["findings"]
         assert data["findings"][1].startswith("The nonlinear model stays within ")
+
+
+def test_open_loop_step_is_judged_at_the_horizontal_when_the_end_stop_ends_the_run_first(tmp_path, capsys):
+    """A desk toy whose cart reaches the end stop at 0.46 s, after its pendulum reached the horizontal at 0.27 s:
+    the directions are read there and the models compared over the run (every row was n/a and FAIL)."""
+    rig = tmp_path / "tiny.toml"
+    rig.write_text(TINY_RIG, encoding="utf-8")
+    sets = ("cart.travel=0.3", "motor.torque_constant=0.003", "motor.back_emf_constant=0.003", "motor.resistance=4",
+            "motor.rotor_inertia=5e-8", "motor.gear_ratio=4", "motor.pinion_radius=0.005", "pendulum.com_distance=0.075")
+    main(["run", "open_loop_step", "--plant", str(rig), *(a for s in sets for a in ("--set", s)), "--json", "-"])
+    data = json.loads(capsys.readouterr().out)
+    rows = {m["metric"]: m for m in data["metrics"]}
+    assert rows["completed"]["pass"] is False  # the 0.5 s run did not complete: still a FAIL, for that alone
+    assert [m["metric"] for m in data["metrics"] if m["pass"] is False] == ["completed"]
+    assert data["findings"][0].startswith("By 0.271 s, when the pendulum reaches the horizontal, the pendulum has "
+                                          "fallen to the left")
+    assert " over the 0.463 s it ran (hit the end stop" in data["findings"][1]

@@ -85,9 +85,19 @@ class OpenLoopChecks:
         """The sample the directions are read at: the window's end, or where the pendulum first reaches the
         horizontal (|θ| = π/2 from upright) if that comes sooner. A fast rig's pendulum has swung past hanging
         by 0.5 s, and its cart is then pulled back the other way: the fall's directions are over by then."""
+        level = self._level(tr)
+        return int(np.flatnonzero(tr.t <= self.window + 1e-12)[-1]) if level is None else level
+
+    def _level(self, tr) -> int | None:
+        """The first sample within the window where the pendulum is at the horizontal, from one above it."""
         inside = np.flatnonzero(tr.t <= self.window + 1e-12)
         level = np.flatnonzero(np.abs(wrap(tr.state[inside, 1])) >= math.pi / 2)
-        return int(level[0]) if len(level) and abs(wrap(tr.state[0, 1])) < math.pi / 2 else int(inside[-1])
+        return int(level[0]) if len(level) and abs(wrap(tr.state[0, 1])) < math.pi / 2 else None
+
+    def measurable(self, run) -> bool:
+        """The run lasted the window, or stopped (at an end stop) after its pendulum reached the horizontal:
+        the directions are then read there, and the models compared over the run."""
+        return self.long_enough(run) or self._level(run.trace) is not None
 
     def _when(self, tr, k: int) -> str:
         if tr.t[k] < self.window - 1e-9:
@@ -97,7 +107,7 @@ class OpenLoopChecks:
     def findings(self, plant: Plant, runs) -> list[str]:
         """The directions and the model agreement in two sentences."""
         tr = runs[0].trace
-        if not self.long_enough(runs[0]):
+        if not self.measurable(runs[0]):
             out = (f"The run ({tr.t[-1]:g} s{f', {tr.stop_reason}' if tr.stop_reason else ''}) is shorter than the "
                    f"{self.window:g} s the checks need: they are not measured")
             if len(tr) < 2:
@@ -105,13 +115,14 @@ class OpenLoopChecks:
             return [out + f"; over the {tr.t[-1]:g} s it ran, " + self._directions(tr.state[-1] - tr.state[0])]
         physics, nonlinear, linear = self.models(plant, runs[0])
         k = self.fall_end(tr)
+        span = "" if self.long_enough(runs[0]) else f" over the {tr.t[-1]:.3g} s it ran ({tr.stop_reason})"
         failed = "could not be integrated on this rig (solve_ivp failed: too stiff), so it is not compared"
         near = (f"stays within {abs(nonlinear[:, 1] - physics[:, 1]).max():.1e} rad of MuJoCo"
                 if np.isfinite(nonlinear).all() else failed)
         drift = (f"drifts {abs(linear[:, 1] - physics[:, 1]).max():.1e} rad away as the angle grows"
                  if np.isfinite(linear).all() else failed)
         return [f"By {self._when(tr, k)}, " + self._directions(physics[k] - physics[0]),
-                f"The nonlinear model {near}; the linear one {drift}."]
+                f"The nonlinear model {near}{span}; the linear one {drift}."]
 
     def _directions(self, change) -> str:
         """The pendulum's and the cart's change (``change``: the state's end minus its start), against seed 000."""
@@ -123,7 +134,7 @@ class OpenLoopChecks:
 
     def __call__(self, plant: Plant, runs) -> list[Row]:
         w = f"{self.window:g} s"
-        if self.long_enough(runs[0]):
+        if self.measurable(runs[0]):
             physics, nonlinear, linear = self.models(plant, runs[0])
             k = self.fall_end(runs[0].trace)
         else:  # every row NaN: not measurable
