@@ -6,6 +6,8 @@ at t = 10 s, the cart a 50 ms push of 10 N. For each: the peak deflection,
 and how long until |θ| is back within 0.01 rad (at most 2 s).
 """
 
+import numpy as np
+
 from invpend.checks import Recovery
 from invpend.metrics import Spec
 from invpend.recipes import PolePlacement
@@ -62,14 +64,28 @@ def _absorbed(plant, runs):
                  f"The {acting} taps or pushes that act within the run are")
         return [f"{which} absorbed: the pendulum swings out at most {max(peaks):.3f} rad and is back "
                 f"within 0.01 rad after at most {max(r.value for r in recoveries):.2f} s."]
-    missed = next(r for r in recoveries if not r.passed).name.split(":")[0]
+    first = next(k for k, r in enumerate(recoveries) if not r.passed)
+    missed = recoveries[first].name.split(":")[0]
+    acting = sorted((d for d in runs[0].scenario.disturbances if d.time < runs[0].scenario.duration),
+                    key=lambda d: d.time)
+    start = acting[first].time  # the recovery rows are the acting disturbances', in time order
+    after = (trace.t >= start) & (trace.t < start + CHECK.within)
+    clamped = float(np.count_nonzero(trace.saturated[after])) * trace.control_period  # [s] in its recovery window
     stop = f"; the run stopped at t = {trace.t[-1]:.2f} s: {trace.stop_reason}" if trace.stop_reason else ""
-    values, unit = runs[0].values, f" {plant.input_unit}".rstrip()
-    clamp = (f" The input was held at its ±{trace.input_limit:g}{unit} clamp for "
-             f"{values['saturation_time']:.2f} s (commanded up to {values['u_peak_commanded']:.3g}{unit}): the clamp, not "
-             "the gains, limits the recovery." if values["saturation_time"] > 0.1 else "")
+    unit = f" {plant.input_unit}".rstrip()
+    cart, pivot = plant.coulomb_limits
+    why = ""
+    if clamped > 0.1:
+        why = (f" The input was held at its ±{trace.input_limit:g}{unit} clamp for {clamped:.2f} s of the "
+               f"{CHECK.within:g} s after it: the clamp, not the gains, limits the recovery.")
+    elif cart or pivot:
+        held = " and ".join(text for value, text in ((cart, f"{cart:.3g} N on the cart"),
+                                                     (pivot, f"{pivot:.3g} N·m at the pivot")) if value)
+        why = (f" The input {'never reached' if clamped == 0 else 'hardly touched'} its ±{trace.input_limit:g}{unit} "
+               f"clamp in the {CHECK.within:g} s after it; the rig's dry friction ({held}), which the linear design "
+               "leaves out, holds the pendulum off upright.")
     return [f"Not every disturbance is absorbed: after the {missed} the pendulum is not back within 0.01 rad in "
-            f"{CHECK.within:g} s{stop}.{clamp}"]
+            f"{CHECK.within:g} s{stop}.{why}"]
 
 
 SCENARIO = Scenario(

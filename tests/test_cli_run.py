@@ -723,3 +723,14 @@ def test_open_loop_step_is_judged_at_the_horizontal_when_the_end_stop_ends_the_r
     assert data["findings"][0].startswith("By 0.271 s, when the pendulum reaches the horizontal, the pendulum has "
                                           "fallen to the left")
     assert " over the 0.463 s it ran (hit the end stop" in data["findings"][1]
+
+
+def test_disturbance_blames_dry_friction_not_a_clamp_that_did_not_act_after_the_missed_tap(capsys):
+    """1.5 N of dry friction on the cart: the first tap's recovery misses with the input never at its clamp in
+    the 2 s after it; the finding blamed the clamp (held 0.36 s, but after another tap)."""
+    main(["run", "disturbance", "--set", "cart.coulomb_friction=1.5", "--set", "cart.viscous_friction=6",
+          "--json", "-"])
+    first = json.loads(capsys.readouterr().out)["findings"][0]
+    assert first.startswith("Not every disturbance is absorbed: after the t = 1 s +1 N·m tap of 10 ms")
+    assert "the rig's dry friction (1.5 N on the cart), which the linear design leaves out" in first
+    assert "the clamp, not the gains" not in first
