@@ -13,7 +13,7 @@ within ±0.1 m, or a quarter of the half-travel if less) passing the same
 margins. On a plant that cannot do it within
 its limits, the finding says so: infeasible when even ideal pumping within
 the swing-up's acceleration bound needs more than half the 10 s (rows
-"ideal pumping time within a_max", "feasible within the deadline"), else
+"ideal pumping time within a_max", "feasible by the rule"), else
 which budget ran out or, when none did, what the run shows (a command kept
 small, the energy still rising at the end, or levelled off against the
 losses it names); caught in time, which margin failed after; the campaign's finding
@@ -44,8 +44,13 @@ def findings(plant, runs):
     if CHECK.passed(plant, run.trace):
         turns = len([e for e in run.trace.events if e[1] == "mode"])
         how = "from the sensors alone, through one nonlinear observer for both modes" if run.estimator else "full state"
+        _, needed, feasible = CHECK.feasibility(run.controller)
+        rule = [] if feasible else [
+            f"The feasibility rule called this rig infeasible (ideal pumping needs {needed:.3g} s, more than half the "
+            f"{CHECK.deadline:g} s allowed), yet it was caught in time: the rule, which leaves room for a catch that "
+            "takes up to twice the ideal, is conservative here."]
         return [f"From hanging at rest ({how}) the pendulum is caught at t = {t_catch:.2f} s "
-                f"({turns} mode switch{'es' if turns != 1 else ''}) and balanced within the margins."] + campaign
+                f"({turns} mode switch{'es' if turns != 1 else ''}) and balanced within the margins."] + rule + campaign
     swung = "is swung up and caught in time but fails a margin after" if t_catch <= CHECK.deadline else \
         "is not swung up within its limits"
     why = CHECK.infeasible(plant, run) or f"{plant.name} {swung}: {CHECK.diagnosis(plant, run)}"

@@ -13,6 +13,7 @@ force-driven rigs 2000–2019.
 """
 from concurrent.futures import ProcessPoolExecutor
 
+import json
 import numpy as np
 import pytest
 
@@ -30,7 +31,7 @@ def campaign(seed: int) -> tuple[int, bool, float, int, str | None]:
     result = run_scenario(scenario=load_scenario("swingup"), plant=random_rig(seed))
     rows = {r.name: r.value for r in result.rows}
     run = result.runs[0]
-    return (seed, bool(rows["feasible within the deadline (1) or not (0)"]), rows["ideal pumping time within a_max"],
+    return (seed, bool(rows["feasible by the rule, ideal pumping ≤ half the deadline (1) or not (0)"]), rows["ideal pumping time within a_max"],
             int(rows["random hanging starts that passed every margin (of 50)"]),
             result.scenario.checks.infeasible(result.plant, run))
 
@@ -82,7 +83,7 @@ def test_dry_cart_friction_is_pushed_past_and_counted_in_the_pumping_bound():
     scenario = replace(base, checks=replace(base.checks, campaign=0), duration=10.0)
     result = run_scenario(scenario=scenario, plant=sticky)
     rows = {r.name: r for r in result.rows}
-    assert rows["caught (last switch to balance) at"].passed and rows["feasible within the deadline (1) or not (0)"].value
+    assert rows["caught (last switch to balance) at"].passed and rows["feasible by the rule, ideal pumping ≤ half the deadline (1) or not (0)"].value
     swing = result.runs[0].controller.modes["swing"]
     beta = quanser.motor.torque_constant * quanser.motor.transmission / quanser.motor.resistance
     w0 = (swing.m * swing.g * swing.l / swing.jp) ** 0.5
@@ -91,3 +92,15 @@ def test_dry_cart_friction_is_pushed_past_and_counted_in_the_pumping_bound():
     blocked = run_scenario(scenario=replace(scenario, duration=1.0), plant=held)
     assert "(the drive sustains 0 m/s² at the pendulum's frequency after the 4.5 N of the cart's dry friction" \
         in blocked.runs[0].scenario.checks.infeasible(held, blocked.runs[0])
+
+
+def test_a_swing_up_the_rule_calls_infeasible_but_that_is_caught_says_so(capsys):
+    """A weak, highly geared drive: ideal pumping needs 6.4 s, more than half the 10 s allowed, so the rule's row
+    says infeasible; the pendulum is caught at 9.3 s all the same, which the findings left unexplained."""
+    from invpend.cli import main
+
+    sets = ("motor.torque_constant=0.002", "motor.back_emf_constant=0.002", "motor.resistance=8",
+            "motor.rotor_inertia=1e-7", "motor.gear_ratio=30")
+    assert main(["run", "swingup", *(a for s in sets for a in ("--set", s)), "--json", "-"]) == 0
+    findings = json.loads(capsys.readouterr().out)["findings"]
+    assert findings[1].startswith("The feasibility rule called this rig infeasible (ideal pumping needs 6.36 s, ")

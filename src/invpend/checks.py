@@ -441,7 +441,7 @@ class SwingUpChecks:
         a_max, needed, feasible = self.feasibility(run.controller)
         rows += [Row.info("swing-up's acceleration bound a_max", a_max, "m/s²"),
                  Row.info("ideal pumping time within a_max", needed, "s"),
-                 Row.info("feasible within the deadline (1) or not (0)", float(feasible))]
+                 Row.info("feasible by the rule, ideal pumping ≤ half the deadline (1) or not (0)", float(feasible))]
         if self.campaign:
             passed = [start.passed for start in self.run_campaign(plant, run.scenario)]
             rows.append(Row.bound(f"random hanging starts that passed every margin (of {self.campaign})", sum(passed),
