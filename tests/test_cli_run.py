@@ -734,3 +734,15 @@ def test_disturbance_blames_dry_friction_not_a_clamp_that_did_not_act_after_the_
     assert first.startswith("Not every disturbance is absorbed: after the t = 1 s +1 N·m tap of 10 ms")
     assert "the rig's dry friction (1.5 N on the cart), which the linear design leaves out" in first
     assert "the clamp, not the gains" not in first
+
+
+def test_robust_filtering_names_the_velocity_it_costs_on_and_says_when_few_runs_balanced(capsys):
+    """1.5 N of dry friction on the cart: about one plant in ten balances with either filter, and the robust
+    filter is better on dx/dt, worse on dθ/dt; the finding said it "costs on average" as if on both, and compared
+    the errors without saying how few runs balanced."""
+    main(["run", "robust_filtering", "--set", "cart.coulomb_friction=1.5", "--set", "cart.viscous_friction=6",
+          "--set", "pendulum.coulomb_friction=0.002", "--json", "-"])
+    findings = json.loads(capsys.readouterr().out)["findings"]
+    assert any(f.startswith("Few of the runs balanced (") for f in findings)
+    why = next(f for f in findings if f.startswith("Why: "))
+    assert "costs on average (dθ/dt " in why and "dx/dt" not in why

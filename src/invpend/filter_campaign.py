@@ -180,8 +180,14 @@ class EstimatorCampaign:
                        f"(its dx/dt, dθ/dt errors {grown[0]:.1f}× and {grown[1]:.1f}× its nominal ones); there the "
                        f"{self.robust} filter's are {at[0]:.2f}× and {at[1]:.2f}× the {self.standard} filter's "
                        f"({_compared(at)}).")
-        costs = [where for where, higher in (("on average", max(across) > 1 + SAME),
+        names = [name for _, name, *_ in _VELOCITIES]
+        dearer = [f"{name} {ratio:.2f}×" for name, ratio in zip(names, across) if ratio > 1 + SAME]
+        costs = [where for where, higher in ((f"on average ({', '.join(dearer)})", bool(dearer)),
                                               ("on the nominal plant", max(nominal) > 2)) if higher]
+        if min(s.succeeded, r.succeeded) < s.samples / 2:
+            out.append(f"Few of the runs balanced ({s.succeeded} and {r.succeeded} of {s.samples}): the errors are "
+                       "of runs that mostly did not balance, each over the time it ran, so they say little about "
+                       "either filter.")
         if costs:
             gain = "a little in the worst case" if min(worst) < 1 - SAME else "nothing measured here"
             out.append("Why: Sayed's filter minimises, at each step, the worst case of a regularised residual over "
