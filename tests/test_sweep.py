@@ -12,6 +12,8 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import warnings
+
 import pytest
 from conftest import StopAfter, interrupt_sweep
 
@@ -547,3 +549,19 @@ def test_the_scatter_labels_a_force_drives_input_as_a_command(tmp_path, monkeypa
         scatter_png(rows, "pendulum.mass", None, tmp_path / "s.png", limits={"u_peak_applied": (5.0, False)},
                     input_unit=unit)
         assert drawn[-1].axes[0].get_ylabel() == label
+
+
+def test_a_sweep_whose_every_vary_is_a_list_warns_that_its_samples_repeat(tmp_path, capsys):
+    """--vary pendulum.mass=0.1,0.2,0.3 with 10 samples: three plants, each run three or four times, counted as
+    ten by the pass rate's interval; said, once."""
+    from invpend.cli import main
+
+    args = ["sweep", "pole_placement", "--vary", "pendulum.mass=0.1,0.2,0.3", "--duration", "1"]
+    with pytest.warns(UserWarning) as caught:
+        main(args + ["--samples", "10", "--out", str(tmp_path / "s")])
+    said = [str(w.message) for w in caught if "every --vary is a list" in str(w.message)]
+    assert len(said) == 1 and "3 combinations in all: the 10 samples repeat them" in said[0]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        main(args + ["--samples", "3", "--out", str(tmp_path / "t")])
+    assert not [w for w in caught if "every --vary is a list" in str(w.message)]

@@ -487,6 +487,12 @@ def _cmd_sweep(args) -> int:
         samples, fields = grid_samples(axes, args.seed), [f for f, _ in axes]
     else:  # drawn after the checks: the Latin hypercube loads scipy.stats (0.6 s)
         samples, fields = samples_for(dims, args.samples or SAMPLES, args.seed), [d.field for d in dims]
+        combinations = math.prod(len(d.values) for d in dims) if all(d.kind == "choice" for d in dims) else 0
+        if 0 < combinations < len(samples):
+            warnings.warn(f"sweep: every --vary is a list of values, {combinations} combination"
+                          f"{'s' if combinations > 1 else ''} in all: the {len(samples)} samples repeat them, and the "
+                          "pass rate's interval counts each repeat as another plant (they differ only in their "
+                          "noise seed); --samples N runs fewer")
     as_run = scenario_for_samples(ref, args.duration)  # bad scenario input fails here, before any worker
     if args.duration is not None:
         try:
