@@ -9,10 +9,9 @@ import os
 import socket
 import tempfile
 import time
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-
-import warnings
 
 import pytest
 from conftest import StopAfter, interrupt_sweep
