@@ -493,6 +493,7 @@ def test_an_uncertain_range_that_leaves_out_the_rigs_own_value_is_noted():
     ("x = 1\nraise RuntimeError('boom')\n", "line 2: RuntimeError: boom"),
     ("import sys\nsys.exit(3)\n", "line 2: SystemExit: 3"),
     ("x = 1\n", "defines no SCENARIO"),
+    ("SCENARIO = 42\n", "SCENARIO is of type int; it must be an invpend.scenario.Scenario"),
 ])
 @pytest.mark.parametrize("command", [["run"], ["sweep", "--vary", "pendulum.mass=±1%"]])
 def test_a_scenario_script_that_cannot_be_loaded_is_one_line(tmp_path, capsys, text, message, command):

@@ -122,8 +122,10 @@ def load_scenario(name: str):
         text = exc.msg if isinstance(exc, SyntaxError) else exc
         raise InvpendError(f"{path}: {_where_it_failed(exc, path)}{type(exc).__name__}: {text}") from None
     scenario = getattr(module, "SCENARIO", None)
-    if not isinstance(scenario, Scenario):
+    if scenario is None:
         raise InvpendError(f"{path}: defines no SCENARIO")
+    if not isinstance(scenario, Scenario):
+        raise InvpendError(f"{path}: SCENARIO is of type {type(scenario).__name__}; it must be an invpend.scenario.Scenario")
     if not isinstance(scenario.plant, str):
         raise InvpendError(f"{path}: SCENARIO's plant= must be a shipped plant's name or a plant file's path, got "
                            f"{type(scenario.plant).__name__}")

@@ -1227,7 +1227,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--grid", action="append", default=[], metavar="FIELD=a..b:n",
                    help="a grid axis (one or two, each field once)")
     p.add_argument("--samples", type=positive_int, help=f"random samples of --vary (Latin hypercube; default {SAMPLES})")
-    p.add_argument("--seed", type=nonneg_int, default=0, help="seed (>= 0) of the samples and of their noise")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="seed (>= 0) of the samples and of their noise (default 0)")
     p.add_argument("--plant", help="the nominal plant the controller is designed on (default: the scenario's)")
     _set_option(p, "change a value of the nominal plant (designed on and perturbed), in SI units, e.g. "
                    "pendulum.mass=0.25")
