@@ -747,3 +747,32 @@ def test_robust_filtering_names_the_velocity_it_costs_on_and_says_when_few_runs_
     assert any(f.startswith("Few of the runs balanced (") for f in findings)
     why = next(f for f in findings if f.startswith("Why: "))
     assert "costs on average (dθ/dt " in why and "dx/dt" not in why
+
+
+DUCK_SCRIPT = '''
+from invpend.scenario import Scenario
+
+
+class Mine:  # step and reset as the protocol says, but not a Controller: no describe(), mode_switches()
+    def __call__(self, plant, dt, limit):
+        return self
+
+    def step(self, t, x, r):
+        return 0.0
+
+    def reset(self):
+        pass
+
+
+SCENARIO = Scenario(name="mine", summary="a duck", plant="quanser_ip01", duration=1.0, controller=Mine())
+'''
+
+
+def test_a_duck_controller_is_refused_in_one_line_before_its_recording_is_made(tmp_path, capsys):
+    """It raised AttributeError ('Mine' object has no attribute 'describe') as a traceback, exit 1."""
+    script = tmp_path / "mine.py"
+    script.write_text(DUCK_SCRIPT)
+    assert main(["run", str(script), "--rrd", str(tmp_path / "mr.rrd")]) == 2
+    assert capsys.readouterr().err == ("invpend: error: controller: got Mine, not a controller: subclass "
+                                       "invpend.interfaces.Controller (step, reset, describe, mode_switches)\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine.py"]

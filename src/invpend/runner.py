@@ -17,7 +17,7 @@ from invpend.metrics import Row, figures
 from invpend.params import Plant, load_plant
 from invpend.reports import INFORMATIVE, about_markdown, rows_markdown, verdict_markdown
 from invpend.scenario import Scenario, Variant
-from invpend.sim import RunInterrupted, paced, run as run_loop
+from invpend.sim import RunInterrupted, check_pieces, paced, run as run_loop
 from invpend.trace import Trace
 
 __all__ = ["ScenarioResult", "VariantRun", "judge", "run_scenario", "simulate"]
@@ -132,11 +132,12 @@ def simulate(sc: Scenario, plant: Plant, *, design_plant: Plant | None = None, r
     limit = plant.input_limit if sc.input_limit is None else min(sc.input_limit, plant.input_limit)
     controller = sc.controller(design_for, dt, limit)
     estimator = None if sc.estimator is None else sc.estimator(design_for, dt)
+    sensors = sc.sensors(plant) if callable(sc.sensors) else sc.sensors
+    check_pieces(controller, estimator, sensors, dt)  # before their methods are called: one line for a duck
     design = controller.describe() + ([] if estimator is None else estimator.describe())
     if recorder is not None:
         recorder.begin(plant, title=f"{sc.name} {label}".strip(), input_limit=limit, estimated=estimator is not None,
                        about=about_markdown(sc, plant, limit, design, label))
-    sensors = sc.sensors(plant) if callable(sc.sensors) else sc.sensors
     trace = run_loop(
         plant, controller, x0=x0, duration=sc.duration, estimator=estimator, sensors=sensors,
         reference=sc.reference, control_period=dt, timestep=sc.timestep, input_limit=limit,

@@ -466,7 +466,7 @@ def _no_reference(samples: int) -> np.ndarray:
     return _read_only(np.zeros(samples))
 
 
-def _check_pieces(controller, estimator, sensors, control_period: float) -> None:
+def check_pieces(controller, estimator, sensors, control_period: float) -> None:
     """Refuse, in one line, a piece that is not one (a recipe not yet designed, a duck) or one designed for
     another control period."""
     for what, piece, base, design in (("controller", controller, Controller, "(plant, dt, limit)"),
@@ -475,8 +475,8 @@ def _check_pieces(controller, estimator, sensors, control_period: float) -> None
             continue
         if base not in type(piece).__mro__:
             hint = (f"a recipe, not a designed {what}: design it first, {type(piece).__name__}(...){design}"
-                    if callable(piece) else f"not a {what}: subclass invpend.interfaces.{base.__name__} "
-                                            f"({', '.join(_METHODS[what])})")
+                    if callable(piece) and not callable(getattr(piece, "step", None)) else
+                    f"not a {what}: subclass invpend.interfaces.{base.__name__} ({', '.join(_METHODS[what])})")
             raise InvpendError(f"{what}: got {type(piece).__name__}, {hint}")
         period = piece.sample_period()
         if period is not None and not math.isclose(period, control_period, rel_tol=1e-9):
@@ -512,7 +512,7 @@ class ClosedLoop:
                  compiled: bool | None = None, data: mujoco.MjData | None = None):
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise InvpendError(f"seed must be a whole number >= 0, got {seed!r}")
-        _check_pieces(controller, estimator, sensors, settings.control_period)
+        check_pieces(controller, estimator, sensors, settings.control_period)
         self.plant, self.controller, self.estimator, self.settings = plant, controller, estimator, settings
         self.model = loop_model(plant, settings.timestep)
         if data is None:
