@@ -776,3 +776,14 @@ def test_a_duck_controller_is_refused_in_one_line_before_its_recording_is_made(t
     assert capsys.readouterr().err == ("invpend: error: controller: got Mine, not a controller: subclass "
                                        "invpend.interfaces.Controller (step, reset, describe, mode_switches)\n")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mine.py"]
+
+
+def test_a_rig_with_noticeable_dry_friction_is_noted_as_the_designs_leave_it_out(capsys):
+    """0.0008 N·m at the motor shaft, 0.47 N at the cart: pole_placement misses its steady-state error with no
+    word of why."""
+    main(["run", "pole_placement", "--set", "motor.coulomb_friction=0.0008", "--json", "-"])
+    notes = json.loads(capsys.readouterr().out)["notes"]
+    assert any(n.startswith("the designs leave out the rig's dry friction, 0.466 N on the cart (5 % of the drive's "
+                            "largest force, 10.3 N)") for n in notes), notes
+    main(["run", "pole_placement", "--json", "-"])
+    assert not json.loads(capsys.readouterr().out)["notes"]

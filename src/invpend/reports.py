@@ -156,12 +156,28 @@ def slow_winding_note(plant: Plant) -> str:
             "physics, may stray from what the designs predict")
 
 
+DRY_FRICTION = 0.02
+"""Dry friction on the cart above this fraction of the drive's largest force is noted."""
+
+
+def dry_friction_note(plant: Plant) -> str:
+    """A sentence when the cart's dry friction (the track's and the motor shaft's), which every design leaves
+    out, is more than :data:`DRY_FRICTION` of the drive's largest force; "" otherwise."""
+    cart, pivot = plant.coulomb_limits
+    if cart <= DRY_FRICTION * plant.largest_force:
+        return ""
+    at_pivot = f" and {pivot:.3g} N·m at the pivot" if pivot else ""
+    return (f"the designs leave out the rig's dry friction, {cart:.3g} N on the cart ({100 * cart / plant.largest_force:.0f} % "
+            f"of the drive's largest force, {plant.largest_force:.3g} N){at_pivot}: expect the cart to stop short of "
+            "its reference and to cycle about it")
+
+
 def plant_notes(plant: Plant) -> list[str]:
-    """What a run on this plant should know of its models: a slow winding the designs neglect, a Kt ≠ Ke that
-    MuJoCo's one-constant motor cannot be."""
+    """What a run on this plant should know of its models: a slow winding or dry friction the designs neglect,
+    a Kt ≠ Ke that MuJoCo's one-constant motor cannot be."""
     from invpend.mjcf import motor_constant_note
 
-    return [n for n in (slow_winding_note(plant), motor_constant_note(plant)) if n]
+    return [n for n in (slow_winding_note(plant), dry_friction_note(plant), motor_constant_note(plant)) if n]
 
 
 def result_notes(result: ScenarioResult) -> list[str]:
