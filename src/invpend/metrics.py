@@ -29,6 +29,7 @@ from invpend.trace import Trace
 
 __all__ = ["FIGURES", "Row", "Spec", "apart", "figures", "pendulum_settling_time", "ratio", "recovery", "rms"]
 
+
 def apart(value: float, limit: float | None, digits: int = 4) -> str:
     """``value`` to ``digits`` significant digits, or to as many more as it takes not to read as ``limit``
     (1.00016 against a limit of 1 reads "1.0002", not "1", beside its FAIL)."""
