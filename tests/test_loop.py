@@ -365,3 +365,58 @@ def test_a_plant_file_path_where_a_plant_belongs_is_refused_in_one_line():
 
     with pytest.raises(InvpendError, match=r"^plant: got str 'mine/my_rig.toml'; a recipe designs for a Plant"):
         LQR()("mine/my_rig.toml", 1e-3, 6.0)
+
+
+def test_an_api_user_s_mistakes_are_one_line_each(quanser, tmp_path):
+    """From a trial of the Python API: an estimator returning two entries ran 'completed' with no velocity
+    feedback; a Controller class as a scenario's recipe became Pend(kth=plant) and crashed in its step; x0 in
+    degrees ran from a wrapped angle; a scenario x0 with a nonzero entry past the plant's state was cut off; a
+    Plant object as a scenario's plant printed its whole repr; recorders=Recorder(...) raised TypeError."""
+    from invpend.catalogue import load_scenario
+    from invpend.interfaces import Estimator
+    from invpend.record import Recorder
+    from invpend.runner import run_scenario
+    from invpend.scenario import Scenario
+
+    class Positions(Estimator):
+        def step(self, y, u_prev):
+            return np.array([y[0], y[1]])
+
+        def reset(self):
+            pass
+
+    lqr = LQR(r=0.1)(quanser, 1e-3, 6.0)
+    with pytest.raises(InvpendError, match=r"^the estimator's step returned 2 entries; it must return the state "
+                                           r"estimate \[x, θ, ẋ, θ̇\], 4 entries$"):
+        run(quanser, lqr, estimator=Positions(), x0=[0, 0.05, 0, 0], duration=0.1, compiled=False)
+    assert mujoco.get_mjcb_control() is None
+    with pytest.raises(InvpendError, match=r"^state feedback: got an estimate of 2 entries for a gain of 4$"):
+        lqr.step(0.0, [0.0, 0.05], 0.0)
+
+    class Pend(Controller):
+        def __init__(self, kth=40.0):
+            self.kth = kth
+
+        def step(self, t, x, r):
+            return self.kth * x[1]
+
+    with pytest.raises(InvpendError, match=r"controller= is the class Pend; give a recipe, called as \(plant, dt, "
+                                           r"limit\), that returns a Pend\(\.\.\.\)"):
+        Scenario(name="s", summary="", plant="quanser_ip01", duration=1.0, controller=Pend)
+    with pytest.raises(InvpendError, match=r"^x0: θ = 10 rad is more than a turn \(θ is from upright, in radians: "
+                                           r"degrees\?\)$"):
+        run(quanser, lqr, x0=[0, 10, 0, 0], duration=0.1)
+    base = load_scenario("lqr_balance")
+    from dataclasses import replace
+
+    with pytest.raises(InvpendError, match=r"x0 = \(0, 0.05, 0, 0, 0.3\) has 5 entries; this plant's state has 4"):
+        run_scenario(scenario=replace(base, variants=(), x0=(0, 0.05, 0, 0, 0.3)), plant=quanser)
+    zero_current = run_scenario(scenario=replace(base, variants=(), duration=0.5, x0=(0, 0.05, 0, 0, 0.0)),
+                                plant=quanser)
+    assert zero_current.runs[0].trace.completed  # a zero current on a plant without one: nothing is lost
+    as_object = run_scenario(scenario=replace(base, variants=(), duration=0.5, plant=quanser))
+    assert as_object.runs[0].trace.completed
+    assert run_scenario(scenario=replace(base, variants=(), duration=0.5), plant="quanser_ip01").runs[0].trace.completed
+    with pytest.raises(InvpendError, match=r"^recorders: got Recorder; give a function of the variant's label"):
+        with Recorder(tmp_path / "r.rrd") as rec:
+            run_scenario(scenario=replace(base, variants=(), duration=0.5), recorders=rec)

@@ -59,6 +59,7 @@ import numpy as np
 
 from invpend import profiler, sweep
 from invpend.params import Plant, PlantError, plant_reason
+from invpend.runner import initial_state
 from invpend.sampling import Sample
 from invpend.sim import PYTHON_LOOP, ClosedLoop, LoopSettings, borrowed_data, control_callback
 
@@ -133,9 +134,7 @@ class BatchedSweep:
     def _prepare(self, sample: Sample, plant: Plant) -> _Ready | str:
         """The sample's loop and compiled run (attached to nothing yet), or why it cannot run batched."""
         sc = replace(self.sc, seed=sample.seed)
-        n = len(plant.state_names)
-        x0 = np.zeros(n)
-        x0[: len(sc.x0)] = sc.x0[:n]
+        x0 = initial_state(sc, plant)
         limit = self._limit(sc, plant)
         controller, estimator = self._design(sc, limit)
         sensors = sc.sensors(plant) if callable(sc.sensors) else sc.sensors

@@ -110,6 +110,9 @@ class StateFeedbackControl(Controller):
         def step(t: float, x, r: float) -> float:
             """The command [V] for estimate x and reference r at time t."""
             if len(x) != len(K[0]):  # a longer state than the design's: zero gain on the extras
+                if len(x) < self._n:
+                    raise InvpendError(f"state feedback: got an estimate of {len(x)} entries for a gain of "
+                                       f"{self._n}")
                 K[0] = self._K.tolist() + [0.0] * (len(x) - self._n)
                 product[0] = dot(len(x))
             return c + k0 * r - product[0](K[0], x)

@@ -777,12 +777,16 @@ def plant_names() -> list[str]:
 
 
 def load_plant(name_or_path: str | Path) -> Plant:
-    """Load a plant by shipped name (``"quanser_ip01"``) or by file path.
+    """Load a plant by shipped name (``"quanser_ip01"``) or by file path (a :class:`Plant` is given back as is).
 
     Raises:
         PlantError: the file is missing, is not valid TOML, or a value is
             missing, unknown, of the wrong type, non-finite or out of range.
     """
+    if isinstance(name_or_path, Plant):
+        return name_or_path
+    if not isinstance(name_or_path, (str, Path)):
+        raise PlantError(f"a plant is a shipped name, a plant file's path or a Plant; got {type(name_or_path).__name__}")
     text = str(name_or_path)
     path = Path(text)
     if not (path.suffix == ".toml" or path.exists() or "/" in text):

@@ -114,6 +114,18 @@ class ScenarioResult:
         }
 
 
+def initial_state(sc: Scenario, plant: Plant) -> np.ndarray:
+    """The scenario's ``x0`` on this plant's state, zeros appended (the current, on a plant with inductance); an
+    entry past the plant's state must be 0 (a current on a plant without one is refused)."""
+    n = len(plant.state_names)
+    if any(sc.x0[n:]):
+        raise InvpendError(f"scenario {sc.name}: x0 = {tuple(sc.x0)} has {len(sc.x0)} entries; this plant's state "
+                           f"has {n} ({', '.join(plant.state_names)})")
+    x0 = np.zeros(n)
+    x0[: min(n, len(sc.x0))] = sc.x0[:n]
+    return x0
+
+
 def simulate(sc: Scenario, plant: Plant, *, design_plant: Plant | None = None, recorder=None, label: str = "",
              between=None):
     """Run ``sc`` once on ``plant``: ``(trace, controller, estimator, design lines)``.
@@ -125,9 +137,7 @@ def simulate(sc: Scenario, plant: Plant, *, design_plant: Plant | None = None, r
     design_for = plant if design_plant is None else design_plant
     if sc.plant_changes:
         plant, design_for = (p.with_values(dict(sc.plant_changes)) for p in (plant, design_for))
-    n = len(plant.state_names)
-    x0 = np.zeros(n)
-    x0[: len(sc.x0)] = sc.x0[:n]
+    x0 = initial_state(sc, plant)
     dt = sc.control_period
     limit = plant.input_limit if sc.input_limit is None else min(sc.input_limit, plant.input_limit)
     controller = sc.controller(design_for, dt, limit)
@@ -191,7 +201,10 @@ def run_scenario(*, scenario: Scenario, plant: Plant | None = None,
         realtime: pace each variant's run to the wall clock (the scenario's
             own checks, such as a swing-up campaign, run unpaced).
     """
-    plant = load_plant(scenario.plant) if plant is None else plant
+    plant = load_plant(scenario.plant if plant is None else plant)  # a name, a path or a Plant
+    if recorders is not None and not callable(recorders):
+        raise InvpendError(f"recorders: got {type(recorders).__name__}; give a function of the variant's label that "
+                           "returns an open Recorder, e.g. recorders=lambda label: Recorder(f\"run-{label}.rrd\")")
     variants = scenario.variants or (Variant(""),)
     for v in variants:  # before any runs: a variant that cannot start on this rig is named at once
         sc = replace(scenario, **dict(v.changes))

@@ -123,6 +123,9 @@ class Scenario:
             if base in type(piece).__mro__:  # a designed piece subclasses the protocol
                 raise InvpendError(f"scenario {self.name}: {what}= is a designed {type(piece).__name__}; give its "
                                    f"recipe, which designs it for each run's plant {takes} (e.g. LQR(...))")
+            if isinstance(piece, type) and base in piece.__mro__:  # the class itself: its __init__ is no recipe
+                raise InvpendError(f"scenario {self.name}: {what}= is the class {piece.__name__}; give a recipe, "
+                                   f"called as {takes}, that returns a {piece.__name__}(...)")
             if piece is not None and not callable(piece):
                 raise InvpendError(f"scenario {self.name}: {what}= must be a recipe called as {takes}, got "
                                    f"{type(piece).__name__}")

@@ -417,6 +417,8 @@ def _checked_x0(x0, n: int) -> np.ndarray:
     if x0.ndim != 1 or not 4 <= len(x0) <= n or not np.all(np.isfinite(x0)):
         count, units = ("4 or 5", ", A") if n > 4 else ("4", "")
         raise InvpendError(f"x0 must be {count} finite numbers [m, rad, m/s, rad/s{units}], got {x0.tolist()}")
+    if abs(x0[1]) > 2 * math.pi:  # more than a turn: an angle in degrees, most likely
+        raise InvpendError(f"x0: θ = {x0[1]:g} rad is more than a turn (θ is from upright, in radians: degrees?)")
     return x0
 
 
@@ -574,7 +576,11 @@ class ClosedLoop:
                     xh[4] = self.data.act[act]
             else:
                 xh = self.estimator.step(y, self.u_prev)
-        if self.estimate is None:
+        if self.estimate is None:  # the first sample: the estimate's length is checked once
+            if not 4 <= len(xh) <= smap.size:
+                raise InvpendError(f"the estimator's step returned {len(xh)} entries; it must return the state "
+                                   f"estimate [x, θ, ẋ, θ̇]{' (and the current)' if smap.size > 4 else ''}, "
+                                   f"{'4' if smap.size == 4 else f'4 or {smap.size}'} entries")
             self.estimate = np.empty((self.settings.samples, len(xh)))
         self.estimate[k] = xh  # logged before the controller sees it: a step that changes x in place changes no log
         if self.fused is None:
