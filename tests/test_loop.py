@@ -420,3 +420,16 @@ def test_an_api_user_s_mistakes_are_one_line_each(quanser, tmp_path):
     with pytest.raises(InvpendError, match=r"^recorders: got Recorder; give a function of the variant's label"):
         with Recorder(tmp_path / "r.rrd") as rec:
             run_scenario(scenario=replace(base, variants=(), duration=0.5), recorders=rec)
+
+
+def test_a_seed_that_is_not_one_a_misspelt_plant_file_and_a_missing_recording_are_one_line(tmp_path, capsys):
+    from invpend.cli import main
+    from invpend.rigs import random_rig
+
+    for seed in (1.5, -1, True):
+        with pytest.raises(InvpendError, match=r"^random_rig: the seed must be a whole number >= 0"):
+            random_rig(seed)
+    with pytest.raises(InvpendError, match=r"^my_rig\.tom: no such file$"):
+        load_plant("my_rig.tom")  # it said: no plant named 'my_rig.tom'; shipped plants: ...
+    assert main(["plot", str(tmp_path / "nofile.rrd"), "--out", str(tmp_path / "a.png")]) == 2
+    assert capsys.readouterr().err == f"invpend: error: {tmp_path / 'nofile.rrd'}: no such file\n"

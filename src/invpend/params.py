@@ -789,7 +789,7 @@ def load_plant(name_or_path: str | Path) -> Plant:
         raise PlantError(f"a plant is a shipped name, a plant file's path or a Plant; got {type(name_or_path).__name__}")
     text = str(name_or_path)
     path = Path(text)
-    if not (path.suffix == ".toml" or path.exists() or "/" in text):
+    if not (path.suffix or path.exists() or "/" in text):  # a shipped name has no suffix: "rig.tom" is a path
         path = plants_dir() / f"{text}.toml"
         if not path.exists():
             raise PlantError(f"no plant named {text!r}; shipped plants: {', '.join(plant_names())}")

@@ -641,6 +641,8 @@ def read_rrd(path: str | os.PathLike, readers: tuple[Callable, ...], error: type
     (not a Rerun recording, or a damaged or truncated one)."""
     import warnings
 
+    if not Path(path).is_file():
+        raise error(f"{path}: no such file")
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

@@ -45,6 +45,9 @@ def random_rig(rng: np.random.Generator | int, *, drive: str = "motor", name: st
         drive: "motor" (a DC motor through gear and pinion, u in volts) or "force" (F = u, limited).
         name: the plant's name; default "random rig <n>" with a number drawn from rng.
     """
+    if not isinstance(rng, (np.random.Generator, int, np.integer)) or isinstance(rng, bool) or \
+            (not isinstance(rng, np.random.Generator) and rng < 0):
+        raise InvpendError(f"random_rig: the seed must be a whole number >= 0 or a numpy Generator, got {rng!r:.40}")
     rng = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
 
     def draw(field: str) -> float:
