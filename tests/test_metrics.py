@@ -137,3 +137,18 @@ def test_a_failing_value_is_printed_with_the_digits_that_tell_it_from_its_limit(
     assert format_value(Row.bound("caught at", 10.004, 10.0, "s")) == "10.004 s"
     assert format_value(Row.bound("x", 0.123456, 1.0, "m")) == "0.1235 m"  # far from its limit: 4 digits
     assert apart(1.0, 1.0) == "1" and apart(2.0, None) == "2"
+
+
+def test_a_saturation_event_over_bridged_gaps_says_how_long_the_input_was_held():
+    """Commands at the limit every other sample for 1 s: one event (gaps under 20 ms bridged), which said "held
+    for 1.000 s" of an input saturated half the time, and gave the limit without its unit."""
+    from invpend.trace import assemble
+
+    n, dt = 2001, 1e-3
+    t = np.arange(n) * dt
+    u = np.where((t < 1.0) & (np.arange(n) % 2 == 0), 10.0, 0.0)
+    tr = assemble(load_plant("quanser_ip01"), t, np.zeros((n, 4)), np.zeros((n, 2)), None, np.zeros(n), u,
+                  np.clip(u, -6, 6), n, None, dt, dt, 6.0, (), ())
+    [(start, kind, text)] = tr.events
+    assert (start, kind) == (0.0, "saturation")
+    assert text == "input held at its ±6 V limit for 0.500 s of the next 0.999 s (gaps under 20 ms between them bridged)"

@@ -117,8 +117,13 @@ def assemble(plant: Plant, times, state, measured, estimate, ref, u_cmd, u_app, 
     cut = slice(0, count)
     state, u_app, u_cmd = state[cut], u_app[cut], u_cmd[cut]
     saturated = np.abs(u_cmd) > limit
-    events = [(float(times[a]), "saturation", f"input held at its ±{limit:g} limit for {(b - a) * control_period:.3f} s")
-              for a, b in spans(saturated, merge=round(SATURATION_MERGE / control_period))]
+    unit = f" {plant.input_unit}".rstrip()
+    events = []
+    for a, b in spans(saturated, merge=round(SATURATION_MERGE / control_period)):
+        held, span = np.count_nonzero(saturated[a:b]) * control_period, (b - a) * control_period
+        events.append((float(times[a]), "saturation", f"input held at its ±{limit:g}{unit} limit for {held:.3f} s"
+                       + ("" if held == span else f" of the next {span:.3f} s (gaps under "
+                                                  f"{SATURATION_MERGE * 1e3:g} ms between them bridged)")))
     end = times[count - 1] if count else 0.0
     for dist in disturbances:
         if dist.time <= end:  # for as long as it acted
