@@ -42,7 +42,8 @@ and down, over a floor below the hanging pendulum (:func:`camera_pose`,
 one panel per remaining quantity (motor current, estimation errors, rates,
 energy). Legends sit in the top-right corner, away from the transient; each
 y axis is fitted to its data when the file is closed; a run that stopped
-early opens on its event log.
+early opens on its event log, one with an estimator on its θ estimation
+error, any other on its summary.
 
 What it costs is Rerun's, mostly per call: each chunk of the run goes out as
 one record batch for all the scalar entities and one for the 3D scene, and the
@@ -191,9 +192,9 @@ so the viewer draws it above the estimate and the measurement."""
 
 PANELS: tuple[tuple[str, str], ...] = (
     ("pendulum/angle", "pendulum angle"), ("cart/position", "cart position"), ("input/voltage", "input"),
-    ("motor/current", "motor current"), ("estimation_error/theta", "θ estimation error"),
-    ("estimation_error/x", "x estimation error"), ("estimation_error/theta_rate", "dθ/dt estimation error"),
-    ("estimation_error/x_rate", "dx/dt estimation error"), ("pendulum/rate", "pendulum rate"),
+    ("motor/current", "motor current"), ("estimation_error/theta", "θ est. error"),
+    ("estimation_error/x", "x est. error"), ("estimation_error/theta_rate", "dθ/dt est. error"),
+    ("estimation_error/x_rate", "dx/dt est. error"), ("pendulum/rate", "pendulum rate"),
     ("cart/velocity", "cart velocity"), ("pendulum/energy", "pendulum energy"),
 )
 """The time-series panels of the layout, in order: the first three stacked on the right; the rest as tabs,
@@ -256,7 +257,11 @@ def _blueprint(plant: Plant, estimated: bool, ranges: dict[str, tuple[float, flo
         text_log_columns=[rrb.encodings.TextLogColumn(kind, visible=kind != "EntityPath")
                           for kind in ("LogLevel", "Body", "EntityPath")]))
     summary = rrb.TextDocumentView(origin="run", name="summary")
-    more = rrb.Tabs(events, summary, *views[3:], active_tab=0 if stopped else 2)
+    tabs = [events, summary, *views[3:]]
+    # shown first: the event log of a run that stopped, the θ estimation error of one with an estimator, else the
+    # summary (what ran, the design, the verdict)
+    shown = 0 if stopped else next((k for k, v in enumerate(tabs) if v.name == "θ est. error"), 1)
+    more = rrb.Tabs(*tabs, active_tab=shown)
     left = rrb.Vertical(rig, more, row_shares=[1, 1])
     return rrb.Blueprint(rrb.Horizontal(left, rrb.Vertical(*views[:3]), column_shares=[2, 3]), collapse_panels=True)
 
