@@ -348,3 +348,21 @@ def test_a_recorder_takes_one_run_and_none_after_its_with_block(tmp_path):
             sim.run(plant, controller, x0=[0, 0.1, 0, 0], duration=0.5, recorder=rec)
     with pytest.raises(InvpendError, match=r"closed \(its `with` block has ended\): record inside it"):
         sim.run(plant, controller, x0=[0, 0.1, 0, 0], duration=0.5, recorder=rec)
+
+
+def test_the_layout_opens_on_the_tab_the_run_calls_for(plant):
+    """A run with an estimator opens on its θ estimation error, one without on its summary, one that stopped on
+    its event log (every run opened on the motor current)."""
+    from invpend.record import _blueprint
+
+    def shown(*args):
+        def tabs(container):
+            for item in getattr(container, "contents", []):
+                yield from ([item] if type(item).__name__ == "Tabs" else tabs(item))
+
+        [t] = tabs(_blueprint(plant, *args).root_container)
+        return t.contents[t.active_tab].name
+
+    assert shown(True, None, False, 10.0) == "θ est. error"
+    assert shown(False, None, False, 10.0) == "summary"
+    assert shown(True, None, True, 10.0) == "events"
