@@ -366,3 +366,18 @@ def test_the_layout_opens_on_the_tab_the_run_calls_for(plant):
     assert shown(True, None, False, 10.0) == "θ est. error"
     assert shown(False, None, False, 10.0) == "summary"
     assert shown(True, None, True, 10.0) == "events"
+
+
+def test_a_recorder_streaming_to_no_viewer_is_refused_before_the_run():
+    """Recorder(None, stream_to=URL) with nothing listening took about 10 s, printed Rust's gRPC errors and lost
+    the run; a URL that is not a Rerun one raised RuntimeError after the whole run."""
+    import socket
+
+    with socket.socket() as probe:  # a port nothing listens on
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    with pytest.raises(InvpendError, match=rf"^stream_to=rerun\+http://127\.0\.0\.1:{port}/proxy: no Rerun viewer or "
+                                           rf"server is listening at 127\.0\.0\.1:{port} "):
+        Recorder(None, stream_to=f"rerun+http://127.0.0.1:{port}/proxy")
+    with pytest.raises(InvpendError, match=r"^stream_to=http://127\.0\.0\.1:9876: expected a Rerun gRPC URL"):
+        Recorder(None, stream_to="http://127.0.0.1:9876")
