@@ -37,7 +37,7 @@ def _stopped(trace) -> str:
 def findings(plant, runs):
     push = runs[0].scenario.disturbances[0]
     out = []
-    if abs(push.force) >= plant.largest_force:
+    if push.time < runs[0].scenario.duration and abs(push.force) >= plant.largest_force:
         out.append(f"The {abs(push.force):g} N push from t = {push.time:g} s is more than this drive's largest force "
                    f"({plant.largest_force:.3g} N): no controller can hold the cart against it.")
     rows = _stretch_errors(plant, runs[0])
@@ -54,8 +54,10 @@ def findings(plant, runs):
               if worst.passed else
               f"misses the {100 * CHECK.tolerance:g} % tolerance: {100 * worst.value:.2g} % of the step at "
               f"{worst.name.split(':')[0]}")
+    acts = push.time < runs[0].scenario.duration
     plain = (f"is left {100 * max(pushed):.0f} % of the step off by the push{_stopped(runs[1].trace)}" if pushed else
-             f"is not judged after the push{_stopped(runs[1].trace) or ' (the run ends before a stretch does)'}")
+             f"is not judged after the push{_stopped(runs[1].trace) or ' (the run ends before a stretch does)'}"
+             if acts else f"meets no push in this run{_stopped(runs[1].trace)}")
     return out + [f"With integral action the cart {within}{_stopped(runs[0].trace)}; the same state feedback without "
                   f"the integrator {plain}."]
 

@@ -677,6 +677,7 @@ def test_limit_cycle_shows_not_checks_the_prediction_of_a_clamped_loop_and_names
                                      "pendulum.mass=0.01", "pendulum.inertia=0.00002")
     assert code == 1 and findings[0].startswith("rig: the run stopped at t = ")
     assert "so no cycle is measured" in findings[0] and not any("after 10 s" in f for f in findings)
+    assert not any(f.startswith("The describing function is of the unclamped loop") for f in findings)
 
 
 def test_model_mismatch_blames_only_an_unstable_mistake_and_a_clamp_that_acted(capsys):
@@ -787,3 +788,13 @@ def test_a_rig_with_noticeable_dry_friction_is_noted_as_the_designs_leave_it_out
                             "largest force, 10.3 N)") for n in notes), notes
     main(["run", "pole_placement", "--json", "-"])
     assert not json.loads(capsys.readouterr().out)["notes"]
+
+
+def test_tracking_integral_says_nothing_of_a_push_that_comes_after_the_run(capsys):
+    """A drive of 3.2 N against the 4 N push at 21.5 s, run for 20 s: the push never acts (the note says so), and
+    the finding that no controller can hold it was printed all the same."""
+    main(["run", "tracking_integral", "--set", "force.command_limit=0.4", "--duration", "20", "--json", "-"])
+    data = json.loads(capsys.readouterr().out)
+    assert any("come at or after the run's end (20 s)" in n for n in data["notes"])
+    assert not any("push from" in f or "after the push" in f for f in data["findings"]), data["findings"]
+    assert "meets no push in this run" in data["findings"][0]

@@ -112,8 +112,9 @@ CLAMPED = 0.05
 
 
 def clamped(run) -> float:
-    """The fraction of the run at the input clamp [-]."""
-    return run.values["saturation_time"] / run.scenario.duration
+    """The fraction of the run, as long as it ran, at the input clamp [-]."""
+    tr = run.trace
+    return run.values["saturation_time"] / max(float(tr.t[-1]) + tr.control_period, tr.control_period)
 
 
 @dataclass(frozen=True)
@@ -194,7 +195,7 @@ class LimitCycleCheck:
                          f"every {predicted.period:.3g} s ({100 * (measured.amplitude / predicted.amplitude - 1):+.0f} %, "
                          f"{100 * (measured.period / predicted.period - 1):+.0f} %)")
             out.append(line + ".")
-        if cycles[0][2] is not None and clamped(runs[0]) > CLAMPED:
+        if cycles[0][2] is not None and not runs[0].trace.stop_reason and clamped(runs[0]) > CLAMPED:
             base, unit = runs[0], f" {plant.input_unit}".rstrip()
             out.append(f"The describing function is of the unclamped loop; the {base.label or 'first'} run sits at its "
                        f"±{base.trace.input_limit:g}{unit} clamp {100 * clamped(base):.0f} % of the time (commanded up "
