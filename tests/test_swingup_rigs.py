@@ -104,3 +104,20 @@ def test_a_swing_up_the_rule_calls_infeasible_but_that_is_caught_says_so(capsys)
     assert main(["run", "swingup", *(a for s in sets for a in ("--set", s)), "--json", "-"]) == 0
     findings = json.loads(capsys.readouterr().out)["findings"]
     assert findings[1].startswith("The feasibility rule called this rig infeasible (ideal pumping needs 6.36 s, ")
+
+
+def test_a_start_whose_energy_comes_after_the_deadline_is_too_slow_and_never_caught_is_not_inf(tmp_path, capsys):
+    """random_rig(6009): start #1 reaches the energy of upright only at 14.6 s of its 15 s; the diagnosis said "the
+    energy was there: the catch ... missed". The rows after a catch that never came printed "inf"."""
+    from pathlib import Path
+
+    from invpend.cli import main
+    from invpend.rigs import random_rig
+
+    rig = Path(tmp_path / "rig6009.toml")
+    rig.write_text(random_rig(6009).to_toml(), encoding="utf-8")
+    main(["run", "swingup", "--plant", str(rig)])
+    out = capsys.readouterr().out
+    assert "#1 (x0 = -0.026 m, θ0 = 3.05 rad, θ̇0 = +0.58 rad/s): the swing reached 101 % of the 2.55 J it needs to " \
+           "reach the top; too slow: the energy needed was reached only at t = 14.58 s, after the 10 s deadline" in out
+    assert " inf " not in out and "max |θ| from 5 s after the catch" in out

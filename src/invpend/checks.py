@@ -432,8 +432,10 @@ class SwingUpChecks:
         dry = f" after the {swing.dry_friction:.3g} N of the cart's dry friction" if swing.dry_friction else ""
         return (f"{plant.name}: a swing-up within the {self.deadline:g} s allowed is not feasible by the rule: even "
                 f"ideal bang-bang pumping within a_max = {a_max:.3g} m/s² (the drive sustains {swing.a_drive:.3g} m/s² "
-                f"at the pendulum's frequency{dry}, the track allows {swing.a_track:.3g}) needs {needed:.3g} s to "
-                "bring it up, more than half of that time (a swing-up that must also catch takes up to twice the ideal)")
+                f"at the pendulum's frequency{dry}, the track allows {swing.a_track:.3g}) "
+                + (f"needs {needed:.3g} s to bring it up, more than half of that time (a swing-up that must also "
+                   "catch takes up to twice the ideal)" if math.isfinite(needed) else
+                   "does not bring it up within a minute: the pivot's losses take what that pumping gives"))
 
     def __call__(self, plant: Plant, runs) -> list[Row]:
         run = runs[0]
@@ -490,8 +492,12 @@ class SwingUpChecks:
         elif guard > 0.2:
             budget = (f"track budget: the track guard braked the cart {100 * guard:.0f} % of the time to keep it within "
                       f"{swing.x_soft:.2f} m of the centre")
+        elif reached >= 1 and (first := float(tr.t[np.argmax(energy >= 1)])) <= self.deadline:
+            budget = (f"the energy was there by t = {first:.2f} s: the catch, or the balance after it, missed (see "
+                      "the margins)")
         elif reached >= 1:
-            budget = "the energy was there: the catch, or the balance after it, missed (see the margins)"
+            budget = (f"too slow: the energy needed was reached only at t = {first:.2f} s, after the "
+                      f"{self.deadline:g} s deadline")
         elif saturated > 0.3:
             budget = f"force budget: the input was at its limit {100 * saturated:.0f} % of the time"
         else:

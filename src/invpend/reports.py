@@ -84,8 +84,8 @@ def format_value(row: Row) -> str:
         return "yes" if row.value == 1.0 else "no"
     if math.isnan(row.value):
         return "n/a"  # not measurable (a run too short for the figure)
-    if math.isinf(row.value):
-        return "never" if row.unit == "s" else f"{row.value}"
+    if math.isinf(row.value):  # a time never reached; any other quantity: not measured (e.g. after a catch that never came)
+        return "never" if row.unit == "s" else "n/a"
     return f"{apart(row.value, row.limit)} {row.unit}".strip()
 
 
