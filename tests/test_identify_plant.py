@@ -376,23 +376,30 @@ def test_a_force_drives_trace_csv_is_a_recording_too(tmp_path):
     """A force drive's trace writes its command as ``u_applied [-]``, not in V: the fit reads it all the same."""
     trace = tmp_path / "ol.csv"
     assert main(["run", "open_loop_step", "--plant", "usp_lasi", "--csv", str(trace), "-q"]) in (0, 1)
-    assert "u_applied [-]" in trace.read_text().splitlines()[0]
+    assert "u_applied [-]" in trace.read_text().splitlines()[1]  # under the line naming the physics step
     recording = read_recording(trace)
     assert len(recording.t) > 1 and recording.u.max() > 0
 
 
-def test_a_trace_replays_exactly_at_the_physics_step_of_its_run(tmp_path, capsys):
-    """open_loop_step steps at 0.1 ms: with --timestep 1e-4 the fit of its own trace lands on the truth."""
-    trace = tmp_path / "ol.csv"
-    main(["run", "open_loop_step", "--csv", str(trace), "-q"])
+@pytest.mark.parametrize("kind", ["csv", "rrd"])
+def test_a_trace_replays_exactly_at_the_physics_step_of_its_run(tmp_path, capsys, kind):
+    """open_loop_step steps at 0.1 ms, which its trace CSV's first line and its recording's summary name: the fit
+    of its own trace replays at that step by default and lands on the truth (it replayed at the 1 ms sample period
+    and said "fitted" on intervals that could leave out the truth)."""
+    trace = tmp_path / f"ol.{kind}"
+    main(["run", "open_loop_step", f"--{kind}", str(trace), "-q"])
+    if kind == "csv":
+        assert trace.read_text().splitlines()[0] == "# invpend trace; physics step 0.0001 s"
     out = tmp_path / "fit.toml"
     args = ["identify", "plant", str(trace), "--plant", "quanser_ip01", "--fit", "pendulum.com_distance=0.3",
             "--out", str(out), "--json", "-"]
     capsys.readouterr()
-    assert main([*args, "--timestep", "1e-4"]) == 0
+    assert main(args) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["fields"]["pendulum.com_distance"]["value"] == pytest.approx(0.305, rel=1e-9)
     assert data["rms_x"] < 1e-10 and data["rms_theta"] < 1e-10
+    if kind == "rrd":
+        return
     assert main([*args, "--timestep", "3e-4", "--force"]) == 2
     assert "--timestep 0.0003: must divide the recording's sample period, 0.001 s" in capsys.readouterr().err
 

@@ -282,4 +282,4 @@ def test_ctrl_c_while_the_outputs_are_written_leaves_no_truncated_file(tmp_path,
     first, second, third, fourth = (tmp_path / f"v-{d}deg.csv" for d in (2, 5, 10, 15))
     assert capsys.readouterr().err == (f"invpend: interrupted while writing the outputs, after the run had finished; "
                                        f"written: {first}; not written: {second}, {third}, {fourth}\n")
-    assert first.read_text().count("\n") == 502 and sorted(p.name for p in tmp_path.iterdir()) == ["v-2deg.csv"]
+    assert first.read_text().count("\n") == 503 and sorted(p.name for p in tmp_path.iterdir()) == ["v-2deg.csv"]

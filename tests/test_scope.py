@@ -47,7 +47,9 @@ def test_run_plot_and_csv_write_one_file_per_variant_and_say_so(tmp_path, capsys
 def test_csv_round_trips_the_trace(pole_placement, tmp_path):
     trace = pole_placement.runs[0].trace
     back = read_csv(trace.to_csv(tmp_path / "pp.csv"))
-    assert open(tmp_path / "pp.csv", encoding="utf-8").readline().startswith("t [s],x [m],theta [rad],x_dot [m/s]")
+    first, header = open(tmp_path / "pp.csv", encoding="utf-8").read().splitlines()[:2]
+    assert first == f"# invpend trace; physics step {trace.timestep!r} s"
+    assert header.startswith("t [s],x [m],theta [rad],x_dot [m/s]")
     for name, column in (("t", trace.t), ("x", trace.state[:, 0]), ("theta_dot", trace.state[:, 3]),
                          ("x_measured", trace.measured[:, 0]), ("u_applied", trace.u_applied),
                          ("x_dot_estimate", trace.estimate[:, 2])):

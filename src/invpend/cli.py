@@ -348,10 +348,11 @@ def _cmd_identify_plant(args) -> int:
     if recording.period < shortest:
         raise InvpendError(f"{args.recording}: the sample period, {recording.period:g} s, is shorter than the shortest "
                            f"physics step, {shortest:g} s; check that column t is in seconds")
-    if recording.period > longest and args.timestep is None:
+    own = recording.timestep  # the physics step the file names (an invpend trace or recording), or None
+    if recording.period > longest and args.timestep is None and own is None:
         raise InvpendError(f"{args.recording}: the sample period, {recording.period:g} s, is longer than the longest "
                            f"physics step, {longest:g} s; give --timestep S, a step that divides it (e.g. 0.001)")
-    h = recording.period if args.timestep is None else args.timestep
+    h = args.timestep or own or recording.period
     if abs(recording.period / h - round(recording.period / h)) > 1e-6:
         raise InvpendError(f"--timestep {h:g}: must divide the recording's sample period, {recording.period:g} s")
     fit = fit_plant(recording, plant, fields, timestep=h, max_evaluations=args.max_evaluations)
@@ -370,8 +371,8 @@ def _cmd_identify_plant(args) -> int:
             return 0 if write else 1
     print(f"{args.recording}: {len(recording.t)} samples over {recording.t[-1]:g} s; fitting {', '.join(fields)} "
           f"of {plant.name} by MuJoCo rollouts at a {h:g} s physics step"
-          + (" (the sample period; --timestep S for a finer one, e.g. the one the run that wrote a trace used)"
-             if args.timestep is None else ""))
+          + ("" if args.timestep is not None else " (the recording's own)" if own is not None else
+             " (the sample period; --timestep S for a finer one, e.g. the one the run that wrote a trace used)"))
     print(f"{'field':<28}{'start':>12}{'fitted':>12}   95 % interval")
     for f, s0, v, lo, hi in zip(fit.fields, fit.start, fit.value, fit.low, fit.high):
         print(f"{f:<28}{s0:>12.5g}{v:>12.5g}   {lo:.5g} … {hi:.5g}")

@@ -74,6 +74,8 @@ class Recording:
         x: measured cart position [m].
         theta: measured pendulum angle [rad], continuous: a file's angle wrapped to [−π, π) is unwrapped.
         source: where it came from.
+        timestep: the physics step of the run that made it [s], when its file says (an invpend trace CSV or
+            recording), else None.
     """
 
     t: np.ndarray
@@ -81,6 +83,7 @@ class Recording:
     x: np.ndarray
     theta: np.ndarray
     source: str = ""
+    timestep: float | None = None
 
     @property
     def period(self) -> float:
@@ -123,13 +126,27 @@ def _read_csv(path: Path) -> Recording:
         cols = {"t": trace["t"], "voltage": trace["u_applied"], "x": trace["x_measured"], "theta": trace["theta_measured"]}
     t = cols["t"]
     _check(t, path, lambda k: f"line {lines[k]}")
-    return Recording(t - t[0], cols["voltage"], cols["x"], np.unwrap(cols["theta"]), str(path))
+    return Recording(t - t[0], cols["voltage"], cols["x"], np.unwrap(cols["theta"]), str(path),
+                     _physics_step(path.read_text(encoding="utf-8-sig", errors="replace")[:200]))
+
+
+_PHYSICS_STEP = re.compile(r"physics step ([0-9.eE+-]+) s")
+
+
+def _physics_step(text: str) -> float | None:
+    """The physics step a trace CSV's first line or a recording's summary names [s], or None."""
+    found = _PHYSICS_STEP.search(text)
+    try:
+        h = float(found.group(1)) if found else None
+    except ValueError:
+        return None
+    return h if h is not None and math.isfinite(h) and h > 0 else None
 
 
 def _read_rrd(path: Path) -> Recording:
-    from invpend.record import read_named_series, read_rrd  # rerun is imported only for .rrd input
+    from invpend.record import read_named_series, read_rrd, read_summary  # rerun is imported only for .rrd input
 
-    [series] = read_rrd(path, (read_named_series,), RecordingError)
+    series, summary = read_rrd(path, (read_named_series, read_summary), RecordingError)
     wanted = {"x": ("cart/position", "x measured"), "theta": ("pendulum/angle", "θ measured"),
               "voltage": ("input/voltage", "u applied")}
     for entity, name in wanted.values():
@@ -146,7 +163,8 @@ def _read_rrd(path: Path) -> Recording:
             k = int(np.argmax(~np.isfinite(values)))
             raise RecordingError(f"{path}: sample {k + 1} (t = {t[k]:g} s): {name} is not finite")
     _check(t, path, lambda k: f"sample {k + 1}")
-    return Recording(t - t[0], columns["voltage"], columns["x"], np.unwrap(columns["theta"]), str(path))
+    return Recording(t - t[0], columns["voltage"], columns["x"], np.unwrap(columns["theta"]), str(path),
+                     _physics_step(summary.partition("## ")[0]))
 
 
 def read_recording(path: str | Path) -> Recording:
@@ -198,7 +216,8 @@ def fit_plant(recording: Recording, plant: Plant, fields: list[str], *, timestep
         recording: what the rig did.
         plant: the starting plant (the fit keeps every other field).
         fields: dotted plant fields, e.g. ``["cart.viscous_friction", "pendulum.com_distance"]``.
-        timestep: physics step [s]; default the recording's sample period.
+        timestep: physics step [s]; default the recording's own (:attr:`Recording.timestep`), else its sample
+            period.
         max_evaluations: budget of misfit evaluations (``least_squares``' ``max_nfev``; the
             finite-difference Jacobian's rollouts come on top); default scipy's, 100 per field.
         max_factor: each value is searched within this factor of its start, either way [-].
@@ -212,7 +231,7 @@ def fit_plant(recording: Recording, plant: Plant, fields: list[str], *, timestep
     for f, v in zip(fields, start):
         if v <= 0:
             raise InvpendError(f"--fit {f}: its starting value is {v:g}; give a positive one, e.g. --fit {f}=START")
-    h = recording.period if timestep is None else timestep
+    h = (recording.timestep or recording.period) if timestep is None else timestep
     hold = round(recording.period / h)
     u = np.repeat(recording.u[:-1], hold)
     duration = recording.t[-1]

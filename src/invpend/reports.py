@@ -106,7 +106,8 @@ def about_markdown(sc: Scenario, plant: Plant, limit: float, design: list[str], 
     """What ran: the scenario, the plant file, the loop and the design."""
     lines = [f"# {run_title(sc.name, label)}", "", sc.summary, "",
              f"- plant: {plant.name}" + (f" (`{plant.path}`)" if plant.path else ""),
-             f"- run: {sc.duration:g} s at {1 / sc.control_period:g} Hz, |u| ≤ {limit:g}, seed {sc.seed}"]
+             f"- run: {sc.duration:g} s at {1 / sc.control_period:g} Hz, |u| ≤ {limit:g}, seed {sc.seed}, "
+             f"physics step {sc.control_period if sc.timestep is None else sc.timestep!r} s"]
     if design:
         lines += ["", "## design", ""] + [f"- {line}" for line in design]
     return "\n".join(lines)

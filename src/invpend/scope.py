@@ -50,8 +50,14 @@ def _columns(trace: Trace) -> np.ndarray:
                             estimate])
 
 
+PHYSICS_STEP_LINE = "# invpend trace; physics step {h!r} s"
+"""The trace CSV's first line: a comment (``#``) naming the physics step the run took, which ``identify plant``
+replays it at."""
+
+
 def write_csv(trace: Trace, path: str | Path) -> Path:
-    """Write the trace as CSV: a header ``name [unit]`` per column (:data:`CSV_COLUMNS`), then one row per sample.
+    """Write the trace as CSV: a comment line naming the physics step (:data:`PHYSICS_STEP_LINE`), a header
+    ``name [unit]`` per column (:data:`CSV_COLUMNS`), then one row per sample.
 
     Numbers are written with 17 significant digits, so :func:`read_csv` gets them back exactly.
     """
@@ -59,6 +65,7 @@ def write_csv(trace: Trace, path: str | Path) -> Path:
     unit_u = "V" if trace.plant.motor is not None else "-"
     header = [f"{name} [{unit_u if unit == 'V' else unit}]" for name, unit in CSV_COLUMNS]
     with written_whole(path) as part, part.open("w", newline="", encoding="utf-8") as f:
+        f.write(PHYSICS_STEP_LINE.format(h=float(trace.timestep)) + "\n")
         out = csv.writer(f)
         out.writerow(header)
         out.writerows([[f"{v:.17g}" for v in row] for row in _columns(trace)])
@@ -68,7 +75,7 @@ def write_csv(trace: Trace, path: str | Path) -> Path:
 def read_csv(path: str | Path) -> dict[str, np.ndarray]:
     """The columns of a file :func:`write_csv` wrote, by name (without the unit)."""
     with Path(path).open(newline="", encoding="utf-8") as f:
-        rows = list(csv.reader(f))
+        rows = [row for row in csv.reader(f) if row and not row[0].startswith("#")]
     names = [h.split(" [", 1)[0] for h in rows[0]]
     data = np.array(rows[1:], float).reshape(-1, len(names))
     return {name: data[:, j] for j, name in enumerate(names)}
