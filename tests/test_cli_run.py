@@ -361,7 +361,7 @@ def test_plot_and_csv_are_written_with_json_on_standard_output(tmp_path, capsys)
     assert main(["run", "pole_placement", "--plot", str(plot), "--csv", str(table), "--json", "-"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["files"] == [str(plot), str(table)]
-    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and table.read_text().startswith("t [s],x [m]")
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and table.read_text().splitlines()[1].startswith("t [s],x [m]")
 
 
 def test_a_slow_winding_the_designs_neglect_is_noted(write_plant, capsys):
