@@ -403,8 +403,8 @@ def test_an_api_user_s_mistakes_are_one_line_each(quanser, tmp_path):
     with pytest.raises(InvpendError, match=r"controller= is the class Pend; give a recipe, called as \(plant, dt, "
                                            r"limit\), that returns a Pend\(\.\.\.\)"):
         Scenario(name="s", summary="", plant="quanser_ip01", duration=1.0, controller=Pend)
-    with pytest.raises(InvpendError, match=r"^x0: θ = 10 rad is more than a turn \(θ is from upright, in radians: "
-                                           r"degrees\?\)$"):
+    with pytest.raises(InvpendError, match=r"^x0: θ = 10 rad is more than a turn and a half \(θ is from upright, "
+                                           r"in radians: degrees\?\)$"):
         run(quanser, lqr, x0=[0, 10, 0, 0], duration=0.1)
     base = load_scenario("lqr_balance")
     from dataclasses import replace

@@ -417,8 +417,9 @@ def _checked_x0(x0, n: int) -> np.ndarray:
     if x0.ndim != 1 or not 4 <= len(x0) <= n or not np.all(np.isfinite(x0)):
         count, units = ("4 or 5", ", A") if n > 4 else ("4", "")
         raise InvpendError(f"x0 must be {count} finite numbers [m, rad, m/s, rad/s{units}], got {x0.tolist()}")
-    if abs(x0[1]) > 2 * math.pi:  # more than a turn: an angle in degrees, most likely
-        raise InvpendError(f"x0: θ = {x0[1]:g} rad is more than a turn (θ is from upright, in radians: degrees?)")
+    if abs(x0[1]) > 3 * math.pi:  # past a turn and a half: an angle in degrees, most likely
+        raise InvpendError(f"x0: θ = {x0[1]:g} rad is more than a turn and a half (θ is from upright, in radians: "
+                           "degrees?)")
     return x0
 
 
