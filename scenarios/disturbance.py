@@ -11,6 +11,7 @@ import numpy as np
 from invpend.checks import Recovery
 from invpend.metrics import Spec
 from invpend.recipes import PolePlacement
+from invpend.reports import dry_friction_words
 from invpend.scenario import Scenario, main
 from invpend.seeds import POLES_FINAL, SEED000_VOLTAGE
 from invpend.sim import Disturbance
@@ -73,16 +74,13 @@ def _absorbed(plant, runs):
     clamped = float(np.count_nonzero(trace.saturated[after])) * trace.control_period  # [s] in its recovery window
     stop = f"; the run stopped at t = {trace.t[-1]:.2f} s: {trace.stop_reason}" if trace.stop_reason else ""
     unit = f" {plant.input_unit}".rstrip()
-    cart, pivot = plant.coulomb_limits
     why = ""
     if clamped > 0.1:
         why = (f" The input was held at its ±{trace.input_limit:g}{unit} clamp for {clamped:.2f} s of the "
                f"{CHECK.within:g} s after it: the clamp, not the gains, limits the recovery.")
-    elif cart or pivot:
-        held = " and ".join(text for value, text in ((cart, f"{cart:.3g} N on the cart"),
-                                                     (pivot, f"{pivot:.3g} N·m at the pivot")) if value)
+    elif dry := dry_friction_words(plant):
         why = (f" The input {'never reached' if clamped == 0 else 'hardly touched'} its ±{trace.input_limit:g}{unit} "
-               f"clamp in the {CHECK.within:g} s after it; the rig's dry friction ({held}), which the linear design "
+               f"clamp in the {CHECK.within:g} s after it; the rig's dry friction ({dry}), which the linear design "
                "leaves out, holds the pendulum off upright.")
     return [f"Not every disturbance is absorbed: after the {missed} the pendulum is not back within 0.01 rad in "
             f"{CHECK.within:g} s{stop}.{why}"]

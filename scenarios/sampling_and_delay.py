@@ -21,6 +21,7 @@ from invpend.margins import DelayMargin, delay_margin
 from invpend.metrics import Row, Spec
 from invpend.runner import simulate
 from invpend.recipes import DirtyDerivativeRecipe, PolePlacement
+from invpend.reports import dry_friction_words
 from invpend.scenario import Scenario, Variant, main
 from invpend.seeds import POLES_FINAL, SEED000_DERIVATIVE_TAU, SEED000_VOLTAGE, rig_potentiometers
 
@@ -214,11 +215,8 @@ def _margin_finding(plant, runs) -> list[str]:
     if _clamped(base) > CLAMPED:
         why.append(f"the input sits at its ±{base.trace.input_limit:g}{unit} clamp {100 * _clamped(base):.0f} % of the "
                    f"time even without delay (commanded up to {base.values['u_peak_commanded']:.3g}{unit})")
-    cart, pivot = plant.coulomb_limits
-    if cart or pivot:
-        why.append("the rig has dry friction (" + " and ".join(
-            text for value, text in ((cart, f"{cart:.3g} N on the cart"), (pivot, f"{pivot:.3g} N·m at the pivot"))
-            if value) + "), which the linear loop leaves out")
+    if dry := dry_friction_words(plant):
+        why.append(f"the rig has dry friction ({dry}), which the linear loop leaves out")
     caveat = (f" The prediction is of the linear loop; here {' and '.join(why)}, so the two need not agree: their gap "
               "is shown, not checked." if why else "")
     predicts = (f"the linear loop predicts {predicted.margin * 1e3:.1f} ms (phase margin {predicted.phase_margin:.1f}° "

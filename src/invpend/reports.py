@@ -157,6 +157,13 @@ def slow_winding_note(plant: Plant) -> str:
             "physics, may stray from what the designs predict")
 
 
+def dry_friction_words(plant: Plant) -> str:
+    """The rig's dry friction in words ("1.5 N on the cart and 0.002 N·m at the pivot"), "" without any."""
+    cart, pivot = plant.coulomb_limits
+    return " and ".join(text for value, text in ((cart, f"{cart:.3g} N on the cart"),
+                                                 (pivot, f"{pivot:.3g} N·m at the pivot")) if value)
+
+
 DRY_FRICTION = 0.02
 """Dry friction on the cart above this fraction of the drive's largest force is noted."""
 
