@@ -127,7 +127,12 @@ def _read_csv(path: Path) -> Recording:
     t = cols["t"]
     _check(t, path, lambda k: f"line {lines[k]}")
     return Recording(t - t[0], cols["voltage"], cols["x"], np.unwrap(cols["theta"]), str(path),
-                     _physics_step(path.read_text(encoding="utf-8-sig", errors="replace")[:200]))
+                     _physics_step(_first_line(path)))
+
+
+def _first_line(path: Path) -> str:
+    with path.open(encoding="utf-8-sig", errors="replace") as f:
+        return f.readline()
 
 
 _PHYSICS_STEP = re.compile(r"physics step ([0-9.eE+-]+) s")

@@ -20,7 +20,7 @@ from invpend.scenario import Scenario, Variant
 from invpend.sim import RunInterrupted, check_pieces, paced, run as run_loop
 from invpend.trace import Trace
 
-__all__ = ["ScenarioResult", "VariantRun", "judge", "run_scenario", "simulate"]
+__all__ = ["ScenarioResult", "VariantRun", "initial_state", "judge", "run_scenario", "simulate"]
 
 
 @dataclass
