@@ -381,3 +381,19 @@ def test_a_recorder_streaming_to_no_viewer_is_refused_before_the_run():
         Recorder(None, stream_to=f"rerun+http://127.0.0.1:{port}/proxy")
     with pytest.raises(InvpendError, match=r"^stream_to=http://127\.0\.0\.1:9876: expected a Rerun gRPC URL"):
         Recorder(None, stream_to="http://127.0.0.1:9876")
+
+
+def test_a_recorder_given_to_run_directly_has_what_ran_in_its_summary(plant, tmp_path):
+    """From Python, sim.run(..., recorder=Recorder(path)) began the file with an empty description: no settings,
+    no design. Now the summary has both, and the physics step that identify plant replays at."""
+    from invpend.fit_plant import read_recording
+
+    path = tmp_path / "api.rrd"
+    controller = LQR(r=0.1)(plant, 1e-3, plant.input_limit)
+    with Recorder(path) as recorder:
+        run(plant, controller, x0=[0, 0.05, 0, 0], duration=1.0, timestep=5e-4,
+            estimator=Observer((-20, -21, -22, -23))(plant, 1e-3), recorder=recorder)
+    summary = read_summary(path)
+    assert f"- run: 1 s at 1000 Hz, |u| ≤ {plant.input_limit:g} V, seed 0, physics step 0.0005 s" in summary
+    assert f"- {controller.describe()[0]}" in summary and "- estimator poles (s-plane): -23, -22, -21, -20" in summary
+    assert read_recording(path).timestep == 5e-4

@@ -830,4 +830,25 @@ def run(
     with borrowed_data(plant, settings.timestep) as data:
         loop = ClosedLoop(plant, controller, estimator, sensors, reference, settings, x0=x0, seed=seed,
                           compiled=compiled, data=data)
+        if recorder is not None:
+            _begin_recording(recorder, loop, seed)
         return loop.execute(recorder, between)
+
+
+def _begin_recording(recorder: Sink, loop: ClosedLoop, seed: int) -> None:
+    """Begin a Recorder given to :func:`run` directly (a scenario begins its own), with what ran in its summary: the
+    loop's settings and the design."""
+    record = sys.modules.get("invpend.record")  # loaded if a Recorder was made: no Rerun import for other sinks
+    if record is None or not isinstance(recorder, record.Recorder) or recorder.created:
+        return
+    s, plant, estimator = loop.settings, loop.plant, loop.estimator
+    unit = f" {plant.input_unit}".rstrip()
+    design = loop.controller.describe() + ([] if estimator is None else estimator.describe())
+    lines = [f"# {plant.name}", "", f"- plant: {plant.name}" + (f" (`{plant.path}`)" if plant.path else ""),
+             f"- run: {(s.samples - 1) * s.control_period:g} s at {1 / s.control_period:g} Hz, |u| ≤ {s.limit:g}{unit}, "
+             f"seed {seed}, physics step {s.timestep!r} s" + (f", delay {s.delay_steps * s.timestep:g} s"
+                                                           if s.delay_steps else "")]
+    if design:
+        lines += ["", "## design", ""] + [f"- {line}" for line in design]
+    recorder.begin(plant, title=plant.name, input_limit=s.limit, estimated=estimator is not None,
+                   about="\n".join(lines))
