@@ -810,9 +810,9 @@ def run(
         disturbances: pushes and taps.
         stop: early-stop rules.
         seed: seeds the sensor noise (``numpy.random.default_rng(seed)``).
-        recorder: a :class:`~invpend.interfaces.Sink` (an :class:`invpend.record.Recorder`, begun) fed every
-            ``recorder.chunk_seconds`` of simulated time and at the end, also when the run stops early or the
-            controller raises (the error recorded as an event before it propagates). None costs nothing.
+        recorder: a :class:`~invpend.interfaces.Sink` (a :class:`~invpend.record.Recorder`, begun here with the
+            run's settings and design if not yet) fed every ``chunk_seconds`` of simulated time and at the end, also
+            on an early stop or an error (an event before it propagates). None costs nothing.
         compiled: True runs the per-step work in the compiled callback when every piece has a ``program()``
             (:mod:`invpend.compiled`): the same trace, faster. None (the default) does so when it pays (numba
             loaded already, or at least :data:`COMPILE_PAYS_STEPS` physics steps). False, or
@@ -822,24 +822,22 @@ def run(
 
     Raises:
         InvpendError: an argument not usable (out of range, not finite, a recipe undesigned, another period).
-        RunInterrupted: Ctrl-C (a KeyboardInterrupt) during the run; it carries
-            the partial trace and the simulated time reached.
+        RunInterrupted: Ctrl-C (a KeyboardInterrupt) during the run; it carries the partial trace and the time reached.
     """
     settings = LoopSettings.checked(plant, duration=duration, control_period=control_period, timestep=timestep,
                                     input_limit=input_limit, delay=delay, disturbances=disturbances, stop=stop)
     with borrowed_data(plant, settings.timestep) as data:
         loop = ClosedLoop(plant, controller, estimator, sensors, reference, settings, x0=x0, seed=seed,
                           compiled=compiled, data=data)
-        if recorder is not None:
-            _begin_recording(recorder, loop, seed)
+        _begin_recording(recorder, loop, seed)
         return loop.execute(recorder, between)
 
 
-def _begin_recording(recorder: Sink, loop: ClosedLoop, seed: int) -> None:
+def _begin_recording(recorder: Sink | None, loop: ClosedLoop, seed: int) -> None:
     """Begin a Recorder given to :func:`run` directly (a scenario begins its own), with what ran in its summary: the
     loop's settings and the design."""
     record = sys.modules.get("invpend.record")  # loaded if a Recorder was made: no Rerun import for other sinks
-    if record is None or not isinstance(recorder, record.Recorder) or recorder.created:
+    if recorder is None or record is None or not isinstance(recorder, record.Recorder) or recorder.created:
         return
     s, plant, estimator = loop.settings, loop.plant, loop.estimator
     unit = f" {plant.input_unit}".rstrip()
