@@ -74,10 +74,12 @@ def _json_option(parser, *, force: bool = False) -> None:
 
 
 def _finite_json(value):
-    """``value`` with every non-finite float written as its text ("nan", "inf", "-inf"), as
-    :func:`invpend.metrics.json_number` does: JSON has no number for them (Python wrote ``Infinity``)."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
+    """``value`` with every non-finite float written as its text ("nan", "inf", "-inf") by
+    :func:`invpend.metrics.json_number`: JSON has no number for them (Python wrote ``Infinity``)."""
+    from invpend.metrics import json_number
+
+    if isinstance(value, float):
+        return json_number(value)
     if isinstance(value, dict):
         return {k: _finite_json(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -392,18 +394,14 @@ def _cmd_identify_plant(args) -> int:
 
 
 def sweep_json(name: str, nominal: Plant, s: dict) -> dict:
-    """A sweep's summary as JSON: numbers as numbers (not finite: as text, as a run's metrics are)."""
-    from invpend.metrics import json_number
-
+    """A sweep's summary as JSON (its non-finite numbers written as text by :func:`_write_json`, as a run's are)."""
     worst = s["worst"]
     return {"scenario": name, "plant": nominal.name, "samples": s["samples"], "passed": s["passed"],
-            "rate": json_number(s["rate"]), "rate_ci95": [json_number(v) for v in s["rate_ci95"]],
-            "invalid": s["invalid"],
+            "rate": s["rate"], "rate_ci95": list(s["rate_ci95"]), "invalid": s["invalid"],
             "influence": [{"field": f, "pass_rate_spread": spread, "pass_rates": [float(r) for r in rates]}
                           for f, spread, rates in s["influence"]],
             "spread": {k: {"min": a, "median": b, "max": c} for k, (a, b, c) in s["spread"].items()},
-            "worst": None if worst is None else {k: (json_number(v) if isinstance(v, float) else v)
-                                                 for k, v in worst.items()}}
+            "worst": None if worst is None else dict(worst)}
 
 
 def _cmd_sweep(args) -> int:
