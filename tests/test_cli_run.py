@@ -725,6 +725,9 @@ def test_open_loop_step_is_judged_at_the_horizontal_when_the_end_stop_ends_the_r
     assert data["findings"][0].startswith("By 0.271 s, when the pendulum reaches the horizontal, the pendulum has "
                                           "fallen to the left")
     assert " over the 0.463 s it ran (hit the end stop" in data["findings"][1]
+    main(["run", "open_loop_step", "--plant", str(rig), *(a for s in sets for a in ("--set", s)), "--duration", "0.35",
+          "--json", "-"])  # shortened, not stopped: no reason to give (it said "(None)")
+    assert " over the 0.35 s it ran; the linear one" in json.loads(capsys.readouterr().out)["findings"][1]
 
 
 def test_disturbance_blames_dry_friction_not_a_clamp_that_did_not_act_after_the_missed_tap(capsys):

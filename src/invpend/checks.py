@@ -115,7 +115,8 @@ class OpenLoopChecks:
             return [out + f"; over the {tr.t[-1]:g} s it ran, " + self._directions(tr.state[-1] - tr.state[0])]
         physics, nonlinear, linear = self.models(plant, runs[0])
         k = self.fall_end(tr)
-        span = "" if self.long_enough(runs[0]) else f" over the {tr.t[-1]:.3g} s it ran ({tr.stop_reason})"
+        span = "" if self.long_enough(runs[0]) else \
+            f" over the {tr.t[-1]:.3g} s it ran" + (f" ({tr.stop_reason})" if tr.stop_reason else "")
         failed = "could not be integrated on this rig (solve_ivp failed: too stiff), so it is not compared"
         near = (f"stays within {abs(nonlinear[:, 1] - physics[:, 1]).max():.1e} rad of MuJoCo"
                 if np.isfinite(nonlinear).all() else failed)
