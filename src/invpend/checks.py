@@ -493,11 +493,11 @@ class SwingUpChecks:
         elif guard > 0.2:
             budget = (f"track budget: the track guard braked the cart {100 * guard:.0f} % of the time to keep it within "
                       f"{swing.x_soft:.2f} m of the centre")
-        elif reached >= 1 and (first := float(tr.t[np.argmax(energy >= 1)])) <= self.deadline:
-            budget = (f"the energy was there by t = {first:.2f} s: the catch, or the balance after it, missed (see "
-                      "the margins)")
         elif reached >= 1:
-            budget = (f"too slow: the energy needed was reached only at t = {first:.2f} s, after the "
+            first = float(tr.t[np.argmax(energy >= 1)])
+            budget = (f"the energy was there by t = {first:.2f} s: the catch, or the balance after it, missed (see "
+                      "the margins)" if first <= self.deadline else
+                      f"too slow: the energy needed was reached only at t = {first:.2f} s, after the "
                       f"{self.deadline:g} s deadline")
         elif saturated > 0.3:
             budget = f"force budget: the input was at its limit {100 * saturated:.0f} % of the time"
