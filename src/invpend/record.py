@@ -341,7 +341,7 @@ class Recorder:
         if path is None and stream_to is None:
             raise InvpendError("a recording needs a file to write or a viewer to stream to")
         if stream_to is not None:  # before the run: a viewer that is not there would lose it, after a long wait
-            check_listening(stream_to, what="stream_to=")
+            check_listening(stream_to, given="stream_to=")
         self.stream_to = stream_to
         self.path = None if path is None else Path(path)
         if self.path is not None:
@@ -558,9 +558,9 @@ class Recorder:
         self._verdict = verdict_markdown
 
 
-def grpc_address(url: str, what: str = "--connect") -> tuple[str, int]:
-    """``(host, port)`` of a Rerun gRPC URL such as ``rerun+http://127.0.0.1:9876/proxy`` (``what``: the option or
-    argument that gave it, for the error)."""
+def grpc_address(url: str, given: str = "--connect ") -> tuple[str, int]:
+    """``(host, port)`` of a Rerun gRPC URL such as ``rerun+http://127.0.0.1:9876/proxy`` (``given``: what the error
+    puts before the URL, the option or argument that gave it)."""
     from urllib.parse import urlparse
 
     parsed = urlparse(url)
@@ -569,21 +569,20 @@ def grpc_address(url: str, what: str = "--connect") -> tuple[str, int]:
     except ValueError:
         port = None
     if not parsed.scheme.startswith("rerun") or not parsed.hostname or port is None:
-        raise InvpendError(f"{what}{'' if what.endswith('=') else ' '}{url}: expected a Rerun gRPC URL such as "
-                           "rerun+http://127.0.0.1:9876/proxy")
+        raise InvpendError(f"{given}{url}: expected a Rerun gRPC URL such as rerun+http://127.0.0.1:9876/proxy")
     return parsed.hostname, port
 
 
-def check_listening(url: str, timeout: float = 2.0, what: str = "--connect") -> str:
-    """The URL, once a viewer or server answers at its address; else one line saying none does."""
+def check_listening(url: str, timeout: float = 2.0, given: str = "--connect ") -> str:
+    """The URL, once a viewer or server answers at its address; else one line saying none does (``given``: as for
+    :func:`grpc_address`)."""
     import socket
 
-    host, port = grpc_address(url, what)
+    host, port = grpc_address(url, given)
     try:
         socket.create_connection((host, port), timeout=timeout).close()
     except OSError as exc:
-        raise InvpendError(f"{what}{'' if what.endswith('=') else ' '}{url}: no Rerun viewer or server is listening "
-                           f"at {host}:{port} "
+        raise InvpendError(f"{given}{url}: no Rerun viewer or server is listening at {host}:{port} "
                            f"({exc.strerror or exc}); start one with `rerun` or use --spawn") from None
     return url
 
