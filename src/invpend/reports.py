@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from invpend.runner import ScenarioResult
     from invpend.scenario import Scenario
 
-__all__ = ["about_markdown", "poles_line", "print_comparison", "print_matrix_block", "print_validation", "format_limit", "format_value", "print_result", "sweep_summary_lines", "verdict_markdown"]
+__all__ = ["about_markdown", "run_markdown", "poles_line", "print_comparison", "print_matrix_block", "print_validation", "format_limit", "format_value", "print_result", "sweep_summary_lines", "verdict_markdown"]
 
 
 def sweep_summary_lines(name: str, nominal, s: dict, stopped: bool, planned: int, variant: str = "",
@@ -104,10 +104,20 @@ def run_title(name: str, label: str = "") -> str:
 
 def about_markdown(sc: Scenario, plant: Plant, limit: float, design: list[str], label: str = "") -> str:
     """What ran: the scenario, the plant file, the loop and the design."""
-    lines = [f"# {run_title(sc.name, label)}", "", sc.summary, "",
-             f"- plant: {plant.name}" + (f" (`{plant.path}`)" if plant.path else ""),
-             f"- run: {sc.duration:g} s at {1 / sc.control_period:g} Hz, |u| ≤ {limit:g}, seed {sc.seed}, "
-             f"physics step {sc.control_period if sc.timestep is None else sc.timestep!r} s"]
+    return run_markdown(run_title(sc.name, label), plant, duration=sc.duration, control_period=sc.control_period,
+                        timestep=sc.control_period if sc.timestep is None else sc.timestep, limit=limit, seed=sc.seed,
+                        design=design, summary=sc.summary, delay=sc.delay)
+
+
+def run_markdown(title: str, plant: Plant, *, duration: float, control_period: float, timestep: float, limit: float,
+                 seed: int, design: list[str], summary: str = "", delay: float = 0.0) -> str:
+    """A recording's description of what ran: its title, the plant file, the loop (the physics step named as
+    ``identify plant`` reads it back) and the design's lines."""
+    unit = f" {plant.input_unit}".rstrip()
+    lines = [f"# {title}", ""] + ([summary, ""] if summary else []) + [
+        f"- plant: {plant.name}" + (f" (`{plant.path}`)" if plant.path else ""),
+        f"- run: {duration:g} s at {1 / control_period:g} Hz, |u| ≤ {limit:g}{unit}, seed {seed}, "
+        f"physics step {timestep!r} s" + (f", delay {delay:g} s" if delay else "")]
     if design:
         lines += ["", "## design", ""] + [f"- {line}" for line in design]
     return "\n".join(lines)

@@ -839,14 +839,10 @@ def _begin_recording(recorder: Sink | None, loop: ClosedLoop, seed: int) -> None
     record = sys.modules.get("invpend.record")  # loaded if a Recorder was made: no Rerun import for other sinks
     if recorder is None or record is None or not isinstance(recorder, record.Recorder) or recorder.created:
         return
+    from invpend.reports import run_markdown
+
     s, plant, estimator = loop.settings, loop.plant, loop.estimator
-    unit = f" {plant.input_unit}".rstrip()
     design = loop.controller.describe() + ([] if estimator is None else estimator.describe())
-    lines = [f"# {plant.name}", "", f"- plant: {plant.name}" + (f" (`{plant.path}`)" if plant.path else ""),
-             f"- run: {(s.samples - 1) * s.control_period:g} s at {1 / s.control_period:g} Hz, |u| ≤ {s.limit:g}{unit}, "
-             f"seed {seed}, physics step {s.timestep!r} s" + (f", delay {s.delay_steps * s.timestep:g} s"
-                                                           if s.delay_steps else "")]
-    if design:
-        lines += ["", "## design", ""] + [f"- {line}" for line in design]
-    recorder.begin(plant, title=plant.name, input_limit=s.limit, estimated=estimator is not None,
-                   about="\n".join(lines))
+    about = run_markdown(plant.name, plant, duration=(s.samples - 1) * s.control_period, control_period=s.control_period,
+                         timestep=s.timestep, limit=s.limit, seed=seed, design=design, delay=s.delay_steps * s.timestep)
+    recorder.begin(plant, title=plant.name, input_limit=s.limit, estimated=estimator is not None, about=about)
